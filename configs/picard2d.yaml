@@ -1,0 +1,18 @@
+# 2D Picard elastoplastic model, quasistatic protocol (paper section IV, appendix A).
+# The default size finishes in about a minute; the paper goes to L = 2048.
+description: 2D Picard model, Eshelby kernel, quasistatic driving
+lattice:
+  shape: [64, 64]
+  initial_stress: compatible
+  initial_std: 0.1
+kernel: {name: eshelby, kappa: 1.0}
+rule: {name: picard, tau_on: 1.0, tau_off: 1.0, sigma_th: 1.0}
+driver: {name: quasistatic, transient_strain: 3.0, avalanches: 20000}
+observables:
+  - {name: xmin}
+  - {name: distance_histogram}
+  - {name: avalanches}
+  - {name: stress}
+numerics: {dt: 0.05, dtype: float64}
+output: {path: runs/picard2d.h5}
+seed: 1

@@ -1,0 +1,19 @@
+"""The public API for plugin authors. Plugins import from here (and the compiled engine primitives
+from :mod:`epframework.engine`, inside the code paths that need them) — nothing else of the core."""
+from . import analysis  # noqa: F401
+from .config import CoreConfig, LatticeConfig, NumericsConfig  # noqa: F401
+from .errors import EPError, PluginError, RunError, SceneError  # noqa: F401
+from .hookspecs import hookimpl  # noqa: F401
+from .interfaces import (  # noqa: F401
+    ActivationRule,
+    Driver,
+    Event,
+    FourierKernel,
+    Kernel,
+    Load,
+    Observable,
+    Plugin,
+    PluginConfig,
+)
+from .lattice import lattice_q2  # noqa: F401
+from .state import Context, State, Streams  # noqa: F401

@@ -1,0 +1,147 @@
+"""The ``ep`` command line: ``ep run``, ``ep show``, ``ep plugins``, ``ep schema``."""
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+
+import click
+
+from .errors import EPError
+
+
+def _fail(e: Exception, debug: bool) -> None:
+    if debug:
+        raise e
+    click.echo(f"error: {e}", err=True)
+    sys.exit(2)
+
+
+class _Progress:
+    """A tqdm bar on a terminal; a plain line every ``every_s`` seconds otherwise (logs)."""
+
+    def __init__(self, total: int, transient: float, every_s: float):
+        self.total, self.transient, self.every_s = total, transient, every_s
+        self.tty = sys.stderr.isatty()
+        self.bar = None
+        self.last = time.monotonic()
+        self.t0 = self.last
+        if self.tty:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, unit="aval", dynamic_ncols=True, file=sys.stderr)
+
+    def __call__(self, sim) -> None:
+        c = sim.state.counters
+        measured = int(c["measured"])
+        if self.bar is not None:
+            if measured == 0:
+                if c["avalanches"] % 64 == 0:
+                    self.bar.set_description(f"transient strain {c['strain']:.2f}/{self.transient:g}")
+            else:
+                self.bar.set_description("steady")
+                self.bar.update(measured - self.bar.n)
+            return
+        now = time.monotonic()
+        if now - self.last >= self.every_s:
+            self.last = now
+            phase = "steady" if measured else f"transient (strain {c['strain']:.3f} of {self.transient:g})"
+            rate = c["avalanches"] / max(now - self.t0, 1e-9)
+            click.echo(f"[ep] {phase}: {measured}/{self.total} measured, {int(c['avalanches'])} avalanches, "
+                       f"{rate:.0f}/s", err=True)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.option("--debug", is_flag=True, help="show tracebacks")
+@click.pass_context
+def main(ctx: click.Context, debug: bool) -> None:
+    """epframework: elastoplastic models from plugins and scene files."""
+    ctx.obj = {"debug": debug}
+
+
+@main.command()
+@click.argument("scene_path", metavar="SCENE.yaml")
+@click.option("--set", "overrides", multiple=True, metavar="dotted.key=VALUE", help="override a scene value (YAML)")
+@click.option("--output", "-o", default=None, help="output file (default: the scene's output.path)")
+@click.option("--force", is_flag=True, help="overwrite an existing output file")
+@click.option("--quiet", "-q", is_flag=True, help="no progress")
+@click.pass_context
+def run(ctx: click.Context, scene_path: str, overrides: tuple[str, ...], output: str | None, force: bool, quiet: bool) -> None:
+    """Run the scene SCENE.yaml and write an HDF5 file."""
+    debug = ctx.obj["debug"]
+    try:
+        from .config import load_scene
+        from .simulation import Simulation
+
+        scene = load_scene(scene_path, overrides)
+        sim = Simulation(scene)
+        prog = None if quiet else _Progress(scene.driver.avalanches, getattr(scene.driver, "transient_strain", math.nan),
+                                            scene.output.progress_every_s)
+        try:
+            path = sim.run(output=output, force=force, progress=prog)
+        finally:
+            if prog is not None:
+                prog.close()
+        c = sim.state.counters
+        click.echo(f"wrote {path}: {int(c['measured'])} measured of {int(c['avalanches'])} avalanches, "
+                   f"{int(c['steps'])} steps, {sim.wall_s:.1f} s", err=True)
+    except EPError as e:
+        _fail(e, debug)
+
+
+@main.command()
+@click.argument("run_path", metavar="RUN.h5")
+@click.option("--json", "as_json", is_flag=True, help="print one JSON object")
+@click.pass_context
+def show(ctx: click.Context, run_path: str, as_json: bool) -> None:
+    """Summarize a run file: scene, versions, observables with error bars, timing."""
+    try:
+        from .report import summarize_run
+
+        info = summarize_run(run_path)
+    except EPError as e:
+        _fail(e, ctx.obj["debug"])
+        return
+    if as_json:
+        click.echo(json.dumps(info, allow_nan=True))
+        return
+    from .report import format_summary
+
+    click.echo(format_summary(info))
+
+
+@main.command()
+@click.pass_context
+def plugins(ctx: click.Context) -> None:
+    """List the registered plugins and where they come from."""
+    try:
+        from .registry import get_registry
+
+        reg = get_registry()
+    except EPError as e:
+        _fail(e, ctx.obj["debug"])
+        return
+    for info in reg.infos():
+        doc = (info.cls.__doc__ or "").strip().splitlines()
+        click.echo(f"{info.family:<11} {info.name:<22} {info.distribution} {info.version:<8} {doc[0] if doc else ''}")
+
+
+@main.command()
+@click.pass_context
+def schema(ctx: click.Context) -> None:
+    """Print the JSON schema of scenes (for the plugins installed)."""
+    try:
+        from .registry import get_registry
+
+        click.echo(json.dumps(get_registry().scene_model().model_json_schema(), indent=2))
+    except EPError as e:
+        _fail(e, ctx.obj["debug"])
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

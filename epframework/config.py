@@ -1,0 +1,239 @@
+"""Scenes: pydantic models of the config files, built from the plugin registry.
+
+A scene is one YAML file naming one plugin of each family (``kernel``, ``rule``, ``driver``) plus a
+list of ``observables``, and the core sections ``lattice``, ``numerics``, ``output`` and ``seed``.
+For each family the model is a discriminated union on ``name`` of the plugins' own ``Config`` models,
+so that an error names the plugin: ``kernel.eshelby.kappa: Input should be greater than 0``.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated, Any, Literal, Union
+
+import yaml
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    NonNegativeInt,
+    PositiveFloat,
+    PositiveInt,
+    ValidationError,
+    create_model,
+    model_validator,
+)
+
+from .errors import SceneError
+
+
+class CoreConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class LatticeConfig(CoreConfig):
+    """The sites. ``shape`` is ``[Lx, Ly]`` or ``[Lx, Ly, Lz]`` for lattice models (any aspect
+    ratio) and ``[N]`` for walker and mean-field systems (no lattice array, no FFT)."""
+
+    shape: Annotated[list[PositiveInt], Field(min_length=1, max_length=3)]
+    initial_stress: Literal["zero", "compatible", "iid"] = Field(
+        "compatible",
+        description="zero; compatible = G∗η (η white noise without q=0 part), no component on the "
+        "kernel's zero modes; iid = i.i.d. Gaussian (puts quenched disorder on the zero modes: "
+        "the steady state then depends on the seed)",
+    )
+    initial_std: Annotated[float, Field(ge=0.0)] = Field(0.1, description="standard deviation of the initial stress")
+
+    @property
+    def n_sites(self) -> int:
+        n = 1
+        for s in self.shape:
+            n *= s
+        return n
+
+
+class NumericsConfig(CoreConfig):
+    dt: PositiveFloat = Field(0.05, description="forward-Euler time step (units of τ)")
+    dtype: Literal["float64", "float32"] = "float64"
+    fft_threshold: Union[NonNegativeInt, Literal["auto"]] = Field(
+        "auto",
+        description="propagate by FFT when more than this many sites are active, by real-space "
+        "kernel columns otherwise; auto: from the engine's cost model",
+    )
+    fft_backend: Literal["auto", "pyfftw", "scipy"] = "auto"
+    max_steps: PositiveInt = Field(
+        10_000_000, description="an avalanche that takes more integration steps than this stops the run"
+    )
+
+
+class OutputConfig(CoreConfig):
+    path: str = Field("runs/run.h5", description="HDF5 file written by the run")
+    flush_every: PositiveInt = Field(1000, description="events buffered in memory before writing")
+    progress_every_s: PositiveFloat = Field(10.0, description="seconds between progress lines in logs")
+
+
+FAMILY_KEYS = {"kernel": "kernel", "rule": "rule", "driver": "driver", "observable": "observables"}
+
+
+def _family_type(family: str, configs: dict[str, type]) -> Any:
+    models = list(configs.values())
+    if not models:
+        raise SceneError(f"no {family} plugin is registered")
+    if len(models) == 1:
+        # pydantic collapses a one-member union; validate the single model and check the name ourselves
+        return models[0]
+    return Annotated[Union[tuple(models)], Field(discriminator="name")]
+
+
+def build_scene_model(registry: Any) -> type[BaseModel]:
+    """The ``Scene`` model for the plugins in ``registry``."""
+    fam = {f: {n: cls.Config for n, cls in registry.plugins(f).items()} for f in FAMILY_KEYS}
+    kernel_t = _family_type("kernel", fam["kernel"])
+    rule_t = _family_type("rule", fam["rule"])
+    driver_t = _family_type("driver", fam["driver"])
+    obs_t = _family_type("observable", fam["observable"])
+
+    class SceneBase(CoreConfig):
+        @model_validator(mode="before")
+        @classmethod
+        def _names(cls, data: Any) -> Any:
+            if not isinstance(data, dict):
+                return data
+            for f, key in FAMILY_KEYS.items():
+                items = data.get(key)
+                if items is None:
+                    continue
+                for i, item in enumerate(items if key == "observables" and isinstance(items, list) else [items]):
+                    if not isinstance(item, dict):
+                        continue
+                    where = f"{key}[{i}]" if key == "observables" else key
+                    if "name" not in item:
+                        raise ValueError(f"{where}.name: missing; available {f} plugins: {', '.join(sorted(fam[f]))}")
+                    if item["name"] not in fam[f]:
+                        raise ValueError(
+                            f"{where}.name: unknown {f} plugin {item['name']!r}; available: {', '.join(sorted(fam[f]))}"
+                        )
+            return data
+
+        def to_json(self) -> str:
+            return self.model_dump_json()
+
+        def dotted(self, key: str) -> Any:
+            obj: Any = self
+            for part in key.split("."):
+                obj = obj[int(part)] if isinstance(obj, list) else getattr(obj, part)
+            return obj
+
+    model = create_model(
+        "Scene",
+        __base__=SceneBase,
+        lattice=(LatticeConfig, ...),
+        kernel=(kernel_t, ...),
+        rule=(rule_t, ...),
+        driver=(driver_t, ...),
+        observables=(list[obs_t], Field(default_factory=list)),
+        numerics=(NumericsConfig, Field(default_factory=NumericsConfig)),
+        output=(OutputConfig, Field(default_factory=OutputConfig)),
+        seed=(NonNegativeInt, 0),
+        description=(str, ""),
+    )
+    model.__single_plugin__ = {FAMILY_KEYS[f]: next(iter(c)) for f, c in fam.items() if len(c) == 1}
+    return model
+
+
+# --------------------------------------------------------------------------- loading
+def format_validation_error(err: ValidationError, single: dict[str, str] | None = None) -> str:
+    """One ``dotted.location: message`` per problem, joined by ``; `` (one line).
+
+    ``single`` maps a family key with one registered plugin to its name: pydantic gives no tag in
+    the location of a one-member union, so it is put back (``kernel.eshelby.kappa``).
+    """
+    single = single or {}
+    lines = []
+    for e in err.errors():
+        loc = [str(p) for p in e["loc"]]
+        if loc and loc[0] in single and len(loc) > 1:
+            at = 2 if loc[0] == "observables" else 1
+            if len(loc) > at and loc[at] != single[loc[0]]:
+                loc.insert(at, single[loc[0]])
+        if len(loc) > 1 and loc[0] == "observables" and loc[1].isdigit():
+            loc = [f"observables[{loc[1]}]"] + loc[2:]
+        msg = e["msg"]
+        if msg.startswith("Value error, "):
+            msg = msg[len("Value error, "):]
+        lines.append(f"{'.'.join(loc)}: {msg}" if loc else msg)
+    return "; ".join(lines)
+
+
+def set_dotted(data: dict, key: str, value: Any) -> None:
+    """Set ``a.b.0.c`` in nested dicts/lists (creating dicts as needed)."""
+    parts = key.split(".")
+    obj: Any = data
+    for i, part in enumerate(parts[:-1]):
+        if isinstance(obj, list):
+            obj = obj[int(part)]
+            continue
+        if part not in obj or obj[part] is None:
+            obj[part] = {}
+        obj = obj[part]
+        if not isinstance(obj, (dict, list)):
+            raise SceneError(f"{'.'.join(parts[: i + 1])}: is not a section, cannot set {key}")
+    last = parts[-1]
+    if isinstance(obj, list):
+        obj[int(last)] = value
+    else:
+        obj[last] = value
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """``dotted.key=VALUE``; VALUE is read as YAML (``[32,32]``, ``0.05``, ``true``, ``abc``)."""
+    if "=" not in text:
+        raise SceneError(f"--set {text!r}: expected dotted.key=VALUE")
+    key, raw = text.split("=", 1)
+    try:
+        value = yaml.safe_load(raw)
+    except yaml.YAMLError as e:
+        raise SceneError(f"--set {key}: cannot read value {raw!r}: {e}") from None
+    return key.strip(), value
+
+
+def read_scene_dict(path: str | Path) -> dict:
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise SceneError(f"{path}: cannot read scene: {e.strerror or e}") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
+        problem = getattr(e, "problem", None) or str(e).splitlines()[0]
+        raise SceneError(f"{path}: malformed YAML{where}: {problem}") from None
+    if not isinstance(data, dict):
+        raise SceneError(f"{path}: a scene must be a mapping of sections, got {type(data).__name__}")
+    return data
+
+
+def validate_scene(data: dict, registry: Any = None) -> BaseModel:
+    from .registry import get_registry
+
+    registry = registry or get_registry()
+    model = registry.scene_model()
+    try:
+        return model.model_validate(data)
+    except ValidationError as e:
+        raise SceneError(format_validation_error(e, getattr(model, "__single_plugin__", {}))) from None
+
+
+def load_scene(path: str | Path, overrides: list[str] | tuple[str, ...] = (), registry: Any = None) -> BaseModel:
+    """Read, override (``--set`` strings) and validate a scene file."""
+    data = read_scene_dict(path)
+    for text in overrides:
+        key, value = parse_override(text)
+        set_dotted(data, key, value)
+    return validate_scene(data, registry)
+
+
+def scene_from_json(text: str, registry: Any = None) -> BaseModel:
+    return validate_scene(json.loads(text), registry)

@@ -1,0 +1,8 @@
+"""The numerical engine shared by every lattice model: random streams usable inside compiled code,
+stress propagation (real-space kernel columns and FFT convolution), initial stress fields.
+
+Importing this package compiles (or loads from numba's cache) the engine; ``import epframework``
+alone does not.
+"""
+from .propagator import Propagator, add_column, initial_stress  # noqa: F401
+from .rng import normal, uniform  # noqa: F401

@@ -1,0 +1,178 @@
+"""Stress propagation on a periodic lattice of any dimension (1 to 3).
+
+A :class:`Propagator` is built once per run from ``G_q`` (real, on the full FFT grid). It checks the
+kernel (finite, ``G_{-q} = G_q``, every ``G_q ≤ 0``: a positive mode grows exponentially), derives the
+real-space kernel ``G_ij = G(i − j)`` and offers two exact ways to apply ``Σ += G ∗ δε``:
+
+- :func:`add_column` (compiled): add ``amount × G(· − j)`` for one active site ``j``, O(N);
+- :meth:`Propagator.apply_fft`: real-to-complex FFT convolution of a whole ``δε`` field, O(N log N),
+  with pyfftw plans made once (on first use) or scipy.fft.
+
+Arrays are flat, C-ordered over the lattice shape; internally the shape is padded to 3 dimensions with
+leading 1s so that one compiled loop serves 1D, 2D and 3D.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ..errors import RunError
+from ..lattice import lattice_q2  # noqa: F401  (re-exported)
+
+try:  # pyfftw is optional at run time
+    import pyfftw
+
+    HAVE_PYFFTW = True
+except ImportError:  # pragma: no cover - depends on the machine
+    HAVE_PYFFTW = False
+
+
+def pad3(shape: tuple[int, ...]) -> tuple[int, int, int]:
+    return (1,) * (3 - len(shape)) + tuple(int(s) for s in shape)
+
+
+def reflect(gq: np.ndarray) -> np.ndarray:
+    """``G_{-q}`` on the FFT grid (index m → (L − m) mod L on every axis)."""
+    idx = np.ix_(*[(-np.arange(L)) % L for L in gq.shape])
+    return gq[idx]
+
+
+@njit(cache=True)
+def add_column(sigma, greal3, j, amount):
+    """``sigma[i] += amount * G(i − j)`` for every site ``i`` (periodic), O(N)."""
+    L0, L1, L2 = greal3.shape
+    j0 = j // (L1 * L2)
+    r = j - j0 * (L1 * L2)
+    j1 = r // L2
+    j2 = r - j1 * L2
+    a = greal3.dtype.type(amount)
+    for i0 in range(L0):
+        d0 = i0 - j0
+        if d0 < 0:
+            d0 += L0
+        for i1 in range(L1):
+            d1 = i1 - j1
+            if d1 < 0:
+                d1 += L1
+            base = (i0 * L1 + i1) * L2
+            # i2 < j2 ↔ d2 = i2 − j2 + L2 ; i2 ≥ j2 ↔ d2 = i2 − j2: two contiguous runs
+            off = L2 - j2
+            for i2 in range(j2):
+                sigma[base + i2] += a * greal3[d0, d1, i2 + off]
+            for i2 in range(j2, L2):
+                sigma[base + i2] += a * greal3[d0, d1, i2 - j2]
+
+
+class Propagator:
+    """Exact stress redistribution for a translation-invariant kernel given by ``G_q``."""
+
+    def __init__(self, gq: np.ndarray, dtype: np.dtype | str = np.float64, backend: str = "auto", name: str = "kernel"):
+        gq = np.asarray(gq, dtype=np.float64)
+        self.name = name
+        self.shape = tuple(int(s) for s in gq.shape)
+        self.n = int(gq.size)
+        self.dtype = np.dtype(dtype)
+        if not np.all(np.isfinite(gq)):
+            raise RunError(f"kernel {name}: G_q has non-finite values")
+        if np.max(np.abs(gq - reflect(gq))) > 1e-12 * max(1.0, np.max(np.abs(gq))):
+            raise RunError(f"kernel {name}: G_q is not symmetric under q → −q, so G_ij would not be real")
+        gmax = float(gq.max())
+        if gmax > 0.0:
+            where = np.unravel_index(int(np.argmax(gq)), gq.shape)
+            raise RunError(
+                f"kernel {name}: positive Fourier mode G_q = {gmax:.3g} at m = {tuple(int(w) for w in where)}; "
+                "every G_q must be ≤ 0 or that mode grows exponentially"
+            )
+        self.gq = gq
+        self.kappa = -float(gq.flat[0])
+        greal = np.fft.ifftn(gq)
+        self.greal = np.ascontiguousarray(greal.real)
+        self.g0 = -float(self.greal.flat[0])
+        self.greal3 = np.ascontiguousarray(self.greal.reshape(pad3(self.shape)).astype(self.dtype))
+        self.backend = self._pick_backend(backend)
+        self._plan = None
+        self.fft_calls = 0
+
+    # ------------------------------------------------------------------ FFT path
+    @staticmethod
+    def _pick_backend(backend: str) -> str:
+        if backend == "auto":
+            return "pyfftw" if HAVE_PYFFTW else "scipy"
+        if backend == "pyfftw" and not HAVE_PYFFTW:
+            raise RunError("numerics.fft_backend: pyfftw is not installed")
+        return backend
+
+    def _make_plan(self) -> None:
+        half = self.gq[..., : self.shape[-1] // 2 + 1]
+        cdtype = np.complex64 if self.dtype == np.float32 else np.complex128
+        self._mult = np.ascontiguousarray(half.astype(self.dtype))
+        if self.backend == "pyfftw":
+            self._in = pyfftw.empty_aligned(self.shape, dtype=self.dtype)
+            self._freq = pyfftw.empty_aligned(half.shape, dtype=cdtype)
+            self._out = pyfftw.empty_aligned(self.shape, dtype=self.dtype)
+            axes = tuple(range(len(self.shape)))
+            self._fwd = pyfftw.FFTW(self._in, self._freq, axes=axes, direction="FFTW_FORWARD", flags=("FFTW_ESTIMATE",))
+            self._bwd = pyfftw.FFTW(
+                self._freq, self._out, axes=axes, direction="FFTW_BACKWARD", flags=("FFTW_ESTIMATE", "FFTW_DESTROY_INPUT")
+            )
+        self._plan = True
+
+    def convolve(self, field: np.ndarray) -> np.ndarray:
+        """``G ∗ field`` (flat or shaped input; flat output of the propagator's dtype)."""
+        if self._plan is None:
+            self._make_plan()
+        self.fft_calls += 1
+        f = np.asarray(field).reshape(self.shape)
+        if self.backend == "pyfftw":
+            self._in[...] = f
+            self._fwd()
+            self._freq *= self._mult
+            self._bwd()  # pyfftw normalizes the backward transform by 1/N
+            return self._out.reshape(-1).copy()
+        import scipy.fft as sfft
+
+        out = sfft.irfftn(sfft.rfftn(f.astype(self.dtype, copy=False)) * self._mult, s=self.shape)
+        return np.asarray(out, dtype=self.dtype).reshape(-1)
+
+    def apply_fft(self, sigma: np.ndarray, deps: np.ndarray) -> None:
+        """``sigma += G ∗ deps`` in place by FFT."""
+        sigma += self.convolve(deps)
+
+    def apply_columns(self, sigma: np.ndarray, sites: np.ndarray, amounts: np.ndarray) -> None:
+        """``sigma += Σ_k amounts[k] G(· − sites[k])`` in place, by real-space columns."""
+        for j, a in zip(np.asarray(sites), np.asarray(amounts)):
+            add_column(sigma, self.greal3, int(j), float(a))
+
+    def auto_fft_threshold(self) -> int:
+        """Active-site count above which one FFT convolution is cheaper than that many kernel columns.
+
+        Cost model: a column costs ~N multiply-adds; an rfft+irfft pair costs ~c N log2 N with
+        c ≈ 2.5 (measured on this engine at L = 64…256; issue 3 replaces this by a measured model).
+        """
+        return max(4, int(round(2.5 * math.log2(max(self.n, 2)))))
+
+
+def initial_stress(kind: str, std: float, op: Propagator | None, n: int, rng: np.random.Generator, dtype) -> np.ndarray:
+    """Initial stress field (flat).
+
+    ``zero``; ``compatible``: ``G ∗ η`` for white noise η without its q = 0 part, scaled to standard
+    deviation ``std`` — it has no component on the kernel's zero modes, which plastic activity can
+    never change; ``iid``: i.i.d. Gaussian (quenched disorder on the zero modes).
+    """
+    if kind == "zero" or std == 0.0:
+        return np.zeros(n, dtype=dtype)
+    if kind == "iid":
+        return (std * rng.standard_normal(n)).astype(dtype)
+    if kind == "compatible":
+        if op is None:
+            raise RunError("lattice.initial_stress: compatible needs a lattice kernel")
+        eta = rng.standard_normal(op.shape)
+        eta -= eta.mean()
+        s = np.fft.ifftn(np.fft.fftn(eta) * op.gq).real.reshape(-1)
+        sd = s.std()
+        if sd == 0.0:
+            return np.zeros(n, dtype=dtype)
+        return (s * (std / sd)).astype(dtype)
+    raise RunError(f"lattice.initial_stress: unknown kind {kind!r}")

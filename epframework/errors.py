@@ -1,0 +1,22 @@
+"""Errors the framework raises on purpose.
+
+Every error a user can cause (a bad scene, an unknown plugin, an unstable kernel, a run that cannot
+finish) is an :class:`EPError`; the command line prints its one-line message without a traceback.
+"""
+
+
+class EPError(Exception):
+    """Base class of the framework's own errors."""
+
+
+class SceneError(EPError):
+    """A scene (config file) is invalid. The message names the dotted field, e.g.
+    ``kernel.eshelby.kappa: Input should be greater than 0``."""
+
+
+class PluginError(EPError):
+    """Plugin discovery failed: unknown name, duplicate name, bad registration."""
+
+
+class RunError(EPError):
+    """A run cannot go on (unstable kernel, non-finite stress, an avalanche that never ends...)."""

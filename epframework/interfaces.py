@@ -1,0 +1,231 @@
+"""The four plugin interfaces: :class:`Kernel`, :class:`ActivationRule`, :class:`Driver`, :class:`Observable`.
+
+Each plugin is a class with a nested pydantic ``Config`` (a :class:`PluginConfig` whose ``name`` is a
+``Literal``) and is built once per run from its validated config: ``Plugin(config)``. The run calls
+only the plugins its scene names, in the order documented in :class:`epframework.simulation.Simulation`.
+
+State is not owned by plugins: every array and counter lives in the run's :class:`~epframework.state.State`
+(so that a checkpoint is one dump of it), every random stream in its :class:`~epframework.state.Streams`.
+
+One verb per family:
+
+=================  ===============================================  ==================================
+family             abstract method                                   what it does
+=================  ===============================================  ==================================
+Kernel             ``operator(ctx)``                                 build the interaction once per run
+ActivationRule     ``relax(state, op, load)``                        run one avalanche/event to its end
+Driver             ``load(state, rule)``                             drive the system to the next event
+Observable         ``after_avalanche(state, load, event)`` + hooks   read the state, record results
+=================  ===============================================  ==================================
+"""
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .state import Context, State
+    from .storage import Recorder
+
+
+class PluginConfig(BaseModel):
+    """Base of every plugin's parameters. Unknown keys are rejected and configs are immutable.
+
+    Subclasses must declare ``name: Literal["..."] = "..."``; that literal is the plugin's name in scenes.
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Plugin:
+    """Common base: a plugin is built from its validated config."""
+
+    family: ClassVar[str] = ""
+    Config: ClassVar[type[PluginConfig]]
+
+    def __init__(self, config: PluginConfig | None = None, **kwargs: Any):
+        if config is None:
+            config = self.Config(**kwargs)
+        elif kwargs:
+            raise TypeError("give either a config or keyword parameters, not both")
+        self.config = config
+
+    @classmethod
+    def plugin_name(cls) -> str:
+        field_ = cls.Config.model_fields.get("name")
+        if field_ is None or not isinstance(field_.default, str):
+            raise TypeError(f"{cls.__qualname__}.Config needs `name: Literal[...] = ...`")
+        return field_.default
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.config!r})"
+
+
+# --------------------------------------------------------------------------- events
+@dataclass
+class Load:
+    """What a driver did before an event: the loading amount (for the quasistatic driver the
+    ``x_min`` it added, ``Δγ = x_min``), the index of the site it triggered (or -1), and whether the
+    event that follows belongs to the steady state (is measured)."""
+
+    amount: float
+    trigger: int
+    steady: bool
+    x_min: float = float("nan")
+
+
+@dataclass
+class Event:
+    """What an activation rule reports of one avalanche (or one event of a walker system).
+
+    ``size`` is the plastic strain summed over sites ``S = Σ_i ε_i`` accumulated during the event,
+    ``steps`` the integration steps, ``duration`` the time (steps × dt), ``n_sites`` the number of
+    distinct sites that yielded. ``extra`` holds rule-specific numbers (recorded by observables that ask).
+    """
+
+    size: float
+    steps: int = 0
+    duration: float = 0.0
+    n_sites: int = 0
+    extra: dict[str, float] = field(default_factory=dict)
+
+
+# --------------------------------------------------------------------------- interfaces
+class Kernel(Plugin, ABC):
+    """The interaction: how the plastic activity of one site changes the stress of the others.
+
+    ``operator(ctx)`` is called once per run and returns the object the activation rule uses to
+    redistribute stress. Lattice kernels derive from :class:`FourierKernel` and only give ``G_q``;
+    a walker system's "kernel" returns a kick sampler instead. A rule checks that the operator it gets
+    is of the kind it needs (see ``ActivationRule.requires``).
+    """
+
+    family = "kernel"
+
+    @abstractmethod
+    def operator(self, ctx: Context) -> Any:
+        """Build the interaction operator for this run (called once)."""
+
+
+class FourierKernel(Kernel):
+    """A translation-invariant lattice kernel given by its Fourier transform ``G_q``.
+
+    Subclasses implement :meth:`fourier`; the engine derives the real-space kernel, the FFT
+    multipliers and the checks (``G_q ≤ 0``, ``G_{-q} = G_q``, finiteness) from it.
+    """
+
+    @abstractmethod
+    def fourier(self, shape: tuple[int, ...], rng: np.random.Generator) -> np.ndarray:
+        """Return real ``G_q`` on the full FFT grid of ``shape`` (index ``m`` ↔ ``q = 2πm/L``)."""
+
+    def operator(self, ctx: Context) -> Any:
+        from .engine.propagator import Propagator  # compiled engine only when a scene needs it
+
+        gq = np.asarray(self.fourier(ctx.shape, ctx.streams.numpy("kernel")), dtype=np.float64)
+        return Propagator(gq, dtype=ctx.dtype, backend=ctx.numerics.fft_backend, name=self.plugin_name())
+
+
+class ActivationRule(Plugin, ABC):
+    """How sites yield and relax. ``relax`` runs one avalanche (or one event) to its end.
+
+    ``setup`` allocates what the rule needs in the state (stresses, thresholds, activity flags...),
+    ``distances`` returns the distance to threshold ``x_i`` of every site, which drivers and
+    observables use. ``requires`` is the operator type the rule works with.
+    """
+
+    family = "rule"
+    requires: ClassVar[type | tuple[type, ...]] = object
+
+    def setup(self, ctx: Context, op: Any) -> None:
+        """Allocate the rule's arrays in ``ctx.state`` (called once, before the driver's setup)."""
+
+    def distances(self, state: State) -> np.ndarray:
+        """Distance to threshold ``x_i = Σth_i − Σ_i`` of every site."""
+        return state["threshold"] - state["sigma"]
+
+    @abstractmethod
+    def relax(self, state: State, op: Any, load: Load) -> Event:
+        """Run the event started by ``load`` until the system is stable again."""
+
+
+class Driver(Plugin, ABC):
+    """The protocol: brings the system to the next event and decides what is measured.
+
+    The config of every driver has ``avalanches`` (number of measured events). ``finished`` and
+    ``steady`` read the counters of the state; ``load`` is the one verb.
+    """
+
+    family = "driver"
+
+    def setup(self, ctx: Context, rule: ActivationRule, op: Any) -> None:
+        """Prepare the initial configuration (called once, after the rule's setup)."""
+
+    @abstractmethod
+    def load(self, state: State, rule: ActivationRule) -> Load:
+        """Drive the system until the next event starts; return what was done."""
+
+    def steady(self, state: State) -> bool:
+        """Whether the next event is measured (default: always)."""
+        return True
+
+    def finished(self, state: State) -> bool:
+        return state.counters["measured"] >= self.config.avalanches
+
+
+class Observable(Plugin):
+    """Reads the state at documented moments and records results; never changes the state.
+
+    Lifecycle hooks (no-op defaults): ``start`` once, ``after_load`` and ``after_avalanche`` for each
+    measured event (for every event if ``steady_only`` is False), ``finish`` once. Results go through
+    the :class:`~epframework.storage.Recorder` given to ``start``: ``rec.append(name, value)`` for
+    one value per event (resizable datasets), ``rec.write(name, array)`` for accumulated arrays.
+
+    ``summarize(group)`` (a classmethod on the stored HDF5 group) gives the numbers ``ep show`` prints;
+    ``merge(groups)`` combines realizations (per-event series concatenate, histogram counts add).
+    """
+
+    family = "observable"
+    steady_only: ClassVar[bool] = True
+
+    def start(self, ctx: Context, rec: Recorder) -> None:
+        self.rec = rec
+
+    def after_load(self, state: State, load: Load) -> None:
+        pass
+
+    def after_avalanche(self, state: State, load: Load, event: Event) -> None:
+        pass
+
+    def finish(self, state: State) -> None:
+        pass
+
+    def state_dict(self) -> dict[str, np.ndarray]:
+        """Accumulators to checkpoint (per-event data live in the recorder)."""
+        return {}
+
+    def load_state_dict(self, d: dict[str, np.ndarray]) -> None:
+        pass
+
+    @classmethod
+    def summarize(cls, group: Any) -> dict[str, Any]:
+        return {}
+
+    @classmethod
+    def merge(cls, groups: list[Any]) -> dict[str, np.ndarray]:
+        """Default merge: concatenate every 1-d dataset of the groups."""
+        out: dict[str, np.ndarray] = {}
+        for key in groups[0].keys():
+            out[key] = np.concatenate([np.asarray(g[key]) for g in groups])
+        return out
+
+
+FAMILIES: dict[str, type[Plugin]] = {
+    "kernel": Kernel,
+    "rule": ActivationRule,
+    "driver": Driver,
+    "observable": Observable,
+}

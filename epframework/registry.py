@@ -1,0 +1,135 @@
+"""Plugin discovery: pluggy over the ``epframework.plugins`` entry-point group."""
+from __future__ import annotations
+
+import importlib
+import os
+from dataclasses import dataclass
+from importlib import metadata
+from typing import Any
+
+import pluggy
+
+from . import hookspecs
+from .errors import PluginError
+from .interfaces import FAMILIES, Plugin
+
+DISABLE_ENV = "EPFRAMEWORK_DISABLE_PLUGIN_AUTOLOAD"
+EXPLICIT_ENV = "EPFRAMEWORK_PLUGINS"
+BUILTIN_DIST = "epframework"
+
+
+@dataclass(frozen=True)
+class PluginInfo:
+    cls: type[Plugin]
+    family: str
+    name: str
+    source: str  # entry point / module that registered it
+    distribution: str
+    version: str
+
+
+class Registry:
+    """Plugin classes by family and name, with where each came from."""
+
+    def __init__(self) -> None:
+        self.pm = pluggy.PluginManager(hookspecs.PROJECT)
+        self.pm.add_hookspecs(hookspecs)
+        self._info: dict[str, dict[str, PluginInfo]] = {f: {} for f in FAMILIES}
+        self._scene_model = None
+
+    # ------------------------------------------------------------------ registration
+    def register_module(self, module: Any, source: str, distribution: str = "", version: str = "") -> None:
+        """Register the hook implementations of ``module`` and the classes they return."""
+        if self.pm.is_registered(module):
+            return
+        self.pm.register(module, name=source)
+        self.pm.check_pending()
+        impls = [i for i in self.pm.hook.ep_register_plugins.get_hookimpls() if i.plugin is module]
+        for impl in impls:
+            classes = impl.function()
+            for cls in classes or []:
+                self.add(cls, source=source, distribution=distribution, version=version)
+        self._scene_model = None
+
+    def add(self, cls: type, source: str = "<direct>", distribution: str = "", version: str = "") -> None:
+        family = next((f for f, base in FAMILIES.items() if isinstance(cls, type) and issubclass(cls, base)), None)
+        if family is None:
+            raise PluginError(f"{source}: {cls!r} is not a Kernel, ActivationRule, Driver or Observable")
+        try:
+            name = cls.plugin_name()
+        except (TypeError, AttributeError) as e:
+            raise PluginError(f"{source}: {cls.__qualname__}: {e}") from None
+        if getattr(cls, "__abstractmethods__", None):
+            raise PluginError(
+                f"{source}: {family} plugin {name!r} leaves abstract methods: {', '.join(sorted(cls.__abstractmethods__))}"
+            )
+        have = self._info[family].get(name)
+        if have is not None and have.cls is not cls:
+            raise PluginError(
+                f"duplicate {family} plugin name {name!r}: registered by {have.source} ({have.cls.__module__}."
+                f"{have.cls.__qualname__}) and by {source} ({cls.__module__}.{cls.__qualname__})"
+            )
+        self._info[family][name] = PluginInfo(cls, family, name, source, distribution, version)
+        self._scene_model = None
+
+    def load_entry_points(self, autoload: bool | None = None) -> None:
+        """Load the built-ins and (unless disabled by ``EPFRAMEWORK_DISABLE_PLUGIN_AUTOLOAD``) every
+        other package of the entry-point group; then the modules named in ``EPFRAMEWORK_PLUGINS``."""
+        if autoload is None:
+            autoload = not os.environ.get(DISABLE_ENV)
+        for ep in metadata.entry_points(group=hookspecs.ENTRY_POINT_GROUP):
+            dist = ep.dist.name if ep.dist is not None else ""
+            if not autoload and dist != BUILTIN_DIST:
+                continue
+            try:
+                module = ep.load()
+            except Exception as e:  # a broken third-party plugin must say who it is
+                raise PluginError(f"entry point {ep.name} = {ep.value} ({dist}) failed to load: {e}") from e
+            version = ep.dist.version if ep.dist is not None else ""
+            self.register_module(module, source=f"entry point {ep.name} ({dist})", distribution=dist, version=version)
+        for modname in filter(None, (m.strip() for m in os.environ.get(EXPLICIT_ENV, "").split(","))):
+            try:
+                module = importlib.import_module(modname)
+            except ImportError as e:
+                raise PluginError(f"{EXPLICIT_ENV}: cannot import {modname!r}: {e}") from None
+            self.register_module(module, source=f"module {modname}", distribution=modname)
+
+    # ------------------------------------------------------------------ lookup
+    def plugins(self, family: str) -> dict[str, type[Plugin]]:
+        return {n: i.cls for n, i in sorted(self._info[family].items())}
+
+    def infos(self) -> list[PluginInfo]:
+        return [i for f in FAMILIES for _, i in sorted(self._info[f].items())]
+
+    def info(self, family: str, name: str) -> PluginInfo:
+        try:
+            return self._info[family][name]
+        except KeyError:
+            avail = ", ".join(sorted(self._info[family])) or "none"
+            raise PluginError(f"unknown {family} plugin {name!r}; available: {avail}") from None
+
+    def get(self, family: str, name: str) -> type[Plugin]:
+        return self.info(family, name).cls
+
+    def build(self, family: str, config: Any) -> Plugin:
+        return self.get(family, config.name)(config)
+
+    def scene_model(self) -> Any:
+        if self._scene_model is None:
+            from .config import build_scene_model
+
+            self._scene_model = build_scene_model(self)
+        return self._scene_model
+
+
+_REGISTRY: Registry | None = None
+
+
+def get_registry(refresh: bool = False) -> Registry:
+    """The process-wide registry, loaded from entry points on first use."""
+    global _REGISTRY
+    if _REGISTRY is None or refresh:
+        reg = Registry()
+        reg.load_entry_points()
+        _REGISTRY = reg
+    return _REGISTRY

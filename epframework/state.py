@@ -1,0 +1,107 @@
+"""The run state: named arrays, counters and random streams — everything a checkpoint must hold.
+
+Plugins never keep mutable run data on themselves; they put it here, so that one dump of
+:class:`State` plus :class:`Streams` plus the observables' ``state_dict`` restores a run exactly.
+A walker scene only holds the arrays its plugins add: there is no lattice unless a kernel builds one.
+"""
+from __future__ import annotations
+
+import zlib
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .config import NumericsConfig
+
+
+class State:
+    """Named arrays (``state["sigma"]``) and scalar counters (``state.counters["strain"]``)."""
+
+    def __init__(self) -> None:
+        self.arrays: dict[str, np.ndarray] = {}
+        self.counters: dict[str, float] = {
+            "avalanches": 0,  # events run, transient included
+            "measured": 0,  # events measured (steady state)
+            "steps": 0,  # integration steps in all
+            "strain": 0.0,  # loaded strain Σ Δγ
+        }
+
+    def add(self, name: str, array: np.ndarray) -> np.ndarray:
+        if name in self.arrays:
+            raise KeyError(f"state array {name!r} exists already")
+        self.arrays[name] = array
+        return array
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.arrays[name]
+
+    def __contains__(self, name: str) -> bool:
+        return name in self.arrays
+
+
+def _stream_key(name: str) -> int:
+    return zlib.crc32(name.encode())
+
+
+class Streams:
+    """Independent, named, restorable random streams derived from the run's seed.
+
+    ``numpy(name)`` gives a :class:`numpy.random.Generator` (PCG64); ``compiled(name)`` gives the
+    4-word state of the engine's xoshiro256** generator, used inside numba code. The stream of a
+    given name depends only on the seed and the name, so adding a plugin does not shift the others.
+    """
+
+    def __init__(self, seed: int):
+        self.seed = int(seed)
+        self._numpy: dict[str, np.random.Generator] = {}
+        self._compiled: dict[str, np.ndarray] = {}
+
+    def _seq(self, name: str) -> np.random.SeedSequence:
+        return np.random.SeedSequence([self.seed, _stream_key(name)])
+
+    def numpy(self, name: str) -> np.random.Generator:
+        if name not in self._numpy:
+            self._numpy[name] = np.random.Generator(np.random.PCG64(self._seq(name)))
+        return self._numpy[name]
+
+    def compiled(self, name: str) -> np.ndarray:
+        if name not in self._compiled:
+            s = self._seq("compiled:" + name).generate_state(4, np.uint64)
+            if not s.any():  # xoshiro's one forbidden state
+                s[0] = 1
+            self._compiled[name] = s
+        return self._compiled[name]
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "numpy": {k: g.bit_generator.state for k, g in self._numpy.items()},
+            "compiled": {k: v.copy() for k, v in self._compiled.items()},
+        }
+
+    def load_state_dict(self, d: dict[str, Any]) -> None:
+        for k, st in d.get("numpy", {}).items():
+            self.numpy(k).bit_generator.state = st
+        for k, v in d.get("compiled", {}).items():
+            self.compiled(k)[:] = v
+
+
+@dataclass
+class Context:
+    """What plugins get when a run is built."""
+
+    shape: tuple[int, ...]
+    dtype: np.dtype
+    numerics: NumericsConfig
+    streams: Streams
+    state: State
+    scene: Any = None
+    lattice: Any = None
+    rule: Any = None  # set by the Simulation before observables start
+    op: Any = None  # the kernel's operator, idem
+    extras: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def n_sites(self) -> int:
+        return int(np.prod(self.shape))

@@ -1,0 +1,19 @@
+"""The built-in plugins of epframework.
+
+They register through the entry-point group ``epframework.plugins`` exactly as a third-party package
+would, and import only the public API (:mod:`epframework.api`, and the compiled engine primitives of
+:mod:`epframework.engine` inside the code paths that need them).
+"""
+from epframework.api import hookimpl
+
+__version__ = "0.1.0"
+
+
+@hookimpl
+def ep_register_plugins():
+    from .drivers import Quasistatic
+    from .kernels import Eshelby, QuenchedRandom, SymmetrizedEshelby3D
+    from .observables import Avalanches, DistanceHistogram, Stress, XMin
+    from .rules import Picard
+
+    return [Eshelby, SymmetrizedEshelby3D, QuenchedRandom, Picard, Quasistatic, XMin, DistanceHistogram, Avalanches, Stress]

@@ -1,0 +1,41 @@
+"""Drivers (protocols)."""
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+from pydantic import Field, PositiveInt
+
+from epframework.api import Driver, Load, PluginConfig
+
+
+class QuasistaticConfig(PluginConfig):
+    name: Literal["quasistatic"] = "quasistatic"
+    avalanches: PositiveInt = Field(10_000, description="number of measured (steady-state) avalanches")
+    transient_strain: float = Field(
+        3.0, ge=0.0, description="avalanches are discarded until the loaded strain Σ Δγ reaches this"
+    )
+
+
+class Quasistatic(Driver):
+    """Extremal quasistatic loading (paper appendix A.1): from a stable configuration add
+    ``x_min = min_i x_i`` to every stress (``Δγ = x_min``, μ = 1) and trigger the site that reached
+    its threshold. Counters: ``strain`` (loaded strain). Events are measured once ``strain`` has
+    reached ``transient_strain``."""
+
+    Config = QuasistaticConfig
+
+    def steady(self, state) -> bool:
+        return state.counters["strain"] >= self.config.transient_strain
+
+    def load(self, state, rule) -> Load:
+        steady = self.steady(state)
+        x = rule.distances(state)
+        k = int(np.argmin(x))
+        xm = float(x[k])
+        amount = max(xm, 0.0)  # an unstable start (x_min < 0) is relaxed without loading
+        if amount > 0.0:
+            sigma = state["sigma"]
+            sigma += sigma.dtype.type(amount)
+            state.counters["strain"] += amount
+        return Load(amount=amount, trigger=k, steady=steady, x_min=xm)

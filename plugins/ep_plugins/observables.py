@@ -1,0 +1,213 @@
+"""Observables shared by every system: x_min, P(x), avalanches, stress–strain."""
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+import numpy as np
+from pydantic import Field, PositiveFloat, PositiveInt, model_validator
+
+from epframework.api import Observable, PluginConfig, analysis
+
+
+def _series(group, name, mask=None):
+    if name not in group:
+        return np.zeros(0)
+    x = np.asarray(group[name][()])
+    return x if mask is None else x[mask]
+
+
+# --------------------------------------------------------------------------- x_min
+class XMinConfig(PluginConfig):
+    name: Literal["xmin"] = "xmin"
+
+
+class XMin(Observable):
+    """``x_min = min_i x_i`` of the stable configuration before each measured load (dataset
+    ``x_min``). Summary: mean, block-averaged sem, count, and 10 block means to judge stationarity."""
+
+    Config = XMinConfig
+
+    def after_load(self, state, load):
+        self.rec.append("x_min", load.x_min)
+
+    @classmethod
+    def summarize(cls, group):
+        x = _series(group, "x_min")
+        out = analysis.mean_sem(x)
+        out["block_means"] = analysis.block_means(x)
+        return out
+
+
+# --------------------------------------------------------------------------- P(x)
+class DistanceHistogramConfig(PluginConfig):
+    name: Literal["distance_histogram"] = "distance_histogram"
+    log_min: PositiveFloat = Field(1e-6, description="lowest edge of the log-spaced bins")
+    log_max: PositiveFloat = Field(10.0, description="highest edge of the log-spaced bins")
+    bins_per_decade: PositiveInt = 20
+    lin_max: PositiveFloat = Field(2.5, description="linear bins cover [0, lin_max]")
+    lin_bins: PositiveInt = 250
+    every: PositiveInt = Field(1, description="histogram every k-th measured event")
+
+    @model_validator(mode="after")
+    def _range(self):
+        if self.log_min >= self.log_max:
+            raise ValueError("log_min must be below log_max")
+        return self
+
+
+class DistanceHistogram(Observable):
+    """Histogram of all ``x_i`` after each measured avalanche, on log-spaced and on linear bins.
+
+    Datasets: ``log_edges``, ``log_counts``, ``lin_edges``, ``lin_counts`` and ``samples`` (the number
+    of values histogrammed, those outside the bins included). Densities are
+    ``counts / (samples × width)``; realizations merge by adding counts and samples.
+    """
+
+    Config = DistanceHistogramConfig
+
+    def start(self, ctx, rec):
+        super().start(ctx, rec)
+        c = self.config
+        self.distances = ctx.rule.distances
+        self.lo = math.log10(c.log_min)
+        decades = math.log10(c.log_max) - self.lo
+        self.nlog = max(1, int(round(decades * c.bins_per_decade)))
+        self.per = self.nlog / decades
+        self.log_edges = np.logspace(self.lo, math.log10(c.log_max), self.nlog + 1)
+        self.lin_edges = np.linspace(0.0, c.lin_max, c.lin_bins + 1)
+        self.log_counts = np.zeros(self.nlog, dtype=np.int64)
+        self.lin_counts = np.zeros(c.lin_bins, dtype=np.int64)
+        self.samples = np.zeros(1, dtype=np.int64)
+        self.seen = 0
+
+    def after_avalanche(self, state, load, event):
+        self.seen += 1
+        if (self.seen - 1) % self.config.every:
+            return
+        x = np.asarray(self.distances(state), dtype=np.float64)
+        self.samples[0] += x.size
+        with np.errstate(divide="ignore", invalid="ignore"):
+            li = np.floor((np.log10(x) - self.lo) * self.per)
+        ok = (li >= 0) & (li < self.nlog)
+        self.log_counts += np.bincount(li[ok].astype(np.int64), minlength=self.nlog)
+        ki = np.floor(x * (self.config.lin_bins / self.config.lin_max))
+        ok = (ki >= 0) & (ki < self.config.lin_bins)
+        self.lin_counts += np.bincount(ki[ok].astype(np.int64), minlength=self.config.lin_bins)
+
+    def finish(self, state):
+        self._write()
+
+    def _write(self):
+        for k in ("log_edges", "log_counts", "lin_edges", "lin_counts", "samples"):
+            self.rec.write(k, getattr(self, k))
+
+    def state_dict(self):
+        return {"log_counts": self.log_counts.copy(), "lin_counts": self.lin_counts.copy(),
+                "samples": self.samples.copy(), "seen": np.array([self.seen])}
+
+    def load_state_dict(self, d):
+        self.log_counts[:] = d["log_counts"]
+        self.lin_counts[:] = d["lin_counts"]
+        self.samples[:] = d["samples"]
+        self.seen = int(d["seen"][0])
+
+    @classmethod
+    def summarize(cls, group):
+        if "samples" not in group:
+            return {}
+        total = float(group["samples"][0])
+        le, lc = group["log_edges"][()], group["log_counts"][()]
+        ne, nc = group["lin_edges"][()], group["lin_counts"][()]
+        # Poisson error of each bin (the histogram adds many correlated values: a lower bound)
+        return {
+            "samples": int(total),
+            "edges": le.tolist(),
+            "density": analysis.density(lc, le, total).tolist(),
+            "density_err": analysis.density(np.sqrt(lc), le, total).tolist(),
+            "linear": {"edges": ne.tolist(), "density": analysis.density(nc, ne, total).tolist()},
+        }
+
+    @classmethod
+    def merge(cls, groups):
+        out = {k: groups[0][k][()] for k in ("log_edges", "lin_edges")}
+        for g in groups[1:]:
+            for k in ("log_edges", "lin_edges"):
+                if not np.array_equal(out[k], g[k][()]):
+                    raise ValueError(f"distance_histogram: cannot merge runs with different {k}")
+        for k in ("log_counts", "lin_counts", "samples"):
+            out[k] = sum(np.asarray(g[k][()]) for g in groups)
+        return out
+
+
+# --------------------------------------------------------------------------- avalanches
+class AvalanchesConfig(PluginConfig):
+    name: Literal["avalanches"] = "avalanches"
+
+
+class Avalanches(Observable):
+    """Per measured avalanche: ``size`` (S = Σ_i ε_i accumulated), ``steps``, ``duration`` and
+    ``n_sites`` (distinct sites that yielded). The group's attributes ``n_sites_total`` and ``kappa``
+    give the steady-state identity ``<x_min> = κ <S> / N`` in the summary."""
+
+    Config = AvalanchesConfig
+
+    def start(self, ctx, rec):
+        super().start(ctx, rec)
+        rec.group.attrs["n_sites_total"] = ctx.n_sites
+        kappa = getattr(ctx.op, "kappa", None)
+        if kappa is not None:
+            rec.group.attrs["kappa"] = kappa
+
+    def after_avalanche(self, state, load, event):
+        r = self.rec
+        r.append("size", event.size)
+        r.append("steps", event.steps, np.int64)
+        r.append("duration", event.duration)
+        r.append("n_sites", event.n_sites, np.int64)
+
+    @classmethod
+    def summarize(cls, group):
+        s = _series(group, "size")
+        out = {"count": int(s.size), "size_mean": float(s.mean()) if s.size else float("nan"),
+               "size_sem": analysis.block_sem(s)}
+        for k in ("duration", "n_sites"):
+            v = _series(group, k)
+            out[f"{k}_mean"] = float(v.mean()) if v.size else float("nan")
+        if "kappa" in group.attrs and s.size:
+            f = float(group.attrs["kappa"]) / float(group.attrs["n_sites_total"])
+            out["kappa_size_over_n"] = {"mean": f * out["size_mean"], "sem": f * out["size_sem"]}
+        return out
+
+
+# --------------------------------------------------------------------------- stress
+class StressConfig(PluginConfig):
+    name: Literal["stress"] = "stress"
+
+
+class Stress(Observable):
+    """Stress–strain curve over the whole run, transient included: per avalanche the loaded strain
+    ``strain``, the mean stress after the load ``stress_loaded`` and after the avalanche ``stress``,
+    and ``steady`` (1 for measured avalanches). Summary statistics use the steady part only."""
+
+    Config = StressConfig
+    steady_only = False
+
+    def after_load(self, state, load):
+        self.rec.append("strain", state.counters["strain"])
+        self.rec.append("stress_loaded", float(np.mean(state["sigma"], dtype=np.float64)))
+        self.rec.append("steady", load.steady, np.uint8)
+
+    def after_avalanche(self, state, load, event):
+        self.rec.append("stress", float(np.mean(state["sigma"], dtype=np.float64)))
+
+    @classmethod
+    def summarize(cls, group):
+        steady = _series(group, "steady").astype(bool)
+        s = _series(group, "stress")
+        n = min(s.size, steady.size)
+        out = analysis.mean_sem(s[:n][steady[:n]])
+        st = _series(group, "strain")
+        out["strain_total"] = float(st[-1]) if st.size else 0.0
+        out["transient_avalanches"] = int((~steady).sum())
+        return out
