@@ -35,7 +35,7 @@ class LatticeConfig(CoreConfig):
     """The sites. ``shape`` is ``[Lx, Ly]`` or ``[Lx, Ly, Lz]`` for lattice models (any aspect
     ratio) and ``[N]`` for walker and mean-field systems (no lattice array, no FFT)."""
 
-    shape: Annotated[list[PositiveInt], Field(min_length=1, max_length=3)]
+    shape: Annotated[list[PositiveInt], Field(min_length=1, max_length=3, description="[Lx, Ly], [Lx, Ly, Lz] or [N]")]
     initial_stress: Literal["zero", "compatible", "iid"] = Field(
         "compatible",
         description="zero; compatible = G∗η (η white noise without q=0 part), no component on the "

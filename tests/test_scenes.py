@@ -1,0 +1,86 @@
+"""Every scene in configs/ validates; bad scenes give one line naming the field."""
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from epframework.config import load_scene, validate_scene
+from epframework.errors import SceneError
+
+from conftest import picard_scene
+
+CONFIGS = sorted((Path(__file__).parent.parent / "configs").glob("**/*.yaml"))
+
+
+def test_there_are_configs():
+    assert any(p.name == "picard2d.yaml" for p in CONFIGS)
+
+
+@pytest.mark.parametrize("path", CONFIGS, ids=[p.name for p in CONFIGS])
+def test_config_validates(path):
+    scene = load_scene(path)
+    assert scene.lattice.shape
+
+
+def test_picard_scene_has_the_documented_keys():
+    scene = load_scene(Path(__file__).parent.parent / "configs" / "picard2d.yaml")
+    for key in ("lattice.shape", "numerics.dt", "driver.avalanches", "driver.transient_strain", "seed", "output.path"):
+        scene.dotted(key)
+
+
+@pytest.mark.parametrize(
+    "key,value,expect",
+    [
+        ("kernel", {"name": "nonesuch"}, "kernel.name: unknown kernel plugin 'nonesuch'; available: eshelby"),
+        ("numerics", {"dt": -0.1}, "numerics.dt: Input should be greater than 0"),
+        ("driver", {"name": "quasistatic", "avalanches": "many"}, "driver.quasistatic.avalanches: Input should be a valid integer"),
+        ("lattice", {"shape": [8, 8], "colour": "red"}, "lattice.colour: Extra inputs are not permitted"),
+        ("kernel", {"name": "eshelby", "kappa": -1}, "kernel.eshelby.kappa: Input should be greater than or equal to 0"),
+        ("observables", [{"name": "xmin", "foo": 1}], "observables[0].xmin.foo: Extra inputs are not permitted"),
+        ("rule", {"tau_on": 1}, "rule.name: missing"),
+    ],
+)
+def test_bad_scene_messages(key, value, expect):
+    data = picard_scene()
+    data[key] = value
+    with pytest.raises(SceneError) as e:
+        validate_scene(data)
+    msg = str(e.value)
+    assert msg.startswith(expect), msg
+    assert "\n" not in msg
+
+
+def test_override_parsing(tmp_path):
+    p = tmp_path / "s.yaml"
+    import yaml
+
+    p.write_text(yaml.safe_dump(picard_scene()))
+    s = load_scene(p, ["lattice.shape=[32,8]", "numerics.dt=0.02", "seed=5", "observables.0.name=stress"])
+    assert s.lattice.shape == [32, 8] and s.numerics.dt == 0.02 and s.seed == 5
+    assert s.observables[0].name == "stress"
+    with pytest.raises(SceneError, match="expected dotted.key=VALUE"):
+        load_scene(p, ["seed"])
+
+
+def test_malformed_yaml(tmp_path):
+    p = tmp_path / "bad.yaml"
+    p.write_text("lattice: {shape: [8, 8]\nkernel: : :\n")
+    with pytest.raises(SceneError, match="malformed YAML"):
+        load_scene(p)
+
+
+def test_cli_error_is_one_line_without_traceback(tmp_path):
+    cfg = Path(__file__).parent.parent / "configs" / "picard2d.yaml"
+    r = subprocess.run([sys.executable, "-m", "epframework.cli", "run", str(cfg), "--set", "numerics.dt=-1",
+                        "-o", str(tmp_path / "x.h5")], capture_output=True, text=True)
+    assert r.returncode == 2
+    assert r.stderr.strip() == "error: numerics.dt: Input should be greater than 0"
+    assert "Traceback" not in r.stderr
+
+
+def test_config_reference_is_current():
+    root = Path(__file__).parent.parent
+    r = subprocess.run([sys.executable, str(root / "tools" / "gen_config_reference.py"), "--check"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
