@@ -116,6 +116,49 @@ def show(ctx: click.Context, run_path: str, as_json: bool) -> None:
 
 
 @main.command()
+@click.argument("sweep_path", metavar="SWEEP.yaml")
+@click.option("--jobs", "-j", type=int, default=None, help="worker processes (default: the sweep's jobs)")
+@click.pass_context
+def sweep(ctx: click.Context, sweep_path: str, jobs: int | None) -> None:
+    """Run a sweep (grid of overrides of one scene); finished runs are skipped."""
+    try:
+        from .sweep import run_sweep
+
+        run_sweep(sweep_path, jobs=jobs, echo=lambda m: click.echo(m, err=True))
+    except EPError as e:
+        _fail(e, ctx.obj["debug"])
+
+
+@main.command()
+@click.argument("directory")
+@click.option("--json", "as_json", is_flag=True, help="print one JSON object")
+@click.option("--plot", default=None, help="write the FSS figure (PNG) here")
+@click.option("--theta-range", nargs=2, type=float, default=None, help="x range of the θ fit")
+@click.pass_context
+def fss(ctx: click.Context, directory: str, as_json: bool, plot: str | None, theta_range) -> None:
+    """Finite-size-scaling table of a sweep directory: <x_min>, P0, P(<x_min>), θ vs N, with fits."""
+    try:
+        from .fss import plot_sweep, sweep_table
+
+        table = sweep_table(directory, theta_range=tuple(theta_range) if theta_range else None)
+    except EPError as e:
+        _fail(e, ctx.obj["debug"])
+        return
+    if plot:
+        plot_sweep(table, plot, title=directory)
+    if as_json:
+        click.echo(json.dumps(table))
+        return
+    click.echo(f"{'shape':>14} {'seeds':>5} {'aval':>8} {'<x_min>':>22} {'P0':>20} {'P(<x_min>)':>20} {'theta':>14}")
+    for s in table["sizes"]:
+        click.echo(f"{'x'.join(map(str, s['shape'])):>14} {s['seeds']:>5} {s['avalanches']:>8} "
+                   f"{s['xmin']:>11.4g} ± {s['xmin_err']:<8.2g} {s['P0']:>9.4g} ± {s['P0_err']:<8.2g} "
+                   f"{s['P_xmin']:>9.4g} ± {s['P_xmin_err']:<8.2g} {s['theta']:>6.3f} ± {s['theta_err']:<5.2g}")
+    for k, f in table["fits"].items():
+        click.echo(f"  {k} ~ N^({f['exponent']:.3f} ± {f['err']:.3f})")
+
+
+@main.command()
 @click.pass_context
 def plugins(ctx: click.Context) -> None:
     """List the registered plugins and where they come from."""

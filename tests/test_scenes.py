@@ -10,7 +10,8 @@ from epframework.errors import SceneError
 
 from conftest import picard_scene
 
-CONFIGS = sorted((Path(__file__).parent.parent / "configs").glob("**/*.yaml"))
+CONFIGS = sorted(p for p in (Path(__file__).parent.parent / "configs").glob("**/*.yaml") if "sweeps" not in p.parts)
+SWEEPS = sorted((Path(__file__).parent.parent / "configs" / "sweeps").glob("*.yaml"))
 
 
 def test_there_are_configs():
@@ -21,6 +22,14 @@ def test_there_are_configs():
 def test_config_validates(path):
     scene = load_scene(path)
     assert scene.lattice.shape
+
+
+@pytest.mark.parametrize("path", SWEEPS, ids=[p.name for p in SWEEPS])
+def test_sweep_validates(path):
+    from epframework.sweep import plan
+
+    sweep, runs = plan(path)
+    assert len(runs) >= 2 and all(r["scene"].lattice.shape for r in runs)
 
 
 def test_picard_scene_has_the_documented_keys():

@@ -1,0 +1,71 @@
+"""Sweeps (grid runs, resume) and the finite-size-scaling analysis."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from epframework.errors import SceneError
+from epframework.fss import run_metrics, sweep_table
+from epframework.sweep import plan, run_sweep
+
+ROOT = Path(__file__).parent.parent
+
+
+def write_sweep(tmp_path, grid, **extra):
+    sweep = {"scene": str(ROOT / "configs" / "picard2d.yaml"),
+             "set": {"driver.avalanches": 400, "driver.transient_strain": 1.0},
+             "grid": grid, "output_dir": str(tmp_path / "out"), **extra}
+    p = tmp_path / "sweep.yaml"
+    p.write_text(yaml.safe_dump(sweep))
+    return p
+
+
+def test_sweep_runs_resumes_and_analyses(tmp_path):
+    p = write_sweep(tmp_path, {"lattice.shape": [[8, 8], [16, 16]], "seed": [1, 2]})
+    msgs = []
+    runs = run_sweep(p, jobs=1, echo=msgs.append)
+    assert len(runs) == 4 and all(Path(r["path"]).exists() for r in runs)
+    assert json.loads((tmp_path / "out" / "sweep.json").read_text())["runs"][0]["values"]
+    # an interrupted sweep resumes: a missing run is redone, the others are skipped
+    Path(runs[-1]["path"]).unlink()
+    msgs.clear()
+    run_sweep(p, jobs=1, echo=msgs.append)
+    assert "3 already done, 1 to run" in msgs[0]
+    t = sweep_table(tmp_path / "out")
+    assert [s["N"] for s in t["sizes"]] == [64, 256]
+    s = t["sizes"][1]
+    assert s["seeds"] == 2 and s["avalanches"] == 800
+    # <x_min> decreases with N, as it must; the fit exists and is negative
+    assert t["sizes"][0]["xmin"] > s["xmin"] and t["fits"]["xmin"]["exponent"] < 0
+    # the per-run metrics agree with the stored series
+    import h5py
+
+    with h5py.File(runs[0]["path"]) as f:
+        assert run_metrics(runs[0]["path"])["xmin"] == pytest.approx(f["observables/xmin/x_min"][()].mean())
+    r = subprocess.run([sys.executable, "-m", "epframework.cli", "fss", str(tmp_path / "out"), "--json",
+                        "--plot", str(tmp_path / "f.png")], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "f.png").stat().st_size > 1000
+    assert "fits" in json.loads(r.stdout)
+
+
+def test_window_density_is_exact_on_a_uniform_histogram():
+    from epframework.fss import _window
+
+    edges = np.logspace(-4, 0, 41)
+    counts = 1000.0 * np.diff(edges)  # uniform density 1000/samples
+    d, _ = _window(edges, counts, 1.0, 1e-3, 1e-1)
+    assert d == pytest.approx(1000.0)
+
+
+def test_sweep_errors_name_the_run(tmp_path):
+    p = write_sweep(tmp_path, {"numerics.dt": [0.05, -1.0]})
+    with pytest.raises(SceneError, match=r"run dt-1.0: numerics.dt: Input should be greater than 0"):
+        plan(p)
+    p = write_sweep(tmp_path, {"seed": [1]}, colour="red")
+    with pytest.raises(SceneError, match="colour: Extra inputs are not permitted"):
+        plan(p)
