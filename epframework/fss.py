@@ -8,6 +8,9 @@ Definitions (per run, from the stored histogram and series):
   lies below ``<x_min>``; default 0.05–0.5);
 - ``P_xmin``: the density pooled over ``x ∈ [<x_min>/√2, √2 <x_min>]``;
 - ``theta``: slope of ``log P`` against ``log x`` over ``theta_range`` (default ``[10 <x_min>, 0.1]``);
+- ``xmin_drift``: (mean of the last 3 − mean of the first 3 of 10 blocks of ``x_min``) / ``<x_min>``;
+  per size ``xmin_drift_max`` and ``xmin_seed_chi2``, the reduced χ² of the seeds' ``<x_min>`` about
+  their mean: values ≫ 1 say the seeds disagree beyond their error bars (transient not over);
 - per size, values are averaged over seeds; the error is the spread between seeds (std/√n) when there
   are at least 2, else the single run's error (block sem for ``x_min``, Poisson for the densities —
   a lower bound, see docs/statistics.md).
@@ -21,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from .analysis import block_sem, fit_power_law
+from .analysis import block_means, block_sem, fit_power_law
 from .storage import read_run
 
 
@@ -54,7 +57,9 @@ def run_metrics(path: str | Path, p0_window: tuple[float, float] = (0.05, 0.5),
     theta = theta_err = float("nan")
     if sel.sum() >= 3:
         theta, theta_err = fit_power_law(centre[sel], dens[sel], np.sqrt(counts[sel]) / (samples * np.diff(edges)[sel]))
-    return {"path": str(path), "shape": shape, "N": int(np.prod(shape)), "seed": scene["seed"],
+    blocks = np.array(block_means(x, 10))
+    drift = float((blocks[-3:].mean() - blocks[:3].mean()) / xm) if blocks.size == 10 else float("nan")
+    return {"path": str(path), "shape": shape, "N": int(np.prod(shape)), "seed": scene["seed"], "xmin_drift": drift,
             "avalanches": int(x.size), "xmin": xm, "xmin_err": block_sem(x), "P0": p0, "P0_err": p0e,
             "P_xmin": px, "P_xmin_err": pxe, "theta": theta, "theta_err": theta_err,
             "theta_range": [lo, hi], "x": centre.tolist(), "P": dens.tolist()}
@@ -85,6 +90,16 @@ def sweep_table(directory: str | Path, **kw: Any) -> dict[str, Any]:
                                "avalanches": sum(r["avalanches"] for r in rs)}
         for k in ("xmin", "P0", "P_xmin", "theta"):
             row[k], row[k + "_err"] = _combine([r[k] for r in rs], [r[k + "_err"] for r in rs])
+        # stationarity and seed-to-seed consistency of <x_min>: the largest relative drift between the
+        # first and last 3 of 10 blocks, and the reduced chi² of the seeds about their mean (≫ 1: the seeds
+        # disagree beyond their own error bars — transient not over, or quenched disorder)
+        row["xmin_drift_max"] = float(max(abs(r["xmin_drift"]) for r in rs))
+        if len(rs) >= 2:
+            v = np.array([r["xmin"] for r in rs])
+            e = np.array([r["xmin_err"] for r in rs])
+            row["xmin_seed_chi2"] = float(np.sum((v - v.mean()) ** 2 / e**2) / (len(rs) - 1))
+        else:
+            row["xmin_seed_chi2"] = float("nan")
         row["xmin_P_xmin"] = row["xmin"] * row["P_xmin"]
         row["xmin_P_xmin_err"] = row["xmin_P_xmin"] * math.hypot(row["xmin_err"] / row["xmin"],
                                                                  row["P_xmin_err"] / row["P_xmin"])

@@ -41,12 +41,13 @@ def fmt(v, e):
 def section(name: str, table: dict, title: str, expect: str, png: str, seconds: float) -> list[str]:
     lines = [f"## {title}", "", f"Sweep `configs/sweeps/{name}.yaml`; paper: {expect}.", "",
              f"![{title}](figures/{png})", "",
-             "| shape | N | seeds | measured avalanches | <x_min> | P0 | P(<x_min>) | <x_min>·P(<x_min>) | θ |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "| shape | N | seeds | measured avalanches | <x_min> | P0 | P(<x_min>) | <x_min>·P(<x_min>) | θ | drift | seed χ² |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for s in table["sizes"]:
         lines.append(f"| {'×'.join(map(str, s['shape']))} | {s['N']} | {s['seeds']} | {s['avalanches']} | "
                      f"{fmt(s['xmin'], s['xmin_err'])} | {fmt(s['P0'], s['P0_err'])} | {fmt(s['P_xmin'], s['P_xmin_err'])} | "
-                     f"{fmt(s['xmin_P_xmin'], s['xmin_P_xmin_err'])} | {fmt(s['theta'], s['theta_err'])} |")
+                     f"{fmt(s['xmin_P_xmin'], s['xmin_P_xmin_err'])} | {fmt(s['theta'], s['theta_err'])} | "
+                     f"{s['xmin_drift_max']:.2f} | {s['xmin_seed_chi2']:.1f} |")
     lines.append("")
     lines.append("Fitted exponents in N: " + ", ".join(
         f"`{k}` {f['exponent']:.3f} ± {f['err']:.3f}" for k, f in table["fits"].items()) + ".")
@@ -68,7 +69,10 @@ def main() -> None:
            "and θ: `epframework/fss.py`. Error bars: spread between seeds (std/√n), see docs/statistics.md.",
            "The lattices are much smaller than the paper's (2D up to L = 2048 there): the trends are the same,",
            "with larger corrections to scaling. Each panel: P(x) per size; the collapse `P N^-b` against `x N^-a`",
-           "with the fitted exponents a (of <x_min>) and b (of P(<x_min>)); the quantities against N with fits.", ""]
+           "with the fitted exponents a (of <x_min>) and b (of P(<x_min>)); the quantities against N with fits.",
+           "Columns `drift` (largest relative change of <x_min> between the first and last 3 of 10 blocks of a run)",
+           "and `seed χ²` (reduced χ² of the seeds' <x_min> about their mean) test stationarity: a χ² ≫ 1 means the",
+           "seeds disagree beyond their error bars and that size is not in its steady state yet.", ""]
     summary = {}
     for name in names:
         title, expect, trange = STUDIES[name]
