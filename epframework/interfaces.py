@@ -147,6 +147,11 @@ class ActivationRule(Plugin, ABC):
         """Distance to threshold ``x_i = Σth_i − Σ_i`` of every site."""
         return state["threshold"] - state["sigma"]
 
+    def mean_stress(self, state: State) -> float:
+        """Mean stress ``<Σ_i>`` (read by the ``stress`` observable). Rules without a ``sigma`` array
+        (walker systems) override it."""
+        return float(np.mean(state["sigma"], dtype=np.float64))
+
     @abstractmethod
     def relax(self, state: State, op: Any, load: Load) -> Event:
         """Run the event started by ``load`` until the system is stable again."""

@@ -16,4 +16,11 @@ def ep_register_plugins():
     from .observables import Avalanches, DistanceHistogram, Stress, XMin
     from .rules import Picard
 
-    return [Eshelby, SymmetrizedEshelby3D, QuenchedRandom, Picard, Quasistatic, XMin, DistanceHistogram, Avalanches, Stress]
+    plugins = [Eshelby, SymmetrizedEshelby3D, QuenchedRandom, Picard, Quasistatic, XMin, DistanceHistogram, Avalanches, Stress]
+
+    # random-walk and mean-field systems (paper sections II-III, issue 4)
+    from .meanfield import LinWyart
+    from .walkers import Extremal, FreeWalk, FreeWalkDriver, GaussianKicks, HeavyTailedKicks, PowerLawKicks, Reset
+
+    plugins += [GaussianKicks, HeavyTailedKicks, PowerLawKicks, FreeWalk, Reset, LinWyart, FreeWalkDriver, Extremal]
+    return plugins

@@ -193,13 +193,17 @@ class Stress(Observable):
     Config = StressConfig
     steady_only = False
 
+    def start(self, ctx, rec):
+        super().start(ctx, rec)
+        self.rule = ctx.rule  # the rule says what the mean stress is (walkers: 1 − <x>)
+
     def after_load(self, state, load):
         self.rec.append("strain", state.counters["strain"])
-        self.rec.append("stress_loaded", float(np.mean(state["sigma"], dtype=np.float64)))
+        self.rec.append("stress_loaded", self.rule.mean_stress(state))
         self.rec.append("steady", load.steady, np.uint8)
 
     def after_avalanche(self, state, load, event):
-        self.rec.append("stress", float(np.mean(state["sigma"], dtype=np.float64)))
+        self.rec.append("stress", self.rule.mean_stress(state))
 
     @classmethod
     def summarize(cls, group):

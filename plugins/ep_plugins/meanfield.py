@@ -1,0 +1,58 @@
+"""The Lin–Wyart mean-field model (paper eq. 8, PHYSICS.md §2) as an activation rule for walkers."""
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, PositiveFloat, PositiveInt
+
+from epframework.api import Event, PluginConfig, RunError
+
+from .walkers import WalkerRule
+
+
+class LinWyartConfig(PluginConfig):
+    name: Literal["lin_wyart"] = "lin_wyart"
+    x_reset: PositiveFloat = Field(1.0, description="a yielding site is set to x_j = x_reset")
+    initial_max: PositiveFloat = Field(1.0, description="initial x_i uniform in (0, initial_max): fixes <x>, "
+                                       "which the dynamics conserves on average (the stress of the ensemble)")
+    max_yields: PositiveInt = Field(10_000_000, description="an avalanche with more yields than this stops the run")
+
+
+class LinWyart(WalkerRule):
+    """Lin–Wyart mean field (paper eq. 8): when site ``j`` yields, ``x_j → x_reset`` and every other
+    site gets ``x_i += ξ_i − (x_reset − x_j)/(N − 1)`` (kicks from the kernel, ``M_N = N`` for Lin and
+    Wyart's model: ``power_law_kicks`` with ``m_n: n_sites``, μ = 1 their case). The last term
+    conserves ``Σ_i x_i`` (the stress). The triggered site yields first; then, as long as some
+    ``x_i ≤ 0``, the most unstable one yields (an avalanche; each yield kicks every other site).
+
+    With the ``extremal`` driver use ``shift: false``: a shift lowers ``Σ x`` by ``N x_min`` per event,
+    which conserving yields can never give back (no steady state). Without shift ``Σ x`` is conserved
+    on average (it diffuses by the sum of the zero-mean kicks), so ``initial_max`` sets the stress.
+    Event size: the number of yields; ``extra["drop"]`` = ``Σ (x_reset − x_j)`` over them."""
+
+    Config = LinWyartConfig
+
+    def setup(self, ctx, op):
+        self.initial_hi = self.config.initial_max
+        super().setup(ctx, op)
+        if self.n < 2:
+            raise RunError("rule.lin_wyart needs at least 2 sites (lattice.shape: [N], N ≥ 2)")
+        import numpy as np
+
+        self._acc = np.zeros(2)
+
+    def relax(self, state, op, load):
+        c = state.counters
+        c["xmin_sum"] += load.x_min
+        c["xmin_events"] += 1
+        m = op.m_n(load.x_min, state, self.n)
+        q = op.derived(m)
+        status = self.fn["lin_wyart_avalanche"](state["x"], load.trigger, op.kind, q, self.rng,
+                                                self.config.x_reset, self.config.max_yields, self._acc)
+        yields = int(self._acc[0])
+        if status != 0:
+            raise RunError(f"event {int(c['avalanches'])}: more than rule.lin_wyart.max_yields = "
+                           f"{self.config.max_yields} yields (the system flows: lower the stress, i.e. raise "
+                           "initial_max, or weaken the kicks)")
+        return Event(size=float(yields), steps=yields, duration=float(yields), n_sites=yields,
+                     extra={"drop": float(self._acc[1]), "m_n": m})

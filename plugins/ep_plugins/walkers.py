@@ -1,0 +1,439 @@
+"""Random-walk and mean-field systems (paper sections II–III, PHYSICS.md §2): kick kernels, walker
+rules and the drivers that go with them.
+
+A walker system has no lattice: ``lattice.shape: [N]`` is the number of walkers, the state holds one
+array ``x`` (the distances to threshold), and the "kernel" returns a :class:`KickSampler` — a kick
+law with its parameters — instead of a lattice propagator. No FFT is planned, no lattice array is
+allocated. The per-walker loops are compiled by numba on first use (``cache=True``), so ``import
+epframework`` stays numba-free; random numbers come from the run's named xoshiro256** streams, so
+the whole run state is ``state["x"]``, the counters and the streams.
+
+Kick laws (``KickSampler.kind``):
+
+- ``GAUSS``: ``ξ ~ N(0, s²)``, ``s = sigma`` or ``sigma · M_N^{-1/2}`` (Hébraud–Lequeux-like, μ = 2);
+- ``PARETO``: symmetric, ``w(ξ) ∝ |ξ|^{-(1/H+1)}`` for ``|ξ| > ξ0``, 0 otherwise (heavy-tailed walk);
+- ``TRUNCATED``: ``w(ξ) = (A/M_N) |ξ|^{-(μ+1)}`` for ``ξlo < |ξ| < ξup``, random sign,
+  ``ξup = (2A/μ)^{1/μ}``, ``ξlo = ξup M_N^{-1/μ}``; the missing weight ``1/M_N`` is a zero kick.
+"""
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+import numpy as np
+from pydantic import Field, PositiveFloat, PositiveInt, model_validator
+
+from epframework.api import ActivationRule, Driver, Event, Kernel, Load, PluginConfig, RunError
+
+GAUSS, PARETO, TRUNCATED = 0, 1, 2
+
+MNMode = Literal["xmin", "xmin_mean", "n_sites", "fixed"]
+
+_compiled: dict[str, object] = {}
+
+
+def compiled():
+    """The compiled walker loops (compiled, or loaded from numba's cache, on first use)."""
+    if _compiled:
+        return _compiled
+    from numba import njit
+
+    from epframework.engine import normal, uniform
+
+    @njit(inline="always")
+    def kick(kind, q, rng):
+        """One kick from the law ``kind`` with derived parameters ``q`` (see KickSampler.derived)."""
+        if kind == 0:
+            return q[0] * normal(rng)
+        if kind == 1:
+            mag = q[0] * (1.0 - uniform(rng)) ** (-q[1])
+        else:
+            u = uniform(rng)
+            if u < q[3]:
+                return 0.0
+            u = (u - q[3]) / (1.0 - q[3])  # uniform on [0, 1) again, given a non-zero kick
+            mag = (q[0] - u * (q[0] - q[1])) ** q[2]
+        if uniform(rng) < 0.5:
+            return -mag
+        return mag
+
+    @njit(cache=True)
+    def free_step(x, kind, q, rng, lo, hi):
+        """One step of every walker: ``x_i += ξ_i``; a walker that leaves (lo, hi) is absorbed and
+        reinjected uniformly in (lo, hi). Returns the number absorbed."""
+        width = hi - lo
+        absorbed = 0
+        for i in range(x.size):
+            v = x[i] + kick(kind, q, rng)
+            if v <= lo or v >= hi:
+                v = lo + width * (1.0 - uniform(rng))  # (lo, hi]; hi itself has probability 2^-53
+                if v >= hi:
+                    v = lo + 0.5 * width
+                absorbed += 1
+            x[i] = v
+        return absorbed
+
+    @njit(cache=True)
+    def reset_step(x, k, kind, q, rng, x_reset, box):
+        """N walkers: reinject walker ``k`` at ``x_reset``, kick every walker, reinject at
+        ``x_reset`` (no further kicks) those that land at ``x ≤ 0`` or ``x ≥ box``.
+        Returns the number reinjected after the kicks."""
+        x[k] = x_reset
+        out = 0
+        for i in range(x.size):
+            v = x[i] + kick(kind, q, rng)
+            if v <= 0.0 or v >= box:
+                v = x_reset
+                out += 1
+            x[i] = v
+        return out
+
+    @njit(cache=True)
+    def lin_wyart_avalanche(x, k, kind, q, rng, x_reset, max_yields, acc):
+        """Lin–Wyart mean field (paper eq. 8): site ``j`` yields, ``x_j → x_reset``, and every other
+        site gets ``x_i += ξ_i − (x_reset − x_j)/(N − 1)``. Starting with ``j = k``, the most unstable
+        site with ``x ≤ 0`` yields next, until every ``x_i > 0``. acc = [yields, Σ (x_reset − x_j)].
+        Returns 0, or 2 if more than ``max_yields`` yields were needed."""
+        n = x.size
+        j = k
+        yields = 0
+        drop = 0.0
+        while True:
+            xj = x[j]
+            d = (x_reset - xj) / (n - 1)
+            drop += x_reset - xj
+            x[j] = x_reset
+            jmin = -1
+            vmin = 0.0
+            for i in range(n):
+                if i == j:
+                    continue
+                v = x[i] + kick(kind, q, rng) - d
+                x[i] = v
+                if v <= vmin:
+                    vmin = v
+                    jmin = i
+            yields += 1
+            if jmin < 0:
+                break
+            if yields >= max_yields:
+                acc[0] = yields
+                acc[1] = drop
+                return 2
+            j = jmin
+        acc[0] = yields
+        acc[1] = drop
+        return 0
+
+    @njit(cache=True)
+    def fill_uniform(x, lo, hi, rng):
+        for i in range(x.size):
+            x[i] = lo + (hi - lo) * (1.0 - uniform(rng))
+            if x[i] >= hi:
+                x[i] = 0.5 * (lo + hi)
+
+    _compiled.update(free_step=free_step, reset_step=reset_step, lin_wyart_avalanche=lin_wyart_avalanche,
+                     fill_uniform=fill_uniform)
+    return _compiled
+
+
+# =========================================================================== the kick sampler
+class KickSampler:
+    """The operator of a walker system: a kick law and its parameters. No lattice, no FFT.
+
+    ``derived(m)`` gives the parameter vector the compiled loops use for ``M_N = m``;
+    ``width(m)`` the width ``σ = <|ξ|>`` (zero kicks included); ``m_n(load, state)`` the value of
+    ``M_N`` for the next event according to the kernel's ``m_n`` setting.
+    """
+
+    def __init__(self, kind: int, name: str, m_n: str | None = None, m_value: float = 1.0, **params: float):
+        self.kind = kind
+        self.name = name
+        self.m_mode = m_n
+        self.m_value = float(m_value)
+        self.params = dict(params)
+        self._cache_m = None
+        self._cache_q = None
+
+    def __repr__(self) -> str:
+        return f"KickSampler({self.name}, m_n={self.m_mode}, {self.params})"
+
+    # ------------------------------------------------------------------ M_N
+    def m_n(self, x_min: float, state, n_sites: int) -> float:
+        """``M_N`` for the next kick update (clamped to ≥ 1 so that ``ξlo ≤ ξup``)."""
+        mode = self.m_mode
+        if mode is None:
+            return 1.0
+        if mode == "fixed":
+            m = self.m_value
+        elif mode == "n_sites":
+            m = float(n_sites)
+        elif mode == "xmin":
+            m = 1.0 / x_min if x_min > 0.0 else math.inf
+        else:  # xmin_mean: running mean of x_min over every event so far (this one included)
+            c = state.counters
+            m = c["xmin_events"] / c["xmin_sum"] if c["xmin_sum"] > 0.0 else math.inf
+        if not math.isfinite(m):
+            raise RunError(f"kernel.{self.name}: M_N = 1/x_min is infinite (x_min = {x_min:g}); "
+                           "two walkers at the minimum?")
+        return max(m, 1.0)
+
+    # ------------------------------------------------------------------ laws
+    def derived(self, m: float = 1.0) -> np.ndarray:
+        if m == self._cache_m:
+            return self._cache_q
+        p = self.params
+        if self.kind == GAUSS:
+            s = p["sigma"] * (m ** -0.5 if self.m_mode is not None else 1.0)
+            q = np.array([s, 0.0, 0.0, 0.0])
+        elif self.kind == PARETO:
+            q = np.array([p["xi0"], p["hurst"], 0.0, 0.0])
+        else:
+            mu, A = p["mu"], p["A"]
+            xi_up, xi_lo = self.cutoffs(m)
+            q = np.array([xi_lo ** -mu, xi_up ** -mu, -1.0 / mu, 1.0 / m])
+        self._cache_m, self._cache_q = m, q
+        return q
+
+    def cutoffs(self, m: float) -> tuple[float, float]:
+        """``(ξup, ξlo)`` of the truncated law for ``M_N = m``."""
+        mu, A = self.params["mu"], self.params["A"]
+        xi_up = (2.0 * A / mu) ** (1.0 / mu)
+        return xi_up, xi_up * m ** (-1.0 / mu)
+
+    def width(self, m: float = 1.0) -> float:
+        """``σ = <|ξ|>`` of the law (for ``M_N = m``), zero kicks included."""
+        p = self.params
+        if self.kind == GAUSS:
+            return float(self.derived(m)[0]) * math.sqrt(2.0 / math.pi)
+        if self.kind == PARETO:
+            return p["xi0"] / (1.0 - p["hurst"])
+        mu, A = p["mu"], p["A"]
+        xi_up, xi_lo = self.cutoffs(m)
+        if abs(mu - 1.0) < 1e-12:
+            return 2.0 * A / m * math.log(xi_up / xi_lo)
+        return 2.0 * A / (m * (mu - 1.0)) * (xi_lo ** (1.0 - mu) - xi_up ** (1.0 - mu))
+
+    def sample(self, n: int, rng: np.random.Generator, m: float = 1.0) -> np.ndarray:
+        """``n`` kicks drawn with numpy (tests and plain-numpy benchmarks; runs use the compiled loops)."""
+        p = self.params
+        if self.kind == GAUSS:
+            return self.derived(m)[0] * rng.standard_normal(n)
+        sign = np.where(rng.random(n) < 0.5, -1.0, 1.0)
+        if self.kind == PARETO:
+            return sign * p["xi0"] * (1.0 - rng.random(n)) ** (-p["hurst"])
+        q = self.derived(m)
+        u = rng.random(n)
+        zero = u < q[3]
+        u = (u - q[3]) / (1.0 - q[3])
+        mag = np.abs(q[0] - u * (q[0] - q[1])) ** q[2]
+        return np.where(zero, 0.0, sign * mag)
+
+
+# =========================================================================== kernels
+def _m_n_field(default: str):
+    return Field(default, description="M_N: xmin = 1/x_min (the latest, before the event), xmin_mean = "
+                 "1/<x_min> (running mean over every event so far), n_sites = N, fixed = m_value")
+
+
+class GaussianKicksConfig(PluginConfig):
+    name: Literal["gaussian_kicks"] = "gaussian_kicks"
+    sigma: PositiveFloat = Field(0.01, description="standard deviation of a kick (times M_N^-1/2 if m_n is set)")
+    m_n: MNMode | None = Field(None, description="null: fixed width sigma (free Gaussian walk); otherwise the "
+                               "variance is sigma²/M_N (Hébraud–Lequeux-like, μ = 2), M_N as in power_law_kicks")
+    m_value: PositiveFloat = Field(1.0, description="M_N when m_n = fixed")
+
+
+class GaussianKicks(Kernel):
+    """Gaussian kicks ``ξ ~ N(0, s²)`` (paper figure 3; appendix B's Hébraud–Lequeux-like noise, μ = 2):
+    ``s = sigma``, or ``s = sigma/√M_N`` when ``m_n`` is set. Walker systems only: no lattice, no FFT."""
+
+    Config = GaussianKicksConfig
+
+    def operator(self, ctx):
+        c = self.config
+        return KickSampler(GAUSS, self.plugin_name(), m_n=c.m_n, m_value=c.m_value, sigma=c.sigma)
+
+
+class HeavyTailedKicksConfig(PluginConfig):
+    name: Literal["heavy_tailed_kicks"] = "heavy_tailed_kicks"
+    hurst: float = Field(2.0 / 3.0, gt=0.5, lt=1.0, description="Hurst exponent H (Lévy index μ = 1/H), 1/2 < H < 1")
+    xi0: PositiveFloat = Field(0.01, description="lower cutoff ξ0: w(ξ) = 0 for |ξ| < ξ0; width σ = <|ξ|> = ξ0/(1−H)")
+
+
+class HeavyTailedKicks(Kernel):
+    """Heavy-tailed kicks (paper figure 4, eq. 2): symmetric, ``w(ξ) ∝ |ξ|^{-(1/H+1)}`` for
+    ``|ξ| > ξ0`` and 0 below, drawn as ``|ξ| = ξ0 U^{-H}``. Width ``σ = <|ξ|> = ξ0/(1−H)``."""
+
+    Config = HeavyTailedKicksConfig
+
+    def operator(self, ctx):
+        c = self.config
+        return KickSampler(PARETO, self.plugin_name(), xi0=c.xi0, hurst=c.hurst)
+
+
+class PowerLawKicksConfig(PluginConfig):
+    name: Literal["power_law_kicks"] = "power_law_kicks"
+    mu: float = Field(1.5, gt=0.0, lt=2.5, description="exponent μ of w(ξ) ∝ |ξ|^-(μ+1) (μ = 1/H; 1 for Lin–Wyart)")
+    A: PositiveFloat = Field(0.1, description="amplitude: w(ξ) = (A/M_N)|ξ|^-(μ+1), ξup = (2A/μ)^(1/μ)")
+    m_n: MNMode = _m_n_field("xmin")
+    m_value: PositiveFloat = Field(1.0, description="M_N when m_n = fixed")
+
+
+class PowerLawKicks(Kernel):
+    """Truncated power-law kicks (paper eq. 3): ``w(ξ) = (A/M_N) |ξ|^{-(μ+1)}`` for ``ξlo < |ξ| < ξup``,
+    random sign, ``ξup = (2A/μ)^{1/μ}``, ``ξlo = ξup M_N^{-1/μ}``; the missing weight ``1/M_N`` is a
+    zero kick. ``M_N`` is ``1/x_min`` (latest or running mean), ``N``, or fixed; it is clamped to ≥ 1."""
+
+    Config = PowerLawKicksConfig
+
+    def operator(self, ctx):
+        c = self.config
+        return KickSampler(TRUNCATED, self.plugin_name(), m_n=c.m_n, m_value=c.m_value, mu=c.mu, A=c.A)
+
+
+# =========================================================================== rules
+class WalkerRule(ActivationRule):
+    """Common part of the walker rules: the state is ``x`` (one value per walker, ``lattice.shape = [N]``)."""
+
+    requires = KickSampler
+    initial_hi: float = 1.0
+
+    def _check(self, ctx, op) -> None:
+        if not isinstance(op, KickSampler):
+            raise RunError(f"rule.{self.plugin_name()} needs a kick kernel (gaussian_kicks, heavy_tailed_kicks, "
+                           f"power_law_kicks), got {type(op).__name__}")
+        if len(ctx.shape) != 1:
+            raise RunError(f"rule.{self.plugin_name()}: walkers need lattice.shape: [N], got {list(ctx.shape)}")
+
+    def setup(self, ctx, op):
+        self._check(ctx, op)
+        self.fn = compiled()
+        self.rng = ctx.streams.compiled("rule")
+        x = np.empty(ctx.n_sites, dtype=np.float64)
+        self.fn["fill_uniform"](x, 0.0, self.initial_hi, ctx.streams.compiled("initial"))
+        ctx.state.add("x", x)
+        ctx.state.counters.setdefault("xmin_sum", 0.0)
+        ctx.state.counters.setdefault("xmin_events", 0)
+        self.n = ctx.n_sites
+
+    def distances(self, state):
+        return state["x"]
+
+    def mean_stress(self, state) -> float:
+        """Walkers carry no stress; ``x_i = Σth − Σ_i`` with ``Σth = 1`` gives ``<Σ> = 1 − <x>``."""
+        return 1.0 - float(np.mean(state["x"]))
+
+
+class FreeWalkConfig(PluginConfig):
+    name: Literal["free_walk"] = "free_walk"
+    box: PositiveFloat = Field(1.0, description="walkers live in (0, box); leaving it they are absorbed")
+
+
+class FreeWalk(WalkerRule):
+    """Independent random walks in (0, box) with absorbing walls and uniform reinjection (paper
+    section II, footnote 2). One event is one step of every walker: ``x_i += ξ_i``; a walker that
+    leaves (0, box) is reinjected uniformly in (0, box). Initial ``x_i`` uniform. Event size: the
+    number of walkers absorbed in the step."""
+
+    Config = FreeWalkConfig
+
+    def setup(self, ctx, op):
+        self.initial_hi = self.config.box
+        super().setup(ctx, op)
+        self.q = op.derived(1.0)
+        self.kind = op.kind
+
+    def relax(self, state, op, load):
+        n = self.fn["free_step"](state["x"], self.kind, self.q, self.rng, 0.0, self.config.box)
+        return Event(size=float(n), steps=1, duration=1.0, n_sites=int(n))
+
+
+class ResetConfig(PluginConfig):
+    name: Literal["reset"] = "reset"
+    box: PositiveFloat = Field(2.0, description="walkers live in (0, box): landing at x ≤ 0 or x ≥ box they are reinjected")
+    x_reset: PositiveFloat = Field(1.0, description="reinjection point")
+
+    @model_validator(mode="after")
+    def _inside(self):
+        if self.x_reset >= self.box:
+            raise ValueError("x_reset must be inside (0, box)")
+        return self
+
+
+class Reset(WalkerRule):
+    """N walkers with kicks (paper section II.A, figure 5): the triggered walker (the minimum, at 0
+    after the driver's shift) is reinjected at ``x_reset``; then every walker gets an independent kick
+    with the kernel's ``M_N``; walkers that land at ``x ≤ 0`` or ``x ≥ box`` are reinjected at
+    ``x_reset`` without further kicks. With the ``extremal`` driver and ``shift: true`` this is the
+    system with drift, with ``shift: false`` the one without. Initial ``x_i`` uniform in (0, box).
+    Event size: walkers reinjected (the trigger included)."""
+
+    Config = ResetConfig
+
+    def setup(self, ctx, op):
+        self.initial_hi = self.config.box
+        super().setup(ctx, op)
+
+    def relax(self, state, op, load):
+        c = state.counters
+        c["xmin_sum"] += load.x_min
+        c["xmin_events"] += 1
+        m = op.m_n(load.x_min, state, self.n)
+        q = op.derived(m)
+        out = self.fn["reset_step"](state["x"], load.trigger, op.kind, q, self.rng, self.config.x_reset, self.config.box)
+        return Event(size=float(out + 1), steps=1, duration=1.0, n_sites=int(out + 1), extra={"m_n": m})
+
+
+# =========================================================================== drivers
+class FreeWalkDriverConfig(PluginConfig):
+    name: Literal["free_walk"] = "free_walk"
+    avalanches: PositiveInt = Field(1000, description="number of measured steps (every walker moves once per step)")
+    transient: int = Field(1000, ge=0, description="steps discarded before measuring")
+
+
+class FreeWalkDriver(Driver):
+    """Free walk: nothing is loaded; each event is one step of every walker (rule ``free_walk``).
+    The first ``transient`` steps are not measured. ``x_min`` is reported for the observables."""
+
+    Config = FreeWalkDriverConfig
+
+    def steady(self, state):
+        return state.counters["avalanches"] >= self.config.transient
+
+    def load(self, state, rule):
+        x = rule.distances(state)
+        return Load(amount=0.0, trigger=-1, steady=self.steady(state), x_min=float(x.min()))
+
+
+class ExtremalConfig(PluginConfig):
+    name: Literal["extremal"] = "extremal"
+    shift: bool = Field(True, description="true: shift every x_i by −x_min (global drift); false: no shift")
+    avalanches: PositiveInt = Field(10_000, description="number of measured events")
+    transient: int = Field(10_000, ge=0, description="events discarded before measuring")
+
+
+class Extremal(Driver):
+    """Extremal driving of walker systems (paper section II.A): find the minimum ``x_min`` and its
+    walker ``k``; with ``shift`` subtract ``x_min`` from every ``x_i`` (the global drift; counter
+    ``strain`` += x_min), without it leave them; then the rule yields walker ``k``. The first
+    ``transient`` events are not measured."""
+
+    Config = ExtremalConfig
+
+    def setup(self, ctx, rule, op):
+        if not isinstance(rule, WalkerRule):
+            raise RunError(f"driver.extremal needs a walker rule (reset, lin_wyart), got rule.{rule.plugin_name()}")
+
+    def steady(self, state):
+        return state.counters["avalanches"] >= self.config.transient
+
+    def load(self, state, rule):
+        x = state["x"]
+        k = int(np.argmin(x))
+        xm = float(x[k])
+        if self.config.shift:
+            x -= xm
+            x[k] = 0.0
+            state.counters["strain"] += xm
+        return Load(amount=xm if self.config.shift else 0.0, trigger=k, steady=self.steady(state), x_min=xm)
