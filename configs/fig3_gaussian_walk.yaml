@@ -8,7 +8,7 @@
 description: Gaussian walk in (0,1), absorbing walls, uniform reinjection (paper figure 3)
 lattice: {shape: [10000]}
 kernel: {name: gaussian_kicks, sigma: 0.01}
-rule: {name: free_walk, box: 1.0}
+rule: {name: reinject_uniform, box: 1.0}
 driver: {name: free_walk, transient: 12000, avalanches: 4000}
 observables:
   - {name: distance_histogram, log_min: 1.0e-6, log_max: 1.0, bins_per_decade: 20, lin_max: 1.0, lin_bins: 100}

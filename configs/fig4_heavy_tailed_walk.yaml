@@ -6,7 +6,7 @@
 description: heavy-tailed walk H = 2/3 in (0,1), absorbing walls, uniform reinjection (paper figure 4)
 lattice: {shape: [10000]}
 kernel: {name: heavy_tailed_kicks, hurst: 0.6666666666666666, xi0: 0.003333333333333333}
-rule: {name: free_walk, box: 1.0}
+rule: {name: reinject_uniform, box: 1.0}
 driver: {name: free_walk, transient: 3000, avalanches: 3000}
 observables:
   - {name: distance_histogram, log_min: 1.0e-6, log_max: 1.0, bins_per_decade: 20, lin_max: 1.0, lin_bins: 100}

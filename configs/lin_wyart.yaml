@@ -6,7 +6,7 @@
 description: Lin-Wyart mean-field model, mu = 1, M_N = N (paper eq. 8)
 lattice: {shape: [1000]}
 kernel: {name: power_law_kicks, mu: 1.0, A: 0.1, m_n: n_sites}
-rule: {name: lin_wyart, x_reset: 1.0, initial_max: 1.0}
+rule: {name: reset_lin_wyart, x_reset: 1.0, initial_max: 1.0}
 driver: {name: extremal, shift: false, transient: 100000, avalanches: 100000}
 observables:
   - {name: distance_histogram, log_min: 1.0e-7, log_max: 2.0, bins_per_decade: 10, lin_max: 2.0, lin_bins: 200, every: 10}

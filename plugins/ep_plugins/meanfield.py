@@ -11,7 +11,7 @@ from .walkers import WalkerRule
 
 
 class LinWyartConfig(PluginConfig):
-    name: Literal["lin_wyart"] = "lin_wyart"
+    name: Literal["reset_lin_wyart"] = "reset_lin_wyart"
     x_reset: PositiveFloat = Field(1.0, description="a yielding site is set to x_j = x_reset")
     initial_max: PositiveFloat = Field(1.0, description="initial x_i uniform in (0, initial_max): fixes <x>, "
                                        "which the dynamics conserves on average (the stress of the ensemble)")
@@ -36,7 +36,7 @@ class LinWyart(WalkerRule):
         self.initial_hi = self.config.initial_max
         super().setup(ctx, op)
         if self.n < 2:
-            raise RunError("rule.lin_wyart needs at least 2 sites (lattice.shape: [N], N ≥ 2)")
+            raise RunError("rule.reset_lin_wyart needs at least 2 sites (lattice.shape: [N], N ≥ 2)")
         import numpy as np
 
         self._acc = np.zeros(2)
@@ -51,7 +51,7 @@ class LinWyart(WalkerRule):
                                                 self.config.x_reset, self.config.max_yields, self._acc)
         yields = int(self._acc[0])
         if status != 0:
-            raise RunError(f"event {int(c['avalanches'])}: more than rule.lin_wyart.max_yields = "
+            raise RunError(f"event {int(c['avalanches'])}: more than rule.reset_lin_wyart.max_yields = "
                            f"{self.config.max_yields} yields (the system flows: lower the stress, i.e. raise "
                            "initial_max, or weaken the kicks)")
         return Event(size=float(yields), steps=yields, duration=float(yields), n_sites=yields,

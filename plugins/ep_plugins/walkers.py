@@ -57,20 +57,47 @@ def compiled():
             return -mag
         return mag
 
+    @njit(inline="always")
+    def gauss_pair(rng):
+        """Two independent standard normals from one Box–Muller draw (half the cost of ``normal``)."""
+        r = np.sqrt(-2.0 * np.log(1.0 - uniform(rng)))
+        t = 2.0 * np.pi * uniform(rng)
+        return r * np.cos(t), r * np.sin(t)
+
+    @njit(inline="always")
+    def kicks(kind, q, rng, buf):
+        """Fill ``buf`` with kicks (Gaussian kicks two at a time)."""
+        n = buf.size
+        if kind == 0:
+            for i in range(0, n - 1, 2):
+                a, b = gauss_pair(rng)
+                buf[i] = q[0] * a
+                buf[i + 1] = q[0] * b
+            if n % 2:
+                buf[n - 1] = q[0] * normal(rng)
+        else:
+            for i in range(n):
+                buf[i] = kick(kind, q, rng)
+
     @njit(cache=True)
     def free_step(x, kind, q, rng, lo, hi):
         """One step of every walker: ``x_i += ξ_i``; a walker that leaves (lo, hi) is absorbed and
         reinjected uniformly in (lo, hi). Returns the number absorbed."""
         width = hi - lo
         absorbed = 0
-        for i in range(x.size):
-            v = x[i] + kick(kind, q, rng)
-            if v <= lo or v >= hi:
-                v = lo + width * (1.0 - uniform(rng))  # (lo, hi]; hi itself has probability 2^-53
-                if v >= hi:
-                    v = lo + 0.5 * width
-                absorbed += 1
-            x[i] = v
+        buf = np.empty(min(x.size, 4096))
+        for start in range(0, x.size, buf.size):
+            m = min(buf.size, x.size - start)
+            kicks(kind, q, rng, buf[:m])
+            for j in range(m):
+                i = start + j
+                v = x[i] + buf[j]
+                if v <= lo or v >= hi:
+                    v = lo + width * (1.0 - uniform(rng))  # (lo, hi]; hi itself has probability 2^-53
+                    if v >= hi:
+                        v = lo + 0.5 * width
+                    absorbed += 1
+                x[i] = v
         return absorbed
 
     @njit(cache=True)
@@ -80,12 +107,17 @@ def compiled():
         Returns the number reinjected after the kicks."""
         x[k] = x_reset
         out = 0
-        for i in range(x.size):
-            v = x[i] + kick(kind, q, rng)
-            if v <= 0.0 or v >= box:
-                v = x_reset
-                out += 1
-            x[i] = v
+        buf = np.empty(min(x.size, 4096))
+        for start in range(0, x.size, buf.size):
+            m = min(buf.size, x.size - start)
+            kicks(kind, q, rng, buf[:m])
+            for j in range(m):
+                i = start + j
+                v = x[i] + buf[j]
+                if v <= 0.0 or v >= box:
+                    v = x_reset
+                    out += 1
+                x[i] = v
         return out
 
     @njit(cache=True)
@@ -326,7 +358,7 @@ class WalkerRule(ActivationRule):
 
 
 class FreeWalkConfig(PluginConfig):
-    name: Literal["free_walk"] = "free_walk"
+    name: Literal["reinject_uniform"] = "reinject_uniform"
     box: PositiveFloat = Field(1.0, description="walkers live in (0, box); leaving it they are absorbed")
 
 
@@ -393,7 +425,7 @@ class FreeWalkDriverConfig(PluginConfig):
 
 
 class FreeWalkDriver(Driver):
-    """Free walk: nothing is loaded; each event is one step of every walker (rule ``free_walk``).
+    """Free walk: nothing is loaded; each event is one step of every walker (rule ``reinject_uniform``).
     The first ``transient`` steps are not measured. ``x_min`` is reported for the observables."""
 
     Config = FreeWalkDriverConfig
@@ -423,7 +455,7 @@ class Extremal(Driver):
 
     def setup(self, ctx, rule, op):
         if not isinstance(rule, WalkerRule):
-            raise RunError(f"driver.extremal needs a walker rule (reset, lin_wyart), got rule.{rule.plugin_name()}")
+            raise RunError(f"driver.extremal needs a walker rule (reset, reset_lin_wyart), got rule.{rule.plugin_name()}")
 
     def steady(self, state):
         return state.counters["avalanches"] >= self.config.transient
