@@ -8,7 +8,7 @@ import time
 
 import click
 
-from .errors import EPError
+from .errors import EPError, Interrupted
 
 
 def _fail(e: Exception, debug: bool) -> None:
@@ -65,33 +65,98 @@ def main(ctx: click.Context, debug: bool) -> None:
 
 
 @main.command()
-@click.argument("scene_path", metavar="SCENE.yaml")
+@click.argument("scene_path", metavar="SCENE.yaml", required=False)
 @click.option("--set", "overrides", multiple=True, metavar="dotted.key=VALUE", help="override a scene value (YAML)")
 @click.option("--output", "-o", default=None, help="output file (default: the scene's output.path)")
 @click.option("--force", is_flag=True, help="overwrite an existing output file")
+@click.option("--resume", "resume_path", default=None, metavar="RUN.h5",
+              help="continue the run in RUN.h5 from its last checkpoint (its stored scene; no SCENE.yaml)")
+@click.option("--checkpoint-every", "checkpoint_every", type=float, default=None, metavar="SECONDS",
+              help="wall-clock seconds between checkpoints (output.checkpoint_every_s; 0: off)")
+@click.option("--checkpoint-every-avalanches", "checkpoint_every_aval", type=int, default=None, metavar="N",
+              help="avalanches between checkpoints (output.checkpoint_every_avalanches; 0: off)")
 @click.option("--quiet", "-q", is_flag=True, help="no progress")
 @click.pass_context
-def run(ctx: click.Context, scene_path: str, overrides: tuple[str, ...], output: str | None, force: bool, quiet: bool) -> None:
-    """Run the scene SCENE.yaml and write an HDF5 file."""
-    debug = ctx.obj["debug"]
-    try:
-        from .config import load_scene
-        from .simulation import Simulation
+def run(ctx: click.Context, scene_path: str | None, overrides: tuple[str, ...], output: str | None, force: bool,
+        resume_path: str | None, checkpoint_every: float | None, checkpoint_every_aval: int | None, quiet: bool) -> None:
+    """Run the scene SCENE.yaml and write an HDF5 file, or continue one with --resume RUN.h5.
 
-        scene = load_scene(scene_path, overrides)
-        sim = Simulation(scene)
-        prog = None if quiet else _Progress(scene.driver.avalanches, getattr(scene.driver, "transient_strain", math.nan),
-                                            scene.output.progress_every_s)
-        try:
+    Exit status: 0 done; 2 error (one line on stderr; --debug for a traceback); 130 / 143 stopped by
+    SIGINT / SIGTERM after writing a checkpoint (continue with --resume); 1 internal error.
+    """
+    debug = ctx.obj["debug"]
+    sim = None
+    prog = None
+    try:
+        from .simulation import Simulation, resume_run
+
+        if checkpoint_every is not None and not (checkpoint_every >= 0):
+            raise EPError(f"--checkpoint-every: must be a number of seconds ≥ 0, got {checkpoint_every}")
+        if checkpoint_every_aval is not None and checkpoint_every_aval < 0:
+            raise EPError(f"--checkpoint-every-avalanches: must be ≥ 0, got {checkpoint_every_aval}")
+        kw = dict(checkpoint_every_s=checkpoint_every, checkpoint_every_avalanches=checkpoint_every_aval)
+        if resume_path is not None:
+            if scene_path or overrides or output or force:
+                raise EPError("--resume RUN.h5 continues the stored scene in place: "
+                              "give no SCENE.yaml, --set, --output or --force with it")
+            from .config import scene_from_json
+            from .storage import read_run
+
+            with read_run(resume_path) as f:
+                scene = scene_from_json(f.attrs["scene"])
+            prog = None if quiet else _progress_for(scene)
+            sim = resume_run(resume_path, progress=prog, **kw)
+            if sim is None:
+                click.echo(f"{resume_path}: the run is complete; nothing to resume", err=True)
+                return
+            path = resume_path
+        else:
+            if scene_path is None:
+                raise EPError("ep run: give a SCENE.yaml (or --resume RUN.h5)")
+            from .config import load_scene
+
+            # stored in the scene, so that a resumed run keeps the same intervals
+            extra = [f"output.checkpoint_every_s={checkpoint_every!r}"] if checkpoint_every is not None else []
+            if checkpoint_every_aval is not None:
+                extra.append(f"output.checkpoint_every_avalanches={checkpoint_every_aval}")
+            scene = load_scene(scene_path, [*overrides, *extra])
+            sim = Simulation(scene)
+            prog = None if quiet else _progress_for(scene)
             path = sim.run(output=output, force=force, progress=prog)
-        finally:
-            if prog is not None:
-                prog.close()
+        if prog is not None:
+            prog.close()
+            prog = None
         c = sim.state.counters
         click.echo(f"wrote {path}: {int(c['measured'])} measured of {int(c['avalanches'])} avalanches, "
                    f"{int(c['steps'])} steps, {sim.wall_s:.1f} s", err=True)
+    except Interrupted as e:
+        if prog is not None:
+            prog.close()
+        click.echo(f"stopped: {e}", err=True)
+        sys.exit(128 + e.signum)
+    except KeyboardInterrupt:
+        if prog is not None:
+            prog.close()
+        w = getattr(sim, "writer", None)
+        kept = (f"; {w.path} holds the checkpoint at avalanche {w.published_avalanches}: "
+                f"continue with: ep run --resume {w.path}" if w is not None and w.published_avalanches is not None else "")
+        click.echo(f"stopped at once (second signal){kept}", err=True)
+        sys.exit(130)
     except EPError as e:
+        if prog is not None:
+            prog.close()
         _fail(e, debug)
+    except Exception as e:  # a bug, not a user error: one line unless --debug
+        if debug:
+            raise
+        click.echo(f"error: internal error ({type(e).__name__}: {' '.join(str(e).split())}); "
+                   "rerun with ep --debug run ... for the traceback", err=True)
+        sys.exit(1)
+
+
+def _progress_for(scene) -> _Progress:
+    return _Progress(scene.driver.avalanches, getattr(scene.driver, "transient_strain", math.nan),
+                     scene.output.progress_every_s)
 
 
 @main.command()

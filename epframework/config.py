@@ -16,6 +16,7 @@ from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
+    NonNegativeFloat,
     NonNegativeInt,
     PositiveFloat,
     PositiveInt,
@@ -70,6 +71,13 @@ class OutputConfig(CoreConfig):
     path: str = Field("runs/run.h5", description="HDF5 file written by the run")
     flush_every: PositiveInt = Field(1000, description="events buffered in memory before writing")
     progress_every_s: PositiveFloat = Field(10.0, description="seconds between progress lines in logs")
+    checkpoint_every_s: NonNegativeFloat = Field(
+        600.0, description="wall-clock seconds between checkpoints (the run file is rewritten atomically "
+        "with the full state; `ep run --resume`); 0: no timed checkpoints. CLI: --checkpoint-every"
+    )
+    checkpoint_every_avalanches: NonNegativeInt = Field(
+        0, description="avalanches (all, transient included) between checkpoints; 0: none by count"
+    )
 
 
 FAMILY_KEYS = {"kernel": "kernel", "rule": "rule", "driver": "driver", "observable": "observables"}

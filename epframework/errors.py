@@ -20,3 +20,17 @@ class PluginError(EPError):
 
 class RunError(EPError):
     """A run cannot go on (unstable kernel, non-finite stress, an avalanche that never ends...)."""
+
+
+class Interrupted(RunError):
+    """SIGINT/SIGTERM stopped a run after writing a checkpoint. ``ep run`` exits with 128 + signal
+    number (130 for SIGINT, 143 for SIGTERM)."""
+
+    def __init__(self, signum: int, path: object, avalanches: int):
+        import signal
+
+        self.signum = int(signum)
+        self.path = path
+        name = signal.Signals(self.signum).name
+        super().__init__(f"interrupted by {name} after avalanche {avalanches}: checkpoint written to {path}; "
+                         f"continue with: ep run --resume {path}")

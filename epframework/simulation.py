@@ -1,15 +1,20 @@
 """One run of one scene."""
 from __future__ import annotations
 
+import json
 import logging
+import math
+import signal
 import sys
+import threading
 import time
+from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 
 from . import __version__
-from .errors import RunError
+from .errors import Interrupted, RunError
 from .registry import Registry, get_registry
 from .state import Context, State, Streams
 
@@ -19,7 +24,7 @@ log = logging.getLogger("epframework")
 class Simulation:
     """Builds the plugins a scene names, and runs them in a fixed order.
 
-    Build (once)::
+    Build (once; before the output file is touched, so a refused kernel writes nothing)::
 
         op = kernel.operator(ctx)          # e.g. G_q → real-space kernel; FFT plans only on first use
         rule.setup(ctx, op)                # allocates the rule's state arrays
@@ -34,8 +39,17 @@ class Simulation:
             event = rule.relax(state, op, load)          # the avalanche, to its end
             counters: avalanches += 1, steps += event.steps, measured += load.steady
             obs.after_avalanche(state, load, event)      # observables see the stable state
-            every output.flush_every events: recorders flush to HDF5
-        obs.finish(state); timing written; file closed
+            every output.flush_every events: recorders flush to the work file
+            on SIGINT/SIGTERM: checkpoint, raise Interrupted
+            every output.checkpoint_every_avalanches events or checkpoint_every_s seconds: checkpoint
+        obs.finish(state); final checkpoint; the work file becomes the output file
+
+    A checkpoint (also written once before the first avalanche) stores the state arrays, counters,
+    random streams and observables' ``state_dict`` and publishes the run file atomically (see
+    :mod:`epframework.storage`). Guards: a non-finite load amount, avalanche size, recorded value or
+    (at checkpoints) state array stops the run with the avalanche number; nothing of it is written.
+    A resumed run (``resume=True``) is built the same way, then ``checkpoint.restore`` puts the state back
+    after ``obs.start`` and the loop continues: the results are bit-identical to an uninterrupted run.
 
     Observables with ``steady_only = True`` (the default) are called only for measured events.
     """
@@ -59,7 +73,10 @@ class Simulation:
             lattice=scene.lattice,
         )
         self.op = None
-        self.wall_s = 0.0
+        self.wall_s = 0.0  # run time of this session
+        self.wall_before = 0.0  # run time of earlier sessions (resumed runs)
+        self.writer = None
+        self._stop_signal: int | None = None
 
     # ------------------------------------------------------------------ metadata
     def versions(self) -> dict[str, Any]:
@@ -88,31 +105,83 @@ class Simulation:
         self.driver.setup(ctx, self.rule, self.op)
 
     # ------------------------------------------------------------------ run
-    def run(self, output: str | None = None, force: bool = False, progress: Callable | None = None) -> str:
-        """Run to the end; write the HDF5 file; return its path."""
+    def elapsed(self) -> float:
+        """Run time of all sessions so far (seconds)."""
+        t0 = getattr(self, "_t0", None)
+        return self.wall_before + (time.perf_counter() - t0 if t0 is not None else 0.0)
+
+    def run(self, output: str | None = None, force: bool = False, progress: Callable | None = None, *,
+            resume: bool = False, checkpoint_every_s: float | None = None,
+            checkpoint_every_avalanches: int | None = None, handle_signals: bool = True) -> str:
+        """Run to the end; write the HDF5 file; return its path.
+
+        ``resume=True`` continues the run stored at ``output`` (see :func:`resume_run`). The checkpoint
+        intervals default to the scene's ``output.checkpoint_every_s`` / ``output.checkpoint_every_avalanches``
+        (0 turns one off). With ``handle_signals`` (main thread only) SIGINT/SIGTERM end the current
+        avalanche, write a checkpoint and raise :class:`~epframework.errors.Interrupted`.
+        """
+        from . import checkpoint
         from .storage import RunWriter
 
-        path = output or self.scene.output.path
-        writer = RunWriter(path, self.scene.to_json(), self.versions(), self.scene.seed, force=force)
-        t0 = time.perf_counter()
+        path = Path(output or self.scene.output.path)
+        oc = self.scene.output
+        self.every_s = oc.checkpoint_every_s if checkpoint_every_s is None else float(checkpoint_every_s)
+        self.every_aval = oc.checkpoint_every_avalanches if checkpoint_every_avalanches is None \
+            else int(checkpoint_every_avalanches)
+        writer = self.writer = RunWriter(path)
+        if not resume:
+            writer.check_new(force)  # before any computation
+        self._t0 = time.perf_counter()
+        self.build()  # a refused kernel (positive Fourier mode...) stops here: nothing is written
         try:
-            self.build()
+            if resume:
+                writer.open_existing()
+            else:
+                writer.create(self.scene.to_json(), self.versions(), self.scene.seed)
             for obs, cfg in zip(self.observables, self.scene.observables):
                 obs.start(self.ctx, writer.recorder(cfg.name, cfg.name, cfg.model_dump_json()))
-            self._loop(writer, progress)
+            if resume:
+                lengths = checkpoint.restore(self, writer.file["checkpoint"])
+                self._t0 = time.perf_counter()
+                for rec in writer.recorders:
+                    rec.truncate(lengths.get(rec.gpath, {}))
+            else:
+                self._checkpoint("start")
+            with _StopOnSignal(self, handle_signals):
+                self._loop(writer, progress)
             for obs in self.observables:
                 obs.finish(self.state)
+            self._checkpoint("final", final=True)
+        except BaseException:
+            writer.abort()  # the output path keeps its last complete checkpoint
+            raise
         finally:
-            self.wall_s = time.perf_counter() - t0
-            c = self.state.counters
-            try:
-                writer.set_timing(wall_s=self.wall_s, steps=int(c["steps"]), avalanches=int(c["avalanches"]),
-                                  measured=int(c["measured"]), strain=float(c["strain"]))
-                writer.close()
-            except Exception:  # never mask the error that stopped the run
-                if sys.exc_info()[0] is None:
-                    raise
+            self.wall_s = self.elapsed() - self.wall_before
         return str(path)
+
+    def _timing(self) -> dict[str, Any]:
+        c = self.state.counters
+        return dict(wall_s=self.elapsed(), steps=int(c["steps"]), avalanches=int(c["avalanches"]),
+                    measured=int(c["measured"]), strain=float(c["strain"]))
+
+    def _checkpoint(self, reason: str, final: bool = False) -> None:
+        from . import checkpoint
+
+        c = self.state.counters
+        try:
+            checkpoint.check_finite(self.state)
+        except RunError as e:
+            raise RunError(f"avalanche {int(c['avalanches'])}: {e}{self._kept()}") from None
+        self.writer.checkpoint(checkpoint.writer_for(self, reason), int(c["avalanches"]), final=final,
+                               timing=self._timing())
+        self._last_ckpt_t = time.monotonic()
+        self._last_ckpt_aval = int(c["avalanches"])
+
+    def _kept(self) -> str:
+        w = self.writer
+        if w is None or w.published_avalanches is None:
+            return "; nothing was written"
+        return f"; nothing after avalanche {w.published_avalanches} was written ({w.path} holds that checkpoint)"
 
     def _loop(self, writer, progress) -> None:
         st, rule, op, driver = self.state, self.rule, self.op, self.driver
@@ -120,29 +189,103 @@ class Simulation:
         obs_always = [o for o in obs_all if not o.steady_only]
         c = st.counters
         flush_every = self.scene.output.flush_every
+        every_s, every_aval = self.every_s, self.every_aval
+        self._last_ckpt_t = time.monotonic()
+        self._last_ckpt_aval = int(c["avalanches"])
         since_flush = 0
         while not driver.finished(st):
-            load = driver.load(st, rule)
-            if not np.isfinite(load.amount):
-                raise RunError(f"avalanche {int(c['avalanches'])}: non-finite stress before loading")
-            targets = obs_all if load.steady else obs_always
-            for o in targets:
-                o.after_load(st, load)
-            event = rule.relax(st, op, load)
-            c["avalanches"] += 1
-            c["steps"] += event.steps
-            if load.steady:
-                c["measured"] += 1
-            for o in targets:
-                o.after_avalanche(st, load, event)
+            n = int(c["avalanches"])
+            try:
+                load = driver.load(st, rule)
+                if not math.isfinite(load.amount) or math.isinf(load.x_min):  # x_min NaN: not given by the driver
+                    raise RunError(f"non-finite stress before loading (x_min = {load.x_min!r})")
+                targets = obs_all if load.steady else obs_always
+                for o in targets:
+                    o.after_load(st, load)
+                event = rule.relax(st, op, load)
+                if not math.isfinite(event.size):
+                    raise RunError(f"non-finite stress (avalanche size {event.size!r})")
+                c["avalanches"] += 1
+                c["steps"] += event.steps
+                if load.steady:
+                    c["measured"] += 1
+                for o in targets:
+                    o.after_avalanche(st, load, event)
+            except RunError as e:
+                msg = str(e)
+                if not msg.startswith("avalanche "):
+                    msg = f"avalanche {n}: {msg}"
+                raise type(e)(msg + self._kept()) from None
             since_flush += 1
             if since_flush >= flush_every:
                 writer.flush()
                 since_flush = 0
+            if self._stop_signal is not None:
+                self._checkpoint("signal")
+                raise Interrupted(self._stop_signal, writer.path, int(c["avalanches"]))
+            if (every_aval and c["avalanches"] - self._last_ckpt_aval >= every_aval) or \
+                    (every_s and time.monotonic() - self._last_ckpt_t >= every_s):
+                self._checkpoint("interval")
             if progress is not None:
                 progress(self)
 
 
-def run_scene(scene: Any, output: str | None = None, force: bool = False, progress: Callable | None = None) -> str:
-    return Simulation(scene).run(output=output, force=force, progress=progress)
+class _StopOnSignal:
+    """SIGINT/SIGTERM set ``sim._stop_signal``; the loop checkpoints at the end of the avalanche.
+    A second signal raises KeyboardInterrupt at once (the last checkpoint stays valid)."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self, sim: Simulation, enabled: bool):
+        self.sim = sim
+        self.enabled = enabled and threading.current_thread() is threading.main_thread()
+        self.old: dict[int, Any] = {}
+
+    def _handler(self, signum, frame):
+        if self.sim._stop_signal is not None:
+            raise KeyboardInterrupt
+        self.sim._stop_signal = signum
+
+    def __enter__(self):
+        self.sim._stop_signal = None
+        if self.enabled:
+            for s in self.SIGNALS:
+                self.old[s] = signal.signal(s, self._handler)
+        return self
+
+    def __exit__(self, *exc):
+        for s, h in self.old.items():
+            signal.signal(s, h)
+        return False
+
+
+def run_scene(scene: Any, output: str | None = None, force: bool = False, progress: Callable | None = None,
+              **kw: Any) -> str:
+    return Simulation(scene).run(output=output, force=force, progress=progress, **kw)
+
+
+def resume_run(path: str | Path, registry: Registry | None = None, progress: Callable | None = None,
+               **kw: Any) -> Simulation | None:
+    """Continue the run stored in ``path`` from its checkpoint, in place; return the Simulation, or
+    None when the run in ``path`` is already complete. The scene is the one stored in the file."""
+    from .config import scene_from_json
+    from .storage import read_run
+
+    with read_run(path) as f:
+        scene_json = f.attrs["scene"]
+        complete = bool(f.attrs.get("complete", False))
+        if not complete and "checkpoint" not in f:
+            raise RunError(f"{path}: has no checkpoint to resume from")
+        stored_versions = json.loads(f.attrs.get("versions", "{}"))
+    if complete:
+        return None
+    registry = registry or get_registry()
+    sim = Simulation(scene_from_json(scene_json, registry), registry=registry)
+    now = sim.versions()
+    for key in ("epframework", "numpy", "numba"):
+        if stored_versions.get(key) != now.get(key):
+            log.warning("%s: written with %s %s, resumed with %s: results may not be bit-identical",
+                        path, key, stored_versions.get(key), now.get(key))
+    sim.run(output=str(path), resume=True, progress=progress, **kw)
+    return sim
 
