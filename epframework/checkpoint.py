@@ -60,7 +60,7 @@ def check_finite(state: Any) -> None:
     for name, a in state.arrays.items():
         if a.dtype.kind in "fc" and not np.isfinite(a).all():
             bad = int(np.flatnonzero(~np.isfinite(a))[0])
-            raise RunError(f"non-finite stress: state array {name!r} holds {a.flat[bad]!r} at site {bad}")
+            raise RunError(f"non-finite stress: state array {name!r} holds {a.flat[bad].item()!r} at site {bad}")
 
 
 def writer_for(sim: Any, reason: str):

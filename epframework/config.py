@@ -8,6 +8,7 @@ so that an error names the plugin: ``kernel.eshelby.kappa: Input should be great
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
@@ -111,12 +112,17 @@ def build_scene_model(registry: Any) -> type[BaseModel]:
                 items = data.get(key)
                 if items is None:
                     continue
-                for i, item in enumerate(items if key == "observables" and isinstance(items, list) else [items]):
+                if key == "observables" and not isinstance(items, list):
+                    continue  # pydantic says "Input should be a valid list"
+                for i, item in enumerate(items if key == "observables" else [items]):
                     if not isinstance(item, dict):
                         continue
                     where = f"{key}[{i}]" if key == "observables" else key
                     if "name" not in item:
                         raise ValueError(f"{where}.name: missing; available {f} plugins: {', '.join(sorted(fam[f]))}")
+                    if not isinstance(item["name"], str):
+                        raise ValueError(f"{where}.name: should be a plugin name (a string), got "
+                                         f"{type(item['name']).__name__}; available: {', '.join(sorted(fam[f]))}")
                     if item["name"] not in fam[f]:
                         raise ValueError(
                             f"{where}.name: unknown {f} plugin {item['name']!r}; available: {', '.join(sorted(fam[f]))}"
@@ -159,7 +165,7 @@ def format_validation_error(err: ValidationError, single: dict[str, str] | None 
     single = single or {}
     lines = []
     for e in err.errors():
-        loc = [str(p) for p in e["loc"]]
+        loc = [_loc_part(p) for p in e["loc"]]
         if loc and loc[0] in single and len(loc) > 1:
             at = 2 if loc[0] == "observables" else 1
             if len(loc) > at and loc[at] != single[loc[0]]:
@@ -169,28 +175,55 @@ def format_validation_error(err: ValidationError, single: dict[str, str] | None 
         msg = e["msg"]
         if msg.startswith("Value error, "):
             msg = msg[len("Value error, "):]
-        lines.append(f"{'.'.join(loc)}: {msg}" if loc else msg)
+        msg = " ".join(str(msg).split())  # one line, whatever a validator put in its message
+        if loc:
+            lines.append(f"{'.'.join(loc)}: {msg}")
+        else:  # a model-level validator: our own messages start with their location (rule.name: ...)
+            lines.append(msg if re.match(r"^[\w\[\].']+: ", msg) else f"scene: {msg}")
     return "; ".join(lines)
+
+
+def _loc_part(p: Any) -> str:
+    """A location part as written in messages: names as they are, odd keys (``''``, ``'a b'``,
+    ``'x\\ny'``, non-strings) quoted with repr so the message stays one unambiguous line."""
+    if isinstance(p, int):
+        return str(p)
+    s = str(p)
+    return s if s.isidentifier() and s.isascii() else repr(p)
 
 
 def set_dotted(data: dict, key: str, value: Any) -> None:
     """Set ``a.b.0.c`` in nested dicts/lists (creating dicts as needed)."""
     parts = key.split(".")
+    if any(not p for p in parts):
+        raise SceneError(f"--set {key!r}: empty part in the dotted key")
     obj: Any = data
-    for i, part in enumerate(parts[:-1]):
+    for i, part in enumerate(parts):
+        here = ".".join(parts[:i]) or "the scene"
         if isinstance(obj, list):
-            obj = obj[int(part)]
-            continue
-        if part not in obj or obj[part] is None:
+            if not part.isdigit() or int(part) >= len(obj):
+                raise SceneError(f"--set {key}: {here} is a list of {len(obj)} item(s); {part!r} is not one of "
+                                 f"its indices 0..{len(obj) - 1}")
+            part = int(part)
+        elif not isinstance(obj, dict):
+            raise SceneError(f"--set {key}: {here} is not a section ({type(obj).__name__}), cannot set {key}")
+        if i == len(parts) - 1:
+            obj[part] = value
+            return
+        if isinstance(obj, dict) and (part not in obj or obj[part] is None):
             obj[part] = {}
         obj = obj[part]
-        if not isinstance(obj, (dict, list)):
-            raise SceneError(f"{'.'.join(parts[: i + 1])}: is not a section, cannot set {key}")
-    last = parts[-1]
-    if isinstance(obj, list):
-        obj[int(last)] = value
-    else:
-        obj[last] = value
+
+
+def _yaml_problem(e: BaseException) -> str:
+    if isinstance(e, yaml.YAMLError):
+        mark = getattr(e, "problem_mark", None)
+        where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
+        problem = getattr(e, "problem", None) or str(e)
+        return f"{where}: {' '.join(str(problem).split())}"
+    if isinstance(e, RecursionError):
+        return ": nested too deeply"
+    return f": bad value: {' '.join(str(e).split())}"  # e.g. !!int 0x, a date 2001-13-45
 
 
 def parse_override(text: str) -> tuple[str, Any]:
@@ -198,11 +231,14 @@ def parse_override(text: str) -> tuple[str, Any]:
     if "=" not in text:
         raise SceneError(f"--set {text!r}: expected dotted.key=VALUE")
     key, raw = text.split("=", 1)
+    key = key.strip()
+    if not key:
+        raise SceneError(f"--set {text!r}: expected dotted.key=VALUE")
     try:
         value = yaml.safe_load(raw)
-    except yaml.YAMLError as e:
-        raise SceneError(f"--set {key}: cannot read value {raw!r}: {e}") from None
-    return key.strip(), value
+    except (yaml.YAMLError, ValueError, TypeError, OverflowError, RecursionError) as e:
+        raise SceneError(f"--set {key}: cannot read value {raw!r}{_yaml_problem(e)}") from None
+    return key, value
 
 
 def read_scene_dict(path: str | Path) -> dict:
@@ -213,11 +249,8 @@ def read_scene_dict(path: str | Path) -> dict:
         raise SceneError(f"{path}: cannot read scene: {e.strerror or e}") from None
     try:
         data = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
-        problem = getattr(e, "problem", None) or str(e).splitlines()[0]
-        raise SceneError(f"{path}: malformed YAML{where}: {problem}") from None
+    except (yaml.YAMLError, ValueError, TypeError, OverflowError, RecursionError) as e:
+        raise SceneError(f"{path}: malformed YAML{_yaml_problem(e)}") from None
     if not isinstance(data, dict):
         raise SceneError(f"{path}: a scene must be a mapping of sections, got {type(data).__name__}")
     return data
@@ -228,10 +261,16 @@ def validate_scene(data: dict, registry: Any = None) -> BaseModel:
 
     registry = registry or get_registry()
     model = registry.scene_model()
+    if not isinstance(data, dict):
+        raise SceneError(f"scene: should be a mapping of sections, got {type(data).__name__}")
     try:
         return model.model_validate(data)
     except ValidationError as e:
         raise SceneError(format_validation_error(e, getattr(model, "__single_plugin__", {}))) from None
+    except RecursionError:
+        raise SceneError("scene: nested too deeply (a recursive YAML alias?)") from None
+    except Exception as e:  # a plugin validator that raised something else than ValueError
+        raise SceneError(f"scene: validation failed unexpectedly ({type(e).__name__}: {' '.join(str(e).split())})") from None
 
 
 def load_scene(path: str | Path, overrides: list[str] | tuple[str, ...] = (), registry: Any = None) -> BaseModel:

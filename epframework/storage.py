@@ -170,13 +170,13 @@ class Recorder:
             buf = self._buf[name] = []
             self._dtypes[name] = np.dtype(dtype)
         if self._dtypes[name].kind == "f" and not math.isfinite(value):
-            raise NonFiniteError(f"{self.gpath}/{name}: non-finite value {value!r} (never written)")
+            raise NonFiniteError(f"non-finite value {float(value)!r} recorded for {self.gpath}/{name} (never written)")
         buf.append(value)
 
     def write(self, name: str, array: Any) -> None:
         array = np.asarray(array)
         if array.dtype.kind in "fc" and not np.all(np.isfinite(array)):
-            raise NonFiniteError(f"{self.gpath}/{name}: non-finite values (never written)")
+            raise NonFiniteError(f"non-finite values recorded for {self.gpath}/{name} (never written)")
         g = self.group
         if name in g and g[name].shape == array.shape and g[name].dtype == array.dtype:
             g[name][...] = array  # in place: no new allocation in the file

@@ -1,0 +1,284 @@
+"""Checkpoints, resume, signals, fault injection and guards, in process (docs/reliability.md)."""
+import errno
+import os
+import signal
+
+import h5py
+import pytest
+
+from epframework import storage
+from epframework.config import validate_scene
+from epframework.errors import Interrupted, RunError
+from epframework.simulation import Simulation, resume_run
+from epframework.storage import WriteError
+
+from reliability_helpers import (
+    assert_identical,
+    checkpoint_avalanches,
+    datasets,
+    make_registry,
+    no_nonfinite,
+    scratch_files,
+    small_scene,
+)
+
+
+class Stop(BaseException):
+    """Stands for a crash at a chosen avalanche (the process dies; nothing runs after it)."""
+
+
+def stop_at(n):
+    def progress(sim):
+        if sim.state.counters["avalanches"] == n:
+            raise Stop
+
+    return progress
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """The uninterrupted run (checkpoints every 25 avalanches) and its datasets."""
+    p = tmp_path_factory.mktemp("ref") / "ref.h5"
+    Simulation(validate_scene(small_scene(p))).run()
+    return datasets(p)
+
+
+def crash_then_resume(path, at, **kw):
+    scene = validate_scene(small_scene(path, **kw))
+    with pytest.raises(Stop):
+        Simulation(scene).run(progress=stop_at(at))
+    assert scratch_files(path) == []  # the work file is scratch and removed
+    return resume_run(path)
+
+
+def test_uninterrupted_file_is_complete(tmp_path):
+    p = tmp_path / "r.h5"
+    sim = Simulation(validate_scene(small_scene(p, avalanches=50)))
+    sim.run()
+    with h5py.File(p) as f:
+        assert bool(f.attrs["complete"]) and f["checkpoint"].attrs["reason"] == "final"
+        assert f["observables/xmin/x_min"].shape == (50,)
+        assert int(f["checkpoint"].attrs["avalanches"]) == sim.state.counters["avalanches"]
+    assert scratch_files(p) == []
+    assert resume_run(p) is None  # complete: nothing to resume
+
+
+@pytest.mark.parametrize("at", [1, 37, 150, 299])
+def test_resume_is_bit_identical(tmp_path, reference, at):
+    sim = crash_then_resume(tmp_path / "r.h5", at)
+    assert sim.state.counters["measured"] == 300
+    assert_identical(tmp_path / "r.h5", reference)
+
+
+def test_resume_twice_with_other_cadence_and_flush(tmp_path, reference):
+    """Checkpoint cadence and flush size never change the results."""
+    p = tmp_path / "r.h5"
+    scene = validate_scene(small_scene(p, every=3, flush_every=1))
+    with pytest.raises(Stop):
+        Simulation(scene).run(progress=stop_at(100))
+    assert checkpoint_avalanches(p) == 99
+    with pytest.raises(Stop):
+        resume_run(p, progress=stop_at(205), checkpoint_every_avalanches=50)
+    assert checkpoint_avalanches(p) == 199
+    resume_run(p, checkpoint_every_avalanches=0)
+    assert_identical(p, reference)
+    with h5py.File(p) as f:
+        import json
+
+        assert [s["from_avalanche"] for s in json.loads(f.attrs["sessions"])] == [0, 99, 199]
+
+
+def test_wall_time_checkpoints(tmp_path):
+    p = tmp_path / "r.h5"
+    d = small_scene(p, avalanches=200, every=0)
+    d["output"]["checkpoint_every_s"] = 1e-9  # every avalanche
+    with pytest.raises(Stop):
+        Simulation(validate_scene(d)).run(progress=stop_at(60))
+    assert checkpoint_avalanches(p) == 60  # the checkpoint after avalanche 60 came before the crash
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_signal_ends_the_avalanche_and_checkpoints(tmp_path, reference, signum):
+    p = tmp_path / "r.h5"
+    sent = []
+
+    def progress(sim):
+        if sim.state.counters["avalanches"] == 123 and not sent:
+            sent.append(1)
+            os.kill(os.getpid(), signum)
+
+    with pytest.raises(Interrupted) as e:
+        Simulation(validate_scene(small_scene(p, every=1000))).run(progress=progress)
+    assert e.value.signum == signum and f"ep run --resume {p}" in str(e.value)
+    with h5py.File(p) as f:
+        assert f["checkpoint"].attrs["reason"] == "signal" and not f.attrs["complete"]
+    # the avalanche during which the signal came (the 124th) was finished and is in the checkpoint
+    assert checkpoint_avalanches(p) == 124
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handlers restored
+    resume_run(p)
+    assert_identical(p, reference)
+
+
+# --------------------------------------------------------------------------- fault injection
+def _failing_copy(fail_on, exc, half=True):
+    """copy_file that works until call ``fail_on``, then writes half of the file and raises ``exc``."""
+    real = storage.copy_file
+    calls = []
+
+    def copy(src, dst, chunk=1 << 22):
+        calls.append(dst)
+        if len(calls) < fail_on:
+            return real(src, dst, chunk)
+        if half:
+            data = open(src, "rb").read()
+            with open(dst, "wb") as f:
+                f.write(data[: len(data) // 2])
+        raise exc
+
+    return copy
+
+
+@pytest.mark.parametrize(
+    "exc,expect",
+    [
+        (OSError(errno.EIO, "Input/output error"), "input/output error (EIO)"),
+        (OSError(errno.ENOSPC, "No space left on device"), "no space left on device (ENOSPC)"),
+        (PermissionError(errno.EACCES, "Permission denied"), "permission denied"),
+    ],
+    ids=["write-fails-midway", "disk-full", "permission"],
+)
+def test_failed_checkpoint_write_keeps_the_previous_one(tmp_path, reference, monkeypatch, exc, expect):
+    p = tmp_path / "r.h5"
+    monkeypatch.setattr(storage, "copy_file", _failing_copy(4, exc))  # checkpoints: start, 25, 50, then 75 fails
+    with pytest.raises(WriteError) as e:
+        Simulation(validate_scene(small_scene(p))).run()
+    msg = str(e.value)
+    assert expect in msg and "checkpoint at avalanche 50" in msg and f"ep run --resume {p}" in msg, msg
+    assert "\n" not in msg
+    assert checkpoint_avalanches(p) == 50 and scratch_files(p) == []
+    monkeypatch.undo()
+    resume_run(p)
+    assert_identical(p, reference)
+
+
+def test_disk_full_while_appending_data(tmp_path, reference, monkeypatch):
+    """ENOSPC from the HDF5 layer (appending events to the work file) between checkpoints."""
+    p = tmp_path / "r.h5"
+    real = storage.Recorder.flush
+    n = []
+
+    def flush(self):
+        n.append(1)
+        if len(n) > 60:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        real(self)
+
+    monkeypatch.setattr(storage.Recorder, "flush", flush)
+    with pytest.raises(WriteError, match=r"no space left on device \(ENOSPC\); .* holds the checkpoint at avalanche"):
+        Simulation(validate_scene(small_scene(p))).run()
+    kept = checkpoint_avalanches(p)
+    assert 0 < kept < 300
+    monkeypatch.undo()
+    resume_run(p)
+    assert_identical(p, reference)
+
+
+def test_cannot_create_the_first_file(tmp_path, monkeypatch):
+    """No checkpoint yet: the error says nothing was written; no file, no scratch left."""
+    p = tmp_path / "r.h5"
+    monkeypatch.setattr(storage, "copy_file", _failing_copy(1, PermissionError(errno.EACCES, "Permission denied")))
+    with pytest.raises(WriteError, match="permission denied; nothing was written"):
+        Simulation(validate_scene(small_scene(p))).run()
+    assert not p.exists() and scratch_files(p) == []
+
+
+@pytest.mark.skipif(hasattr(os, "geteuid") and os.geteuid() == 0,
+                    reason="root writes into read-only directories; the monkeypatched EACCES tests cover it")
+def test_read_only_directory(tmp_path):
+    d = tmp_path / "ro"
+    d.mkdir()
+    d.chmod(0o555)
+    try:
+        with pytest.raises(RunError, match="permission denied"):
+            Simulation(validate_scene(small_scene(d / "r.h5"))).run()
+    finally:
+        d.chmod(0o755)
+
+
+def test_read_only_directory_as_seen_by_the_writer(tmp_path, monkeypatch):
+    """os.access says the directory is not writable: refused before anything is computed."""
+    monkeypatch.setattr(storage.os, "access", lambda *a, **k: False)
+    with pytest.raises(RunError, match=r"cannot write in .*: permission denied"):
+        Simulation(validate_scene(small_scene(tmp_path / "r.h5"))).run()
+
+
+def test_output_directory_is_created_or_refused(tmp_path):
+    Simulation(validate_scene(small_scene(tmp_path / "a" / "b" / "r.h5", avalanches=5))).run()
+    assert (tmp_path / "a" / "b" / "r.h5").exists()
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(RunError, match="cannot create the output directory .*: a file is in the way"):
+        Simulation(validate_scene(small_scene(tmp_path / "file" / "r.h5"))).run()
+
+
+def test_existing_output_needs_force(tmp_path):
+    p = tmp_path / "r.h5"
+    p.write_bytes(b"precious")
+    with pytest.raises(RunError, match="exists; pass --force"):
+        Simulation(validate_scene(small_scene(p, avalanches=5))).run()
+    assert p.read_bytes() == b"precious"
+    Simulation(validate_scene(small_scene(p, avalanches=5))).run(force=True)
+    assert checkpoint_avalanches(p) > 0
+
+
+def test_resume_refuses_what_it_cannot_resume(tmp_path):
+    with pytest.raises(RunError, match="no such file"):
+        resume_run(tmp_path / "nope.h5")
+    (tmp_path / "junk.h5").write_bytes(b"\x89HDF\r\n\x1a\n torn")
+    with pytest.raises(RunError, match="not a readable HDF5 run file"):
+        resume_run(tmp_path / "junk.h5")
+
+
+# --------------------------------------------------------------------------- guards
+@pytest.mark.parametrize("value", [float("nan"), float("inf"), float("-inf")])
+def test_nonfinite_stress_stops_the_run_and_is_never_written(tmp_path, value):
+    reg = make_registry()
+    p = tmp_path / "r.h5"
+    d = small_scene(p)
+    d["driver"] = {"name": "poison_test", "avalanches": 300, "transient_strain": 1.0, "at": 45, "value": value}
+    scene = reg.scene_model().model_validate(d)
+    with pytest.raises(RunError) as e:
+        Simulation(scene, registry=reg).run()
+    msg = str(e.value)
+    assert msg.startswith("avalanche 45: ") and "non-finite" in msg and "nothing after avalanche 25 was written" in msg, msg
+    assert no_nonfinite(p) and checkpoint_avalanches(p) == 25
+
+
+def test_nonfinite_state_caught_at_checkpoint_without_observables(tmp_path):
+    """−inf on a site that never yields reaches no recorded value: the checkpoint refuses the state."""
+    reg = make_registry()
+    p = tmp_path / "r.h5"
+    d = small_scene(p, observables=[{"name": "avalanches"}])
+    d["driver"] = {"name": "poison_test", "avalanches": 300, "transient_strain": 1.0, "at": 45, "value": float("-inf")}
+    with pytest.raises(RunError, match=r"avalanche 50: non-finite stress: state array 'sigma' holds -inf at site 3; "
+                                       r"nothing after avalanche 25 was written"):
+        Simulation(reg.scene_model().model_validate(d), registry=reg).run()
+    assert no_nonfinite(p) and checkpoint_avalanches(p) == 25
+
+
+def test_positive_fourier_mode_is_refused_before_the_run(tmp_path):
+    reg = make_registry()
+    p = tmp_path / "r.h5"
+    d = small_scene(p, kernel={"name": "unstable_test"})
+    with pytest.raises(RunError, match=r"kernel unstable_test: positive Fourier mode G_q = 0.5"):
+        Simulation(reg.scene_model().model_validate(d), registry=reg).run()
+    assert not p.exists() and scratch_files(p) == []
+
+
+def test_endless_avalanche_names_max_steps(tmp_path):
+    """κ = 0 conserves stress: once the mean stress nears the threshold avalanches need not end."""
+    p = tmp_path / "r.h5"
+    d = small_scene(p, shape=(8, 8), kernel={"name": "eshelby", "kappa": 0.0}, max_steps=2000)
+    with pytest.raises(RunError, match=r"avalanche \d+ did not stop within numerics.max_steps = 2000 steps") as e:
+        Simulation(validate_scene(d)).run()
+    assert "\n" not in str(e.value) and "was written" in str(e.value)
+    assert no_nonfinite(p)
