@@ -236,7 +236,7 @@ def parse_override(text: str) -> tuple[str, Any]:
         raise SceneError(f"--set {text!r}: expected dotted.key=VALUE")
     try:
         value = yaml.safe_load(raw)
-    except (yaml.YAMLError, ValueError, TypeError, OverflowError, RecursionError) as e:
+    except Exception as e:
         raise SceneError(f"--set {key}: cannot read value {raw!r}{_yaml_problem(e)}") from None
     return key, value
 
@@ -249,7 +249,7 @@ def read_scene_dict(path: str | Path) -> dict:
         raise SceneError(f"{path}: cannot read scene: {e.strerror or e}") from None
     try:
         data = yaml.safe_load(text)
-    except (yaml.YAMLError, ValueError, TypeError, OverflowError, RecursionError) as e:
+    except Exception as e:  # PyYAML's constructors also raise ValueError, IndexError, RecursionError...
         raise SceneError(f"{path}: malformed YAML{_yaml_problem(e)}") from None
     if not isinstance(data, dict):
         raise SceneError(f"{path}: a scene must be a mapping of sections, got {type(data).__name__}")

@@ -120,7 +120,6 @@ class Simulation:
         (0 turns one off). With ``handle_signals`` (main thread only) SIGINT/SIGTERM end the current
         avalanche, write a checkpoint and raise :class:`~epframework.errors.Interrupted`.
         """
-        from . import checkpoint
         from .storage import RunWriter
 
         path = Path(output or self.scene.output.path)
@@ -132,6 +131,13 @@ class Simulation:
         if not resume:
             writer.check_new(force)  # before any computation
         self._t0 = time.perf_counter()
+        with _StopOnSignal(self, handle_signals):
+            self._run(writer, resume, progress)
+        return str(path)
+
+    def _run(self, writer, resume: bool, progress) -> None:
+        from . import checkpoint
+
         self.build()  # a refused kernel (positive Fourier mode...) stops here: nothing is written
         try:
             if resume:
@@ -147,8 +153,7 @@ class Simulation:
                     rec.truncate(lengths.get(rec.gpath, {}))
             else:
                 self._checkpoint("start")
-            with _StopOnSignal(self, handle_signals):
-                self._loop(writer, progress)
+            self._loop(writer, progress)
             for obs in self.observables:
                 obs.finish(self.state)
             self._checkpoint("final", final=True)
@@ -157,7 +162,6 @@ class Simulation:
             raise
         finally:
             self.wall_s = self.elapsed() - self.wall_before
-        return str(path)
 
     def _timing(self) -> dict[str, Any]:
         c = self.state.counters
