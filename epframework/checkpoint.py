@@ -27,6 +27,11 @@ from .errors import RunError
 CHECKPOINT_FORMAT = "epframework-checkpoint/1"
 
 
+def text(v: Any) -> str:
+    """An attribute as str (checkpoint attributes are stored as fixed-length bytes)."""
+    return v.decode() if isinstance(v, bytes) else str(v)
+
+
 def _put(group: Any, name: str, value: np.ndarray) -> None:
     """Write ``value`` as dataset ``name``, in place when shape and dtype match (no file growth)."""
     value = np.asarray(value)
@@ -74,23 +79,27 @@ def writer_for(sim: Any, reason: str):
         _put_tree(g.require_group("observables"),
                   {cfg.name: dict(obs.state_dict()) for obs, cfg in zip(sim.observables, sim.scene.observables)})
         c = st.counters
-        g.attrs["format"] = CHECKPOINT_FORMAT
-        g.attrs["avalanches"] = int(c["avalanches"])
-        g.attrs["measured"] = int(c["measured"])
-        g.attrs["reason"] = reason
-        g.attrs["written"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
-        g.attrs["wall_s"] = float(sim.elapsed())
-        g.attrs["counters"] = json.dumps(dict(c))  # floats round-trip exactly (shortest repr)
-        g.attrs["numpy_streams"] = json.dumps(streams["numpy"])
-        g.attrs["lengths"] = json.dumps(lengths)
+        a = g.attrs
+        # strings as fixed-length ASCII: rewriting a variable-length string attribute leaves ~4 KiB of
+        # dead global-heap space in the file at every checkpoint
+        a["format"] = np.bytes_(CHECKPOINT_FORMAT)
+        a["avalanches"] = int(c["avalanches"])
+        a["measured"] = int(c["measured"])
+        a["reason"] = np.bytes_(reason)
+        a["written"] = np.bytes_(time.strftime("%Y-%m-%dT%H:%M:%S%z"))
+        a["wall_s"] = float(sim.elapsed())
+        a["counters"] = np.bytes_(json.dumps(dict(c)))  # floats round-trip exactly (shortest repr)
+        a["numpy_streams"] = np.bytes_(json.dumps(streams["numpy"]))
+        a["lengths"] = np.bytes_(json.dumps(lengths))
 
     return write
 
 
 def restore(sim: Any, g: Any) -> dict[str, dict[str, int]]:
     """Put the checkpoint ``g`` back into a freshly built simulation; return the dataset lengths."""
-    if g.attrs.get("format") != CHECKPOINT_FORMAT:
-        raise RunError(f"checkpoint: unknown format {g.attrs.get('format')!r} (expected {CHECKPOINT_FORMAT})")
+    fmt = text(g.attrs.get("format", ""))
+    if fmt != CHECKPOINT_FORMAT:
+        raise RunError(f"checkpoint: unknown format {fmt!r} (expected {CHECKPOINT_FORMAT})")
     st = sim.state
     saved = _get_tree(g["state"])
     if set(saved) != set(st.arrays):

@@ -20,6 +20,8 @@ def summarize_run(path: str) -> dict[str, Any]:
             "observables": {},
             "timing": {k: (v.item() if hasattr(v, "item") else v) for k, v in f["timing"].attrs.items()}
             if "timing" in f else {},
+            "complete": bool(f.attrs.get("complete", True)),
+            "checkpoint_avalanches": int(f["checkpoint"].attrs["avalanches"]) if "checkpoint" in f else None,
         }
         for name, g in f["observables"].items():
             plugin = g.attrs.get("plugin", name)
@@ -49,6 +51,9 @@ def format_summary(info: dict[str, Any]) -> str:
         if "mean" in s and "sem" in s:
             parts.insert(0, f"{s['mean']:.6g} ± {s['sem']:.2g}")
         lines.append(f"  {name}: " + ", ".join(parts))
+    if not info.get("complete", True):
+        lines.append(f"  status: incomplete, checkpoint at avalanche {info.get('checkpoint_avalanches')} "
+                     f"(continue with: ep run --resume {info['path']}; histograms are written at the end)")
     t = info.get("timing", {})
     if t:
         lines.append(f"  timing: {t.get('wall_s', 0):.2f} s, {t.get('steps')} steps, {t.get('avalanches')} avalanches")

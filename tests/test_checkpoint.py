@@ -56,7 +56,7 @@ def test_uninterrupted_file_is_complete(tmp_path):
     sim = Simulation(validate_scene(small_scene(p, avalanches=50)))
     sim.run()
     with h5py.File(p) as f:
-        assert bool(f.attrs["complete"]) and f["checkpoint"].attrs["reason"] == "final"
+        assert bool(f.attrs["complete"]) and f["checkpoint"].attrs["reason"] == b"final"
         assert f["observables/xmin/x_min"].shape == (50,)
         assert int(f["checkpoint"].attrs["avalanches"]) == sim.state.counters["avalanches"]
     assert scratch_files(p) == []
@@ -111,7 +111,7 @@ def test_signal_ends_the_avalanche_and_checkpoints(tmp_path, reference, signum):
         Simulation(validate_scene(small_scene(p, every=1000))).run(progress=progress)
     assert e.value.signum == signum and f"ep run --resume {p}" in str(e.value)
     with h5py.File(p) as f:
-        assert f["checkpoint"].attrs["reason"] == "signal" and not f.attrs["complete"]
+        assert f["checkpoint"].attrs["reason"] == b"signal" and not f.attrs["complete"]
     # the avalanche during which the signal came (the 124th) was finished and is in the checkpoint
     assert checkpoint_avalanches(p) == 124
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handlers restored
@@ -282,3 +282,13 @@ def test_endless_avalanche_names_max_steps(tmp_path):
         Simulation(validate_scene(d)).run()
     assert "\n" not in str(e.value) and "was written" in str(e.value)
     assert no_nonfinite(p)
+
+
+def test_frequent_checkpoints_do_not_grow_the_file(tmp_path):
+    """Checkpoints overwrite the state in place (fixed-length attributes, same-shape datasets)."""
+    sizes = []
+    for every in (1, 0):
+        p = tmp_path / f"r{every}.h5"
+        Simulation(validate_scene(small_scene(p, avalanches=150, every=every, flush_every=1000))).run()
+        sizes.append(p.stat().st_size)
+    assert sizes[0] < 1.05 * sizes[1], sizes

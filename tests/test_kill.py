@@ -146,7 +146,7 @@ def test_signal_through_the_cli(tmp_path, cli_scene, sig, code):
     assert p.returncode == code, err
     assert f"continue with: ep run --resume {out}" in err and "Traceback" not in err
     with h5py.File(out) as f:
-        assert f["checkpoint"].attrs["reason"] == "signal" and not f.attrs["complete"]
+        assert f["checkpoint"].attrs["reason"] == b"signal" and not f.attrs["complete"]
         n = int(f["checkpoint"].attrs["avalanches"])
         assert json.loads(f.attrs["scene"])["output"]["checkpoint_every_s"] == 0  # the CLI option is stored
     assert 0 < n < 4000
