@@ -204,7 +204,10 @@ class Observable(Plugin):
         pass
 
     def state_dict(self) -> dict[str, np.ndarray]:
-        """Accumulators to checkpoint (per-event data live in the recorder)."""
+        """Accumulators to checkpoint (per-event data live in the recorder): everything the observable
+        changes after ``start``, or a resumed run is not bit-identical. Values are numpy arrays (nested
+        dicts allowed); ``load_state_dict`` gets them back after ``start`` on resume. Do not keep h5py
+        objects across calls: the run file is reopened at every checkpoint (use ``self.rec.group``)."""
         return {}
 
     def load_state_dict(self, d: dict[str, np.ndarray]) -> None:
