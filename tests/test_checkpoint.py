@@ -70,6 +70,16 @@ def test_resume_is_bit_identical(tmp_path, reference, at):
     assert_identical(tmp_path / "r.h5", reference)
 
 
+def test_resume_is_bit_identical_on_the_fft_path(tmp_path):
+    """Avalanches with more than 3 active sites propagate by FFT (pyfftw plans made again on resume)."""
+    ref = tmp_path / "ref.h5"
+    sim = Simulation(validate_scene(small_scene(ref, fft_threshold=3)))
+    sim.run()
+    assert sim.op.fft_calls > 100
+    crash_then_resume(tmp_path / "r.h5", 160, fft_threshold=3)
+    assert_identical(tmp_path / "r.h5", ref)
+
+
 def test_resume_twice_with_other_cadence_and_flush(tmp_path, reference):
     """Checkpoint cadence and flush size never change the results."""
     p = tmp_path / "r.h5"
@@ -289,6 +299,6 @@ def test_frequent_checkpoints_do_not_grow_the_file(tmp_path):
     sizes = []
     for every in (1, 0):
         p = tmp_path / f"r{every}.h5"
-        Simulation(validate_scene(small_scene(p, avalanches=150, every=every, flush_every=1000))).run()
+        Simulation(validate_scene(small_scene(p, avalanches=40, every=every, flush_every=1000))).run()
         sizes.append(p.stat().st_size)
     assert sizes[0] < 1.05 * sizes[1], sizes

@@ -51,8 +51,9 @@ def _child_run(scene, path):
 
 def test_sigkill_at_random_moments_then_resume(tmp_path):
     # 32×32, checkpoints every 20 avalanches and appends every 9: a run spends its time about evenly
-    # between avalanches and checkpoint writes, so the kills land in both
-    d = small_scene(tmp_path / "ref.h5", shape=(32, 32), avalanches=250, every=20, flush_every=9)
+    # between avalanches and checkpoint writes, so the kills land in both; fft_threshold = 4 makes
+    # avalanches use both propagation paths (kernel columns and FFT)
+    d = small_scene(tmp_path / "ref.h5", shape=(32, 32), avalanches=250, every=20, flush_every=9, fft_threshold=4)
     scene = validate_scene(d)
     Simulation(scene).run()  # compiles (or loads) the numba code once, before forking
     ref = datasets(tmp_path / "ref.h5")
