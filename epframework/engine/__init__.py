@@ -4,5 +4,5 @@ stress propagation (real-space kernel columns and FFT convolution), initial stre
 Importing this package compiles (or loads from numba's cache) the engine; ``import epframework``
 alone does not.
 """
-from .propagator import Propagator, add_column, initial_stress  # noqa: F401
+from .propagator import Propagator, add_column, add_columns_scan, initial_stress, scan_unstable, stream_pass  # noqa: F401
 from .rng import normal, uniform  # noqa: F401

@@ -16,7 +16,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import overload
 
 from ..errors import RunError
 from ..lattice import lattice_q2  # noqa: F401  (re-exported)
@@ -56,13 +57,125 @@ def add_column(sigma, greal3, j, amount):
             d1 = i1 - j1
             if d1 < 0:
                 d1 += L1
+            _row_add(sigma, (i0 * L1 + i1) * L2, greal3[d0, d1], a, j2, L2)
+
+
+@njit(inline="always", cache=True)
+def _row_add(sigma, base, g, a, j2, L2):
+    """``sigma[base + i2] += a * g[(i2 − j2) mod L2]`` for i2 in 0..L2−1, as two contiguous runs.
+
+    Unsigned indices: numba then knows no index is negative, drops its wrap-around handling and
+    LLVM vectorizes the runs (3× faster than signed indexing)."""
+    off = L2 - j2
+    for t in range(j2):  # i2 < j2 ↔ d2 = i2 − j2 + L2
+        sigma[np.uint64(base + t)] += a * g[np.uint64(t + off)]
+    b2 = base + j2
+    for t in range(off):  # i2 ≥ j2 ↔ d2 = i2 − j2
+        sigma[np.uint64(b2 + t)] += a * g[np.uint64(t)]
+
+
+def threshold_at(thr, i):
+    """``thr[i]`` for a threshold array, ``thr`` for a uniform (scalar) threshold; resolved at
+    compile time, so the engine's loops take either (a scalar saves one memory stream)."""
+    return thr if np.ndim(thr) == 0 else thr[i]
+
+
+@overload(threshold_at, inline="always")
+def _threshold_at(thr, i):
+    if isinstance(thr, types.Array):
+        return lambda thr, i: thr[np.uint64(i)]
+    return lambda thr, i: thr
+
+
+@njit(inline="always", cache=True)
+def _row_add_count(sigma, base, g, a, j2, L2, thr):
+    """:func:`_row_add` that also counts the row's sites with ``sigma > threshold`` after the update,
+    in the same vectorized loop."""
+    off = L2 - j2
+    b2 = base + j2
+    cnt = 0
+    for t in range(j2):
+        v = sigma[np.uint64(base + t)] + a * g[np.uint64(t + off)]
+        sigma[np.uint64(base + t)] = v
+        cnt += v > threshold_at(thr, base + t)
+    for t in range(off):
+        v = sigma[np.uint64(b2 + t)] + a * g[np.uint64(t)]
+        sigma[np.uint64(b2 + t)] = v
+        cnt += v > threshold_at(thr, b2 + t)
+    return cnt
+
+
+@njit(cache=True)
+def add_columns_scan(sigma, greal3, sites, amounts, na, thr, cand):
+    """``sigma += Σ_{k<na} amounts[k] G(· − sites[k])`` in one pass, listing the unstable sites.
+
+    The pass goes row by row along the last axis; each row receives the ``na`` columns in the order
+    k = 0, 1, … while it is in cache, so every element gets exactly the additions of ``na`` successive
+    :func:`add_column` calls, in the same order (bit-identical results), with one sweep over ``sigma``.
+    Fused into the last column's loop: a count of the sites with ``sigma > thr``; rows where it is
+    not zero are listed into ``cand`` (increasing site order). Returns the number listed.
+    ``thr`` is the threshold array or a scalar (uniform threshold: one memory stream less).
+    O(na N) additions, one read/write of ``sigma``; ``na ≥ 1``.
+    """
+    L0, L1, L2 = greal3.shape
+    L12 = L1 * L2
+    j0 = np.empty(na, np.int64)
+    j1 = np.empty(na, np.int64)
+    j2 = np.empty(na, np.int64)
+    a = np.empty(na, greal3.dtype)
+    for k in range(na):
+        j = sites[k]
+        j0[k] = j // L12
+        r = j - j0[k] * L12
+        j1[k] = r // L2
+        j2[k] = r - j1[k] * L2
+        a[k] = amounts[k]
+    last = na - 1
+    nc = 0
+    for i0 in range(L0):
+        for i1 in range(L1):
             base = (i0 * L1 + i1) * L2
-            # i2 < j2 ↔ d2 = i2 − j2 + L2 ; i2 ≥ j2 ↔ d2 = i2 − j2: two contiguous runs
-            off = L2 - j2
-            for i2 in range(j2):
-                sigma[base + i2] += a * greal3[d0, d1, i2 + off]
-            for i2 in range(j2, L2):
-                sigma[base + i2] += a * greal3[d0, d1, i2 - j2]
+            for k in range(last):
+                d0 = i0 - j0[k]
+                if d0 < 0:
+                    d0 += L0
+                d1 = i1 - j1[k]
+                if d1 < 0:
+                    d1 += L1
+                _row_add(sigma, base, greal3[d0, d1], a[k], j2[k], L2)
+            d0 = i0 - j0[last]
+            if d0 < 0:
+                d0 += L0
+            d1 = i1 - j1[last]
+            if d1 < 0:
+                d1 += L1
+            cnt = _row_add_count(sigma, base, greal3[d0, d1], a[last], j2[last], L2, thr)
+            if cnt > 0:
+                for i2 in range(L2):
+                    if sigma[base + i2] > threshold_at(thr, base + i2):
+                        cand[nc] = base + i2
+                        nc += 1
+    return nc
+
+
+@njit(cache=True)
+def scan_unstable(sigma, thr, cand):
+    """Write every site with ``sigma > thr`` (array or scalar) to ``cand`` in increasing order;
+    return the count."""
+    nc = 0
+    for i in range(sigma.size):
+        if sigma[np.uint64(i)] > threshold_at(thr, i):
+            cand[nc] = i
+            nc += 1
+    return nc
+
+
+@njit(cache=True)
+def stream_pass(sigma, c):
+    """The memory floor of one integration step: read and write the whole stress array once
+    (``sigma += c``; the benchmarks call it with c = 0, which the compiler cannot assume)."""
+    for i in range(sigma.size):
+        sigma[np.uint64(i)] += c
 
 
 class Propagator:

@@ -22,29 +22,39 @@ def _kernel():
         return _compiled
     from numba import njit
 
-    from epframework.engine import add_column, uniform
+    from epframework.engine import add_columns_scan, scan_unstable, uniform
 
     @njit(cache=True)
-    def picard_avalanche(sigma, thr, active, eps, deps, alist, amt, touched, tflag, greal3,
+    def picard_avalanche(sigma, thr, active, eps, deps, alist, aold, amt, cand, touched, tflag, greal3,
                          dt, p_on, p_off, rng, fft_threshold, max_steps, entry, ints, acc):
         """Forward-Euler avalanche of the Picard model (γ̇ = 0, τ = 1).
 
         Per step: every active site j relaxes δε_j = Σ_j dt (all amounts from the stresses at the
-        start of the step), Σ += G ∗ δε (real-space columns here, or by FFT in the caller when more
-        than ``fft_threshold`` sites are active: status NEED_FFT, re-entered with entry = 1); then the
-        switching pass: an active site turns off with probability p_off, an inactive site with
-        Σ_i > Σth_i turns on with probability p_on. Ends when no site is active and every Σ_i ≤ Σth_i.
+        start of the step), Σ += G ∗ δε (real-space columns here, in one pass that also lists the
+        unstable sites ``cand``; or by FFT in the caller when more than ``fft_threshold`` sites are
+        active: status NEED_FFT, re-entered with entry = 1, which rebuilds ``cand`` by a scan); then
+        the switching pass over the active sites and ``cand`` only, in increasing site order: an
+        active site turns off with probability p_off, an inactive site with Σ_i > Σth_i turns on
+        with probability p_on. A step with no active site changes no stress, so ``cand`` stays valid
+        and the step costs O(len(cand)), not O(N). Ends when no site is active and every Σ_i ≤ Σth_i.
 
-        ints = [n_active, n_touched, steps]; acc = [size]. Returns a status code.
+        The random draws happen for the same sites in the same order as in a full scan of the
+        lattice, so the trajectory does not depend on this bookkeeping.
+
+        ints = [n_active, n_touched, steps, n_cand, columns, fft_steps]; acc = [size].
+        Returns a status code.
         """
-        n = sigma.size
         na = ints[0]
         nt = ints[1]
         steps = ints[2]
+        nc = ints[3]
+        cols = ints[4]
         size = acc[0]
         skip_prop = entry == 1
+        if skip_prop:
+            nc = scan_unstable(sigma, thr, cand)
         while True:
-            if not skip_prop:
+            if not skip_prop and na > 0:
                 for k in range(na):
                     amt[k] = sigma[alist[k]] * dt
                 if na > fft_threshold:
@@ -53,6 +63,9 @@ def _kernel():
                     ints[0] = na
                     ints[1] = nt
                     ints[2] = steps
+                    ints[3] = nc
+                    ints[4] = cols
+                    ints[5] += 1
                     acc[0] = size
                     return 1
                 for k in range(na):
@@ -60,22 +73,33 @@ def _kernel():
                     a = amt[k]
                     eps[j] += a
                     size += a
-                    add_column(sigma, greal3, j, a)
+                nc = add_columns_scan(sigma, greal3, alist, amt, na, thr, cand)
+                cols += na
             skip_prop = False
             steps += 1
+            # switching: merge the (sorted) active list and the (sorted) unstable list
+            nold = na
+            for k in range(nold):
+                aold[k] = alist[k]
             na = 0
-            unstable = False
-            for i in range(n):
-                if active[i]:
+            ka = 0
+            kc = 0
+            while ka < nold or kc < nc:
+                ia = aold[ka] if ka < nold else -1
+                ic = cand[kc] if kc < nc else -1
+                if ia >= 0 and (ic < 0 or ia <= ic):
+                    i = ia
+                    ka += 1
+                    if ic == ia:
+                        kc += 1
                     if uniform(rng) < p_off:
                         active[i] = 0
-                        if sigma[i] > thr[i]:
-                            unstable = True
                     else:
                         alist[na] = i
                         na += 1
-                elif sigma[i] > thr[i]:
-                    unstable = True
+                else:
+                    i = ic
+                    kc += 1
                     if uniform(rng) < p_on:
                         active[i] = 1
                         alist[na] = i
@@ -84,7 +108,7 @@ def _kernel():
                             tflag[i] = 1
                             touched[nt] = i
                             nt += 1
-            if na == 0 and not unstable:
+            if na == 0 and nc == 0:
                 status = 0
                 break
             if steps >= max_steps:
@@ -93,6 +117,8 @@ def _kernel():
         ints[0] = na
         ints[1] = nt
         ints[2] = steps
+        ints[3] = nc
+        ints[4] = cols
         acc[0] = size
         return status
 
@@ -130,8 +156,12 @@ class Picard(ActivationRule):
         st.add("sigma0", s0.copy())
         st.add("sigma", s0)
         st.add("threshold", np.full(n, self.config.sigma_th, dtype=dtype))
+        # the threshold is the same on every site and never changes: the compiled loop compares with
+        # the scalar (of the stress dtype, so exactly the array's value) and reads one array less
+        self._thr = np.dtype(dtype).type(self.config.sigma_th)
         st.add("active", np.zeros(n, dtype=np.uint8))
-        st.add("eps", np.zeros(n, dtype=np.float64 if dtype == np.float64 else dtype))
+        # plastic strain in float64 whatever the stress dtype: Σ is recomputed exactly from it (resync)
+        st.add("eps", np.zeros(n, dtype=np.float64))
         self.p_on = -math.expm1(-dt / self.config.tau_on)
         self.p_off = -math.expm1(-dt / self.config.tau_off)
         self.dt = dt
@@ -142,12 +172,16 @@ class Picard(ActivationRule):
         # work buffers (all zero / irrelevant between avalanches, so not part of the state)
         self._deps = np.zeros(n, dtype=dtype)
         self._alist = np.zeros(n, dtype=np.int64)
+        self._aold = np.zeros(n, dtype=np.int64)
+        self._cand = np.zeros(n, dtype=np.int64)
         self._amt = np.zeros(n, dtype=dtype)
         self._touched = np.zeros(n, dtype=np.int64)
         self._tflag = np.zeros(n, dtype=np.uint8)
-        self._ints = np.zeros(3, dtype=np.int64)
+        self._ints = np.zeros(6, dtype=np.int64)
         self._acc = np.zeros(1, dtype=np.float64)
         self._kern = _kernel()
+        self.columns = 0  # kernel columns added in real space, all avalanches (engine statistics)
+        self.fft_steps = 0  # integration steps propagated by FFT
 
     def relax(self, state, op, load: Load) -> Event:
         sigma, eps, active = state["sigma"], state["eps"], state["active"]
@@ -157,12 +191,12 @@ class Picard(ActivationRule):
         alist[0] = k
         self._touched[0] = k
         self._tflag[k] = 1
-        ints[:] = (1, 1, 0)
+        ints[:] = (1, 1, 0, 0, 0, 0)
         acc[0] = 0.0
         entry = 0
         while True:
-            status = self._kern(sigma, state["threshold"], active, eps, self._deps, alist, self._amt,
-                                self._touched, self._tflag, op.greal3, self.dt, self.p_on, self.p_off,
+            status = self._kern(sigma, self._thr, active, eps, self._deps, alist, self._aold, self._amt,
+                                self._cand, self._touched, self._tflag, op.greal3, self.dt, self.p_on, self.p_off,
                                 self.rng, self.fft_threshold, self.max_steps, entry, ints, acc)
             if status != NEED_FFT:
                 break
@@ -173,6 +207,8 @@ class Picard(ActivationRule):
             acc[0] += float(amounts.sum(dtype=np.float64))
             self._deps[sites] = 0.0
             entry = 1
+        self.columns += int(ints[4])
+        self.fft_steps += int(ints[5])
         nt = int(ints[1])
         self._tflag[self._touched[:nt]] = 0
         steps = int(ints[2])

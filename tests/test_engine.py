@@ -1,0 +1,86 @@
+"""The optimized engine against frozen references: bit-identical trajectories, both exact
+propagation methods, any dimension."""
+import numpy as np
+import pytest
+
+import ep_plugins.rules as rules
+from epframework.engine import Propagator, add_column, add_columns_scan, scan_unstable
+from epframework.simulation import Simulation
+from ep_plugins.kernels import Eshelby, QuenchedRandom
+from reference_picard import reference_avalanche
+
+
+def run_state(scene):
+    sim = Simulation(scene)
+    sim.run()
+    return sim
+
+
+def reference_wrapper(sigma, thr, active, eps, deps, alist, aold, amt, cand, touched, tflag, greal3,
+                      dt, p_on, p_off, rng, fft_threshold, max_steps, entry, ints, acc):
+    thr_arr = np.full(sigma.size, thr, dtype=sigma.dtype) if np.ndim(thr) == 0 else thr
+    return reference_avalanche(sigma, thr_arr, active, eps, deps, alist, amt, touched, tflag, greal3,
+                               dt, p_on, p_off, rng, fft_threshold, max_steps, entry, ints, acc)
+
+
+CASES = [
+    dict(shape=(24, 20)),  # 2D, non-square, columns (auto threshold)
+    dict(shape=(24, 20), fft_threshold=2),  # the FFT path and its re-entry
+    dict(shape=(10, 8, 6)),  # 3D
+    dict(shape=(300,), kernel={"name": "quenched_random", "kappa": 1.0}),  # 1D
+]
+
+
+@pytest.mark.parametrize("case", CASES, ids=lambda c: f"{c['shape']}-{c.get('fft_threshold', 'auto')}")
+def test_bit_identical_to_the_reference_loop(make_scene, tmp_path, monkeypatch, case):
+    """Candidate tracking, fused column passes and the scalar threshold change no bit of the run:
+    same additions per site in the same order, same random draws in the same order."""
+    case = dict(case)
+    kw = dict(avalanches=300, transient=0.5, observables=[{"name": "xmin"}, {"name": "avalanches"}])
+    kw.update(case)
+    fast = run_state(make_scene(path=tmp_path / "fast.h5", **kw))
+    monkeypatch.setattr(rules, "_compiled", reference_wrapper)
+    ref = run_state(make_scene(path=tmp_path / "ref.h5", **kw))
+    for name in ("sigma", "eps", "active"):
+        assert np.array_equal(fast.state[name], ref.state[name]), name
+    assert fast.state.counters == ref.state.counters
+    if case.get("fft_threshold") == 2:
+        assert fast.op.fft_calls > 0 and fast.rule.fft_steps == fast.op.fft_calls
+
+
+@pytest.mark.parametrize("shape", [(17, 9), (6, 7, 5), (40,)])
+def test_fused_pass_equals_successive_columns(shape):
+    rng = np.random.default_rng(3)
+    gq = QuenchedRandom(kappa=0.7).fourier(shape, rng)
+    op = Propagator(gq)
+    n = op.n
+    sigma = rng.normal(0.9, 0.2, n)
+    sites = np.sort(rng.choice(n, size=5, replace=False))
+    amounts = rng.normal(0.0, 0.3, 5)
+    ref = sigma.copy()
+    for j, a in zip(sites, amounts):
+        add_column(ref, op.greal3, int(j), float(a))
+    cand = np.zeros(n, np.int64)
+    for thr in (1.0, np.full(n, 1.0), rng.uniform(0.8, 1.2, n)):
+        s = sigma.copy()
+        nc = add_columns_scan(s, op.greal3, sites, amounts, 5, thr, cand)
+        assert np.array_equal(s, ref)
+        t = np.broadcast_to(thr, (n,))
+        assert np.array_equal(cand[:nc], np.flatnonzero(ref > t))
+        c2 = np.zeros(n, np.int64)
+        assert scan_unstable(s, thr, c2) == nc and np.array_equal(c2[:nc], cand[:nc])
+
+
+def test_columns_and_fft_give_the_same_run_to_round_off(make_scene, tmp_path):
+    """Whole runs, columns only (threshold huge) against FFT only (threshold 0): the switching
+    decisions compare stresses with thresholds, so round-off could in principle flip one; on this
+    run none does and the stresses agree to round-off."""
+    kw = dict(shape=(32, 32), avalanches=150, transient=0.3, observables=[])
+    cols = run_state(make_scene(path=tmp_path / "c.h5", fft_threshold=10**9, **kw))
+    ffts = run_state(make_scene(path=tmp_path / "f.h5", fft_threshold=0, **kw))
+    assert cols.op.fft_calls == 0 and cols.rule.columns > 0
+    assert ffts.rule.columns == 0 and ffts.op.fft_calls > 0
+    assert cols.state.counters["steps"] == ffts.state.counters["steps"]
+    assert np.array_equal(cols.state["active"], ffts.state["active"])
+    assert np.max(np.abs(cols.state["sigma"] - ffts.state["sigma"])) < 1e-12
+    assert np.max(np.abs(cols.state["eps"] - ffts.state["eps"])) < 1e-12
