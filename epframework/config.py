@@ -55,12 +55,20 @@ class LatticeConfig(CoreConfig):
 class NumericsConfig(CoreConfig):
     dt: PositiveFloat = Field(0.05, description="forward-Euler time step (units of τ)")
     dtype: Literal["float64", "float32"] = "float64"
-    fft_threshold: Union[NonNegativeInt, Literal["auto"]] = Field(
+    fft_threshold: Union[NonNegativeInt, Literal["auto", "measured"]] = Field(
         "auto",
         description="propagate by FFT when more than this many sites are active, by real-space "
-        "kernel columns otherwise; auto: from the engine's cost model",
+        "kernel columns otherwise (both exact); auto: the engine's calibrated cost model "
+        "(deterministic); measured: time both on this machine when the run starts (the value used "
+        "is stored in /numerics; runs are then reproducible only with that value set explicitly)",
     )
     fft_backend: Literal["auto", "pyfftw", "scipy"] = "auto"
+    recompute_every: NonNegativeInt = Field(
+        1000,
+        description="every this many avalanches, recompute the stress exactly from the plastic "
+        "strain (Σ = Σ(0) + γ + G∗ε, float64 FFT) and record the drift it corrects; 0: only "
+        "measure the drift at the end of the run",
+    )
     max_steps: PositiveInt = Field(
         10_000_000, description="an avalanche that takes more integration steps than this stops the run"
     )

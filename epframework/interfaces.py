@@ -151,6 +151,17 @@ class ActivationRule(Plugin, ABC):
     def relax(self, state: State, op: Any, load: Load) -> Event:
         """Run the event started by ``load`` until the system is stable again."""
 
+    def resync(self, state: State, op: Any, apply: bool = True) -> float | None:
+        """Recompute, exactly, what the rule integrates incrementally (the Picard rule: the stress
+        from the plastic strain, ``Σ = Σ(0) + γ + G ∗ ε``); return the largest absolute correction
+        (the drift), and replace the state's values if ``apply``. ``None``: nothing to recompute.
+        Called every ``numerics.recompute_every`` events and, with ``apply=False``, at the end."""
+        return None
+
+    def stats(self) -> dict[str, float]:
+        """Engine statistics of the run so far (written as attributes of ``/numerics``)."""
+        return {}
+
 
 class Driver(Plugin, ABC):
     """The protocol: brings the system to the next event and decides what is measured.

@@ -33,9 +33,11 @@ class Simulation:
             obs.after_load(state, load)                  # observables see the loaded state
             event = rule.relax(state, op, load)          # the avalanche, to its end
             counters: avalanches += 1, steps += event.steps, measured += load.steady
+            every numerics.recompute_every avalanches: rule.resync(state, op)   # exact Σ, drift recorded
             obs.after_avalanche(state, load, event)      # observables see the stable state
             every output.flush_every events: recorders flush to HDF5
-        obs.finish(state); timing written; file closed
+        rule.resync(state, op, apply=False)               # drift since the last recomputation, recorded
+        obs.finish(state); numerics and timing written; file closed
 
     Observables with ``steady_only = True`` (the default) are called only for measured events.
     """
@@ -60,6 +62,8 @@ class Simulation:
         )
         self.op = None
         self.wall_s = 0.0
+        self.drift_max = 0.0  # largest stress drift found by the exact recomputations
+        self.resync_s = 0.0
 
     # ------------------------------------------------------------------ metadata
     def versions(self) -> dict[str, Any]:
@@ -94,18 +98,22 @@ class Simulation:
 
         path = output or self.scene.output.path
         writer = RunWriter(path, self.scene.to_json(), self.versions(), self.scene.seed, force=force)
+        self._numerics = writer.numerics()
         t0 = time.perf_counter()
         try:
             self.build()
             for obs, cfg in zip(self.observables, self.scene.observables):
                 obs.start(self.ctx, writer.recorder(cfg.name, cfg.name, cfg.model_dump_json()))
             self._loop(writer, progress)
+            self._resync(apply=False)
             for obs in self.observables:
                 obs.finish(self.state)
         finally:
             self.wall_s = time.perf_counter() - t0
             c = self.state.counters
             try:
+                if self.op is not None:
+                    self._write_numerics()
                 writer.set_timing(wall_s=self.wall_s, steps=int(c["steps"]), avalanches=int(c["avalanches"]),
                                   measured=int(c["measured"]), strain=float(c["strain"]))
                 writer.close()
@@ -114,6 +122,29 @@ class Simulation:
                     raise
         return str(path)
 
+    def _resync(self, apply: bool = True) -> None:
+        t0 = time.perf_counter()
+        drift = self.rule.resync(self.state, self.op, apply=apply)
+        self.resync_s += time.perf_counter() - t0
+        if drift is None:
+            return
+        if not np.isfinite(drift):
+            raise RunError(f"avalanche {int(self.state.counters['avalanches'])}: non-finite stress (drift {drift})")
+        self.drift_max = max(self.drift_max, drift)
+        self._numerics.append("resync_avalanche", int(self.state.counters["avalanches"]), np.int64)
+        self._numerics.append("resync_drift", drift)
+
+    def _write_numerics(self) -> None:
+        g = self._numerics.group
+        num = self.scene.numerics
+        g.attrs["dtype"] = num.dtype
+        g.attrs["recompute_every"] = num.recompute_every
+        g.attrs["drift_max"] = self.drift_max
+        g.attrs["resync_s"] = self.resync_s
+        g.attrs["fft_calls"] = int(getattr(self.op, "fft_calls", 0))
+        for k, v in self.rule.stats().items():
+            g.attrs[k] = v
+
     def _loop(self, writer, progress) -> None:
         st, rule, op, driver = self.state, self.rule, self.op, self.driver
         obs_all = self.observables
@@ -121,6 +152,7 @@ class Simulation:
         c = st.counters
         flush_every = self.scene.output.flush_every
         since_flush = 0
+        every = self.scene.numerics.recompute_every
         while not driver.finished(st):
             load = driver.load(st, rule)
             if not np.isfinite(load.amount):
@@ -133,6 +165,8 @@ class Simulation:
             c["steps"] += event.steps
             if load.steady:
                 c["measured"] += 1
+            if every and c["avalanches"] % every == 0:
+                self._resync()
             for o in targets:
                 o.after_avalanche(st, load, event)
             since_flush += 1

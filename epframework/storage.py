@@ -5,6 +5,9 @@
     /                    attrs: scene (validated JSON), versions (JSON), seed, format, created
     /observables/<name>  attrs: plugin, config (JSON); 1-d resizable datasets (one value per event)
                          and fixed arrays (accumulated histograms)
+    /numerics            datasets resync_avalanche, resync_drift (one row per exact recomputation
+                         of the stress); attrs: dtype, recompute_every, drift_max, resync_s and the
+                         rule's engine statistics (fft_threshold, columns, fft_steps, fft_calls)
     /timing              attrs: wall_s, steps, avalanches, measured
 """
 from __future__ import annotations
@@ -90,6 +93,13 @@ class RunWriter:
         rec = Recorder(g)
         self.recorders.append(rec)
         return rec
+
+    def numerics(self) -> Recorder:
+        """The recorder of the ``/numerics`` group (drift records, engine statistics)."""
+        if not hasattr(self, "_numerics"):
+            self._numerics = Recorder(self.file.require_group("numerics"))
+            self.recorders.append(self._numerics)
+        return self._numerics
 
     def flush(self) -> None:
         for rec in self.recorders:

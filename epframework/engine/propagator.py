@@ -249,6 +249,15 @@ class Propagator:
         out = sfft.irfftn(sfft.rfftn(f.astype(self.dtype, copy=False)) * self._mult, s=self.shape)
         return np.asarray(out, dtype=self.dtype).reshape(-1)
 
+    def convolve_exact(self, field: np.ndarray) -> np.ndarray:
+        """``G ∗ field`` in float64 whatever the run's dtype (scipy.fft, no plan kept: used rarely,
+        for the exact recomputation of the stress). Flat float64 output."""
+        import scipy.fft as sfft
+
+        f = np.asarray(field, dtype=np.float64).reshape(self.shape)
+        half = self.gq[..., : self.shape[-1] // 2 + 1]
+        return sfft.irfftn(sfft.rfftn(f) * half, s=self.shape).reshape(-1)
+
     def apply_fft(self, sigma: np.ndarray, deps: np.ndarray) -> None:
         """``sigma += G ∗ deps`` in place by FFT."""
         sigma += self.convolve(deps)
@@ -258,13 +267,70 @@ class Propagator:
         for j, a in zip(np.asarray(sites), np.asarray(amounts)):
             add_column(sigma, self.greal3, int(j), float(a))
 
-    def auto_fft_threshold(self) -> int:
-        """Active-site count above which one FFT convolution is cheaper than that many kernel columns.
+    # ------------------------------------------------------------------ cost model
+    # One integration step with k active sites costs about k·T_COL by columns, with
+    # T_COL = C_COL0 + C_ROW·(N / L_last) + C_COL·N (the fused pass works row by row along the last
+    # axis), and T_FFT = C_FFT0 + C_FFT·N·log2(N) by FFT (rfft, multiply, irfft, the return to Python,
+    # the unstable-site scan). Constants in seconds, fitted to `measure_costs` at L = 32…512 in 2D
+    # and 16, 32 in 3D on the development machine (Xeon, AVX-512; benchmarks/bench.py prints the
+    # model against the measured crossover at every size). Only ratios matter, so machines of similar
+    # vector width give a similar crossover; `numerics.fft_threshold: measured` times this machine.
+    C_COL0 = 0.2e-6
+    C_ROW = 3.4e-9
+    C_COL = 0.27e-9
+    C_FFT0 = 8e-6
+    C_FFT = 0.65e-9
 
-        Cost model: a column costs ~N multiply-adds; an rfft+irfft pair costs ~c N log2 N with
-        c ≈ 2.5 (measured on this engine at L = 64…256; issue 3 replaces this by a measured model).
-        """
-        return max(4, int(round(2.5 * math.log2(max(self.n, 2)))))
+    def model_costs(self) -> tuple[float, float]:
+        """(seconds per kernel column, seconds per FFT step) from the calibrated cost model."""
+        n = self.n
+        rows = n // pad3(self.shape)[2]
+        col = self.C_COL0 + self.C_ROW * rows + self.C_COL * n
+        return col, self.C_FFT0 + self.C_FFT * n * math.log2(max(n, 2))
+
+    def auto_fft_threshold(self) -> int:
+        """Active-site count above which one FFT step is cheaper than that many kernel columns
+        (calibrated cost model: deterministic, so a run does not depend on the machine's load)."""
+        col, fft = self.model_costs()
+        return max(1, int(fft / col))
+
+    def measure_costs(self, repeats: int = 5) -> tuple[float, float]:
+        """Time, on this machine, one kernel column (the fused pass with one active site, per column)
+        and one FFT step (convolution + the unstable-site scan); best of ``repeats``. Makes the FFT plan."""
+        import time
+
+        sigma = np.zeros(self.n, dtype=self.dtype)
+        deps = np.zeros(self.n, dtype=self.dtype)
+        cand = np.zeros(self.n, dtype=np.int64)
+        k = 8
+        sites = np.arange(k, dtype=np.int64) * (self.n // k)
+        amounts = np.zeros(k, dtype=self.dtype)
+        thr = self.dtype.type(1.0)
+
+        def best(f, reps):
+            f()
+            t = math.inf
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                for _ in range(reps):
+                    f()
+                t = min(t, (time.perf_counter() - t0) / reps)
+            return t
+
+        reps = max(1, 200_000 // self.n)
+        col = best(lambda: add_columns_scan(sigma, self.greal3, sites, amounts, k, thr, cand), reps) / k
+
+        def fft_step():
+            self.apply_fft(sigma, deps)
+            scan_unstable(sigma, thr, cand)
+
+        fft = best(fft_step, max(1, reps // 4))
+        self.fft_calls = 0
+        return col, fft
+
+    def measured_fft_threshold(self) -> int:
+        col, fft = self.measure_costs()
+        return max(1, int(fft / col))
 
 
 def initial_stress(kind: str, std: float, op: Propagator | None, n: int, rng: np.random.Generator, dtype) -> np.ndarray:

@@ -167,7 +167,12 @@ class Picard(ActivationRule):
         self.dt = dt
         self.rng = ctx.streams.compiled("rule")
         thr = ctx.numerics.fft_threshold
-        self.fft_threshold = op.auto_fft_threshold() if thr == "auto" else int(thr)
+        if thr == "auto":
+            self.fft_threshold = op.auto_fft_threshold()
+        elif thr == "measured":
+            self.fft_threshold = op.measured_fft_threshold()
+        else:
+            self.fft_threshold = int(thr)
         self.max_steps = ctx.numerics.max_steps
         # work buffers (all zero / irrelevant between avalanches, so not part of the state)
         self._deps = np.zeros(n, dtype=dtype)
@@ -182,6 +187,18 @@ class Picard(ActivationRule):
         self._kern = _kernel()
         self.columns = 0  # kernel columns added in real space, all avalanches (engine statistics)
         self.fft_steps = 0  # integration steps propagated by FFT
+
+    def resync(self, state, op, apply=True):
+        """``Σ = Σ(0) + γ + G ∗ ε`` in float64 (γ: the loaded strain); returns max |Σ_exact − Σ|."""
+        exact = state["sigma0"].astype(np.float64) + float(state.counters["strain"]) + op.convolve_exact(state["eps"])
+        sigma = state["sigma"]
+        drift = float(np.max(np.abs(exact - sigma)))
+        if apply:
+            sigma[:] = exact
+        return drift
+
+    def stats(self):
+        return {"fft_threshold": self.fft_threshold, "columns": self.columns, "fft_steps": self.fft_steps}
 
     def relax(self, state, op, load: Load) -> Event:
         sigma, eps, active = state["sigma"], state["eps"], state["active"]
