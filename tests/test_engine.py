@@ -84,3 +84,41 @@ def test_columns_and_fft_give_the_same_run_to_round_off(make_scene, tmp_path):
     assert np.array_equal(cols.state["active"], ffts.state["active"])
     assert np.max(np.abs(cols.state["sigma"] - ffts.state["sigma"])) < 1e-12
     assert np.max(np.abs(cols.state["eps"] - ffts.state["eps"])) < 1e-12
+
+
+CACHE_PROBE = """
+import os, sys, json
+os.environ['EPFRAMEWORK_DISABLE_PLUGIN_AUTOLOAD'] = '1'
+from epframework.config import validate_scene
+from epframework.simulation import Simulation
+scene = validate_scene({'lattice': {'shape': [12, 10]}, 'kernel': {'name': 'eshelby'}, 'rule': {'name': 'picard'},
+                        'driver': {'name': 'quasistatic', 'avalanches': 20, 'transient_strain': 0.0},
+                        'numerics': {'fft_threshold': 3}, 'output': {'path': sys.argv[1]}})
+Simulation(scene).run(force=True)
+import ep_plugins.rules as rules
+from epframework.engine import propagator
+out = {}
+for name, d in [('picard_avalanche', rules._compiled), ('add_columns_scan', propagator.add_columns_scan),
+                ('scan_unstable', propagator.scan_unstable)]:
+    out[name] = [sum(d.stats.cache_hits.values()), sum(d.stats.cache_misses.values())]
+print(json.dumps(out))
+"""
+
+
+def test_a_second_process_loads_the_compiled_engine_from_cache(tmp_path):
+    """numba cache=True: the first process may compile (and writes the cache), the second must not.
+    (The foundation defined the loop inside a function; its closure made every process miss the cache.)"""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ)
+    for i in range(2):
+        r = subprocess.run([sys.executable, "-c", CACHE_PROBE, str(tmp_path / f"c{i}.h5")], capture_output=True,
+                           text=True, env=env)
+        assert r.returncode == 0, r.stderr
+    stats = json.loads(r.stdout.strip().splitlines()[-1])
+    for name, (hits, misses) in stats.items():  # engine functions called from compiled code count 0/0
+        assert misses == 0, (name, hits, misses)
+    assert stats["picard_avalanche"][0] >= 1
