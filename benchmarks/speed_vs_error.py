@@ -1,0 +1,263 @@
+"""Speed against error of the time step, the precision and the propagation method.
+
+    python benchmarks/speed_vs_error.py            # ~10-15 min on 2 cores; writes results/speed_vs_error.json
+    python benchmarks/speed_vs_error.py --render   # only rewrite docs/performance.md from the JSON files
+
+2D Picard, Eshelby kernel (κ = 1), L = 32 (N = 1024), one seed. For each dt the run goes to a loaded
+strain of 2 (steady state at this size) and then measures M avalanches: after each one x_min (of the
+next load), the mean stress and F = fraction of sites with x < 0.05 divided by 0.05 (P(x) averaged
+over [0, 0.05], the low-x region the paper is about), plus a histogram of all x for an L1 distance
+between P(x) curves. Error bars: block-averaged standard errors. The reference is dt = 0.005,
+float64; the dt → 0 limit is a weighted linear fit in dt (forward Euler is first order) of the
+points dt ≤ 0.05. Timing: wall time of the engine (load + relax) per 1000 steady avalanches,
+measured in the same process; columns-only (fft_threshold huge) and FFT-only (fft_threshold 0)
+get timing-only runs (their physics equals auto's to round-off, tests/test_engine.py).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import ROOT, Driven, scene  # noqa: E402
+
+from epframework.analysis import block_sem  # noqa: E402
+
+RESULTS = ROOT / "benchmarks" / "results"
+DOC = ROOT / "docs" / "performance.md"
+L = 32
+DTS = [0.2, 0.1, 0.05, 0.02, 0.01]
+REF_DT = 0.005
+XCUT = 0.05
+BINS = np.linspace(0.0, 1.0, 201)
+
+
+def measure(dt, dtype, fft_threshold, m, transient=2.0, seed=1):
+    d = Driven(scene((L, L), dt=dt, dtype=dtype, fft_threshold=fft_threshold, seed=seed))
+    d.to_strain(transient)
+    st = d.state
+    xm = np.empty(m)
+    stress = np.empty(m)
+    low = np.empty(m)
+    hist = np.zeros(BINS.size - 1)
+    t_engine = 0.0
+    steps = 0
+    for i in range(m):
+        t0 = time.perf_counter()
+        load, ev = d.step()
+        t_engine += time.perf_counter() - t0
+        steps += ev.steps
+        x = (st["threshold"] - st["sigma"]).astype(np.float64)
+        xm[i] = load.x_min
+        stress[i] = st["sigma"].mean(dtype=np.float64)
+        low[i] = np.count_nonzero(x < XCUT) / (x.size * XCUT)
+        hist += np.histogram(x, BINS)[0]
+    out = {"dt": dt, "dtype": dtype, "fft_threshold": fft_threshold, "avalanches": m,
+           "s_per_1000": 1000 * t_engine / m, "steps_per_avalanche": steps / m}
+    for name, v in (("xmin", xm), ("stress", stress), ("p_low", low)):
+        out[name] = {"mean": float(v.mean()), "sem": block_sem(v)}
+    out["p_hist"] = (hist / (hist.sum() * np.diff(BINS))).tolist()
+    return out
+
+
+def timing_only(dt, fft_threshold, m):
+    d = Driven(scene((L, L), dt=dt, fft_threshold=fft_threshold))
+    d.to_strain(2.0)
+    t, steps, cols, ffts = d.timed(m)
+    return {"dt": dt, "fft_threshold": fft_threshold, "avalanches": m, "s_per_1000": 1000 * t / m,
+            "steps_per_avalanche": steps / m, "fft_steps": ffts}
+
+
+def run(m, m_timing):
+    res = {"L": L, "seed": 1, "ref_dt": REF_DT, "runs": [], "timing": []}
+    t0 = time.perf_counter()
+    for dt in [REF_DT] + DTS:
+        for dtype in ("float64", "float32"):
+            if dt == REF_DT and dtype == "float32":
+                continue
+            r = measure(dt, dtype, "auto", m)
+            res["runs"].append(r)
+            print(f"dt={dt:<6} {dtype}: <x_min> {r['xmin']['mean']:.5g} ± {r['xmin']['sem']:.2g}  "
+                  f"{r['s_per_1000']:.2f} s/1000  [{time.perf_counter() - t0:.0f} s]", flush=True)
+    for dt in DTS:
+        for thr in (10**9, 0, "auto"):
+            r = timing_only(dt, thr, m_timing)
+            res["timing"].append(r)
+            print(f"timing dt={dt} fft_threshold={thr}: {r['s_per_1000']:.2f} s/1000", flush=True)
+    res["wall_s"] = time.perf_counter() - t0
+    return res
+
+
+# --------------------------------------------------------------------------- analysis
+def analyse(res):
+    ref = next(r for r in res["runs"] if r["dt"] == res["ref_dt"])
+    rows = []
+    for r in res["runs"]:
+        row = {"dt": r["dt"], "dtype": r["dtype"], "s_per_1000": r["s_per_1000"],
+               "steps": r["steps_per_avalanche"]}
+        for k in ("xmin", "stress", "p_low"):
+            d = r[k]["mean"] - ref[k]["mean"]
+            e = math.hypot(r[k]["sem"], ref[k]["sem"]) if r is not ref else r[k]["sem"]
+            row[k] = (r[k]["mean"], r[k]["sem"], d / ref[k]["mean"], e / ref[k]["mean"])
+        p, q = np.asarray(r["p_hist"]), np.asarray(ref["p_hist"])
+        row["p_l1"] = float(np.sum(np.abs(p - q)) * (BINS[1] - BINS[0]))
+        rows.append(row)
+    # dt → 0 limit: weighted linear fit in dt over dt ≤ 0.05 (float64)
+    limits = {}
+    pts = [r for r in res["runs"] if r["dtype"] == "float64" and r["dt"] <= 0.05]
+    for k in ("xmin", "stress", "p_low"):
+        x = np.array([r["dt"] for r in pts])
+        y = np.array([r[k]["mean"] for r in pts])
+        w = 1.0 / np.array([r[k]["sem"] for r in pts])
+        A = np.vstack([np.ones_like(x), x]).T * w[:, None]
+        coef, *_ = np.linalg.lstsq(A, y * w, rcond=None)
+        cov = np.linalg.inv(A.T @ A)
+        chi2 = float(np.sum((A @ coef - y * w) ** 2)) / max(len(x) - 2, 1)
+        limits[k] = {"value": float(coef[0]), "err": float(math.sqrt(cov[0, 0] * max(chi2, 1.0))),
+                     "slope": float(coef[1]), "slope_err": float(math.sqrt(cov[1, 1] * max(chi2, 1.0)))}
+    for row in rows:
+        for k in ("xmin", "stress", "p_low"):
+            lim = limits[k]
+            # systematic error of dt from the fitted slope (the statistical noise of one run cancels)
+            row[k + "_bias"] = (lim["slope"] * row["dt"] / lim["value"], lim["slope_err"] * row["dt"] / abs(lim["value"]))
+    return rows, limits
+
+
+def choose_dt(rows):
+    """Cheapest float64 dt whose fitted bias of <x_min>, flow stress and P(low x) is within 1%
+    of the dt → 0 limit (at the fitted slope's central value)."""
+    ok = [r for r in rows if r["dtype"] == "float64" and r["dt"] in DTS
+          and all(abs(r[k + "_bias"][0]) <= 0.01 for k in ("xmin", "stress", "p_low"))]
+    return max(ok, key=lambda r: r["dt"]) if ok else None
+
+
+def pct(v, e):
+    return f"{100 * v:+.2f} ± {100 * e:.2f}"
+
+
+def render(res, bench=None):
+    rows, limits = analyse(res)
+    best = choose_dt(rows)
+    lines = ["# Performance", "",
+             "Generated by `python benchmarks/speed_vs_error.py` (results in `benchmarks/results/`); "
+             "the benchmark table comes from `python benchmarks/bench.py`. Do not edit by hand.", ""]
+    if bench:
+        lines += bench_section(bench)
+    lines += [
+        "## Speed against error", "",
+        f"2D Picard, Eshelby κ = 1, L = {res['L']} (N = {res['L'] ** 2}), seed {res['seed']}, transient to "
+        f"loaded strain 2, then {res['runs'][0]['avalanches']} measured avalanches per run "
+        f"(total {res['wall_s'] / 60:.1f} min). Reference: dt = {res['ref_dt']}, float64. "
+        "`P(x<0.05)` is P(x) averaged over [0, 0.05]; `L1(P)` is ∫|P − P_ref| dx on [0, 1] "
+        "(its noise floor is the value two statistically equivalent runs give). "
+        "Errors are block-averaged standard errors; relative differences are (run − reference)/reference.", "",
+        "| dt | dtype | s / 1000 aval | steps/aval | <x_min> | Δ<x_min> % | Δ flow stress % | Δ P(x<0.05) % | L1(P) |",
+        "|---|---|---|---|---|---|---|---|---|"]
+    for r in sorted(rows, key=lambda r: (r["dtype"], -r["dt"])):
+        lines.append(f"| {r['dt']} | {r['dtype']} | {r['s_per_1000']:.2f} | {r['steps']:.0f} | "
+                     f"{r['xmin'][0]:.5f} ± {r['xmin'][1]:.5f} | {pct(*r['xmin'][2:])} | {pct(*r['stress'][2:])} | "
+                     f"{pct(*r['p_low'][2:])} | {r['p_l1']:.4f} |")
+    lines += ["", "### The dt → 0 limit", "",
+              "Weighted linear fit `value(dt) = value(0) + slope·dt` of the float64 runs with dt ≤ 0.05 "
+              "(forward Euler is first order); the bias of a dt is `slope·dt / value(0)` — it uses all "
+              "runs, so it is less noisy than one run's difference to the reference.", "",
+              "| observable | dt → 0 | slope | bias at dt=0.2 | 0.1 | 0.05 | 0.02 | 0.01 |", "|---|---|---|---|---|---|---|---|"]
+    f64 = {r["dt"]: r for r in rows if r["dtype"] == "float64"}
+    names = {"xmin": "<x_min>", "stress": "flow stress", "p_low": "P(x<0.05)"}
+    for k in ("xmin", "stress", "p_low"):
+        lim = limits[k]
+        lines.append(f"| {names[k]} | {lim['value']:.5g} ± {lim['err']:.2g} | {lim['slope']:.3g} ± {lim['slope_err']:.2g} | "
+                     + " | ".join(pct(*f64[dt][k + "_bias"]) for dt in DTS) + " |")
+    lines += ["", "### Propagation variants (timing only; same physics to round-off)", "",
+              "| dt | columns only (s/1000) | FFT only (s/1000) | auto (s/1000) | FFT only / auto |", "|---|---|---|---|---|"]
+    t = {(r["dt"], str(r["fft_threshold"])): r for r in res["timing"]}
+    for dt in DTS:
+        c, f, a = t[(dt, str(10**9))], t[(dt, "0")], t[(dt, "auto")]
+        lines.append(f"| {dt} | {c['s_per_1000']:.2f} | {f['s_per_1000']:.2f} | {a['s_per_1000']:.2f} | "
+                     f"{f['s_per_1000'] / a['s_per_1000']:.1f} |")
+    f32 = {r["dt"]: r for r in rows if r["dtype"] == "float32"}
+    lines += ["", "### float32 against float64", "",
+              "| dt | Δ<x_min> % (f32 − f64)/f64 | Δ flow stress % | time f32 / f64 |", "|---|---|---|---|"]
+    for dt in DTS:
+        a, b = f64[dt], f32[dt]
+        dx = (b["xmin"][0] - a["xmin"][0]) / a["xmin"][0]
+        ex = math.hypot(a["xmin"][1], b["xmin"][1]) / a["xmin"][0]
+        ds = (b["stress"][0] - a["stress"][0]) / a["stress"][0]
+        es = math.hypot(a["stress"][1], b["stress"][1]) / a["stress"][0]
+        lines.append(f"| {dt} | {pct(dx, ex)} | {pct(ds, es)} | {b['s_per_1000'] / a['s_per_1000']:.2f} |")
+    lines += ["", "### Default dt", ""]
+    if best is not None:
+        lines.append(f"**dt = {best['dt']}**: the cheapest dt whose fitted bias of <x_min>, flow stress and "
+                     f"P(x<0.05) is within 1% of the dt → 0 limit "
+                     f"(<x_min> {pct(*best['xmin_bias'])}%, flow stress {pct(*best['stress_bias'])}%, "
+                     f"P(x<0.05) {pct(*best['p_low_bias'])}%; {best['s_per_1000']:.2f} s per 1000 avalanches at L = {res['L']}).")
+    else:
+        lines.append("No dt in the list is within 1% of the dt → 0 limit on all three observables.")
+    lines += ["", "Resolution: the statistical error of <x_min> in one run is "
+              f"{100 * f64[0.05]['xmin'][1] / f64[0.05]['xmin'][0]:.2f}% and of the fitted dt → 0 limit "
+              f"{100 * limits['xmin']['err'] / limits['xmin']['value']:.2f}%, so biases below about that level are "
+              "not resolved; the bias of a dt comes from the fitted slope, whose error is given above.", ""]
+    return "\n".join(lines), best
+
+
+def bench_section(b):
+    lines = ["## Benchmark (2D and 3D Picard, quasistatic steady state)", "", b.get("note", ""), "",
+             "| system | L | N | aval/s | µs/step | columns/step | FFT steps/aval | peak MiB | ×numpy (a) | µs/step 1 site | floor µs | ×floor (b) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in b["rows"]:
+        a = f"{r['speedup_vs_numpy']:.1f}" if r.get("speedup_vs_numpy") else "–"
+        lines.append(f"| {r['dim']}D | {r['L']} | {r['N']} | {r['aval_per_s']:.1f} | {r['us_per_step']:.1f} | "
+                     f"{r['columns_per_step']:.2f} | {r['fft_per_aval']:.2f} | {r['peak_mib']:.1f} | {a} | "
+                     f"{r['us_per_step_one_site']:.2f} | {r['floor_us']:.2f} | {r['one_site_over_floor']:.2f} |")
+    t = next((r for r in b["rows"] if r["dim"] == 2 and r["L"] == 256), None)
+    if t:
+        a_ok = "reached" if t["speedup_vs_numpy"] >= 10 else "not reached"
+        b_ok = "reached" if t["one_site_over_floor"] <= 3 else "not reached"
+        lines += ["", f"Targets at L = 256 (2D steady state): ≥ 10× faster per avalanche than the numpy baseline — "
+                  f"{t['speedup_vs_numpy']:.0f}×, {a_ok}; µs per step with one active site ≤ 3× the memory floor — "
+                  f"{t['one_site_over_floor']:.2f}×, {b_ok}.",
+                  "",
+                  "What limits it: with few active sites a step is one sweep over the stress array that also "
+                  "streams the kernel (three arrays: read σ, write σ, read G) while the floor moves two, so the "
+                  "ideal ratio is about 1.5; every further active site adds one kernel sweep on the same σ row; "
+                  "the unstable-site listing and the switching pass cost little because only listed sites are "
+                  "visited. In steady state a step has a few active sites (columns/step) and some avalanches "
+                  "pass the FFT crossover; the numpy baseline pays a full FFT pair and ~10 array passes per "
+                  "step whatever the activity, hence the gap. At L = 512 the arrays (2 MiB each) leave the L2 "
+                  "cache, and both the floor and the column sweeps become bound by L3 bandwidth."]
+    sc = b.get("scaling")
+    if sc:
+        lines += ["", f"Cost per avalanche against N (2D, L = {sc['L'][0]}…{sc['L'][-1]}): "
+                  f"∝ N^{sc['exponent_avalanche']:.2f} (per step ∝ N^{sc['exponent_step']:.2f}, "
+                  f"steps per avalanche ∝ N^{sc['exponent_steps']:.2f})."]
+    lines.append("")
+    return lines
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--avalanches", type=int, default=40_000)
+    ap.add_argument("--timing-avalanches", type=int, default=2000)
+    ap.add_argument("--render", action="store_true", help="only rewrite docs/performance.md")
+    a = ap.parse_args()
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    path = RESULTS / "speed_vs_error.json"
+    if not a.render:
+        res = run(a.avalanches, a.timing_avalanches)
+        path.write_text(json.dumps(res))
+    res = json.loads(path.read_text())
+    bpath = RESULTS / "bench.json"
+    bench = json.loads(bpath.read_text()) if bpath.exists() else None
+    text, best = render(res, bench)
+    DOC.write_text(text)
+    print(f"wrote {DOC}; chosen dt: {best['dt'] if best else None}")
+
+
+if __name__ == "__main__":
+    main()
