@@ -3,6 +3,8 @@
     python benchmarks/bench.py            # a few minutes; prints the table, writes benchmarks/results/bench.json
     python benchmarks/bench.py --quick    # L = 32, 64 and 3D L = 16 only (smoke test)
 
+dt = 0.05 here (per-step costs do not depend on dt; the default dt = 0.01 multiplies the steps per
+avalanche by ~5 for the engine and the baseline alike, which keeps this run to a few minutes).
 Per size, in one process and from the same state: the engine runs to a loaded strain where the mean
 stress is flat (`transient` below; large L get a short transient rather than a long equilibration:
 the stress is stationary there but <x_min> may still drift slowly, which does not matter for
@@ -101,8 +103,9 @@ def bench_size(dim, L, transient, m, mb):
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     n = d.state["sigma"].size
+    strain = float(d.c["strain"])
     t, steps, cols, ffts = d.timed(m)
-    row = {"dim": dim, "L": L, "N": n, "transient_strain": float(d.c["strain"]), "transient_s": t_tr,
+    row = {"dim": dim, "L": L, "N": n, "transient_strain": strain, "transient_s": t_tr,
            "avalanches": m, "aval_per_s": m / t, "s_per_aval": t / m, "us_per_step": t / steps * 1e6,
            "steps_per_aval": steps / m, "columns_per_step": cols / steps, "fft_per_aval": ffts / m,
            "fft_threshold": d.sim.rule.fft_threshold, "peak_mib": peak / 2**20}
@@ -146,7 +149,8 @@ def main():
     two = [r for r in rows if r["dim"] == 2]
     out = {"rows": rows, "wall_s": time.perf_counter() - t0,
            "maxrss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-           "note": ("Columns: avalanches per second and µs per integration step of the engine (load + relax); "
+           "note": ("dt = 0.05 (the per-step costs do not depend on dt; the default 0.01 multiplies the steps "
+                    "per avalanche by about 5 for the engine and the baseline alike). Columns: avalanches per second and µs per integration step of the engine (load + relax); "
                     "×numpy (a) = speedup per avalanche over the plain-numpy baseline (one FFT per step), "
                     "from its µs per step × the engine's steps per avalanche; µs/step 1 site = one active "
                     "site; floor = one compiled read+write pass over the stress; ×floor (b) = their ratio. "

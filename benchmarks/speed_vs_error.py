@@ -208,6 +208,9 @@ def render(res, bench=None):
 
 def bench_section(b):
     lines = ["## Benchmark (2D and 3D Picard, quasistatic steady state)", "", b.get("note", ""), "",
+             "The development machine (2 cores) is shared with other jobs: the ratios of repeated runs varied "
+             "by up to about 30%, the per-step costs more; every ratio below compares numbers taken in the "
+             "same process, one size right after the other.", "",
              "| system | L | N | aval/s | µs/step | columns/step | FFT steps/aval | peak MiB | ×numpy (a) | µs/step 1 site | floor µs | ×floor (b) |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in b["rows"]:

@@ -53,7 +53,11 @@ class LatticeConfig(CoreConfig):
 
 
 class NumericsConfig(CoreConfig):
-    dt: PositiveFloat = Field(0.05, description="forward-Euler time step (units of τ)")
+    dt: PositiveFloat = Field(
+        0.01,
+        description="forward-Euler time step (units of τ); 0.01 is the cheapest dt whose bias of "
+        "<x_min>, flow stress and P(x→0) is within 1% of the dt → 0 limit (docs/performance.md)",
+    )
     dtype: Literal["float64", "float32"] = "float64"
     fft_threshold: Union[NonNegativeInt, Literal["auto", "measured"]] = Field(
         "auto",

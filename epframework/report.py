@@ -20,6 +20,8 @@ def summarize_run(path: str) -> dict[str, Any]:
             "observables": {},
             "timing": {k: (v.item() if hasattr(v, "item") else v) for k, v in f["timing"].attrs.items()}
             if "timing" in f else {},
+            "numerics": {k: (v.item() if hasattr(v, "item") else v) for k, v in f["numerics"].attrs.items()}
+            if "numerics" in f else {},
         }
         for name, g in f["observables"].items():
             plugin = g.attrs.get("plugin", name)
@@ -49,6 +51,10 @@ def format_summary(info: dict[str, Any]) -> str:
         if "mean" in s and "sem" in s:
             parts.insert(0, f"{s['mean']:.6g} ± {s['sem']:.2g}")
         lines.append(f"  {name}: " + ", ".join(parts))
+    nm = info.get("numerics", {})
+    if "drift_max" in nm:
+        lines.append(f"  numerics: stress drift max {nm['drift_max']:.3g} (recomputed every {nm.get('recompute_every')} "
+                     f"avalanches), fft_threshold {nm.get('fft_threshold')}, {nm.get('fft_steps', 0)} FFT steps")
     t = info.get("timing", {})
     if t:
         lines.append(f"  timing: {t.get('wall_s', 0):.2f} s, {t.get('steps')} steps, {t.get('avalanches')} avalanches")
