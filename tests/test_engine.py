@@ -122,3 +122,17 @@ def test_a_second_process_loads_the_compiled_engine_from_cache(tmp_path):
     for name, (hits, misses) in stats.items():  # engine functions called from compiled code count 0/0
         assert misses == 0, (name, hits, misses)
     assert stats["picard_avalanche"][0] >= 1
+
+
+def test_fft_threshold_auto_and_measured_are_recorded(make_scene, tmp_path):
+    import h5py
+
+    for thr in ("auto", "measured"):
+        sim = Simulation(make_scene(shape=(16, 16), avalanches=20, transient=0.0, observables=[], fft_threshold=thr,
+                                    path=tmp_path / f"{thr}.h5"))
+        path = sim.run()
+        with h5py.File(path) as f:
+            used = int(f["numerics"].attrs["fft_threshold"])
+        assert used == sim.rule.fft_threshold >= 1
+        if thr == "auto":
+            assert used == sim.op.auto_fft_threshold()  # deterministic: the calibrated model
