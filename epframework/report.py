@@ -22,6 +22,8 @@ def summarize_run(path: str) -> dict[str, Any]:
             if "timing" in f else {},
             "complete": bool(f.attrs.get("complete", True)),
             "checkpoint_avalanches": int(f["checkpoint"].attrs["avalanches"]) if "checkpoint" in f else None,
+            "numerics": {k: (v.item() if hasattr(v, "item") else v) for k, v in f["numerics"].attrs.items()}
+            if "numerics" in f else {},
         }
         for name, g in f["observables"].items():
             plugin = g.attrs.get("plugin", name)
@@ -54,6 +56,10 @@ def format_summary(info: dict[str, Any]) -> str:
     if not info.get("complete", True):
         lines.append(f"  status: incomplete, checkpoint at avalanche {info.get('checkpoint_avalanches')} "
                      f"(continue with: ep run --resume {info['path']}; histograms are written at the end)")
+    nm = info.get("numerics", {})
+    if "drift_max" in nm:
+        lines.append(f"  numerics: stress drift max {nm['drift_max']:.3g} (recomputed every {nm.get('recompute_every')} "
+                     f"avalanches), fft_threshold {nm.get('fft_threshold')}, {nm.get('fft_steps', 0)} FFT steps")
     t = info.get("timing", {})
     if t:
         lines.append(f"  timing: {t.get('wall_s', 0):.2f} s, {t.get('steps')} steps, {t.get('avalanches')} avalanches")

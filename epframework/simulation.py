@@ -38,11 +38,13 @@ class Simulation:
             obs.after_load(state, load)                  # observables see the loaded state
             event = rule.relax(state, op, load)          # the avalanche, to its end
             counters: avalanches += 1, steps += event.steps, measured += load.steady
+            every numerics.recompute_every avalanches: rule.resync(state, op)   # exact Σ, drift recorded
             obs.after_avalanche(state, load, event)      # observables see the stable state
             every output.flush_every events: recorders flush to the work file
             on SIGINT/SIGTERM: checkpoint, raise Interrupted
             every output.checkpoint_every_avalanches events or checkpoint_every_s seconds: checkpoint
-        obs.finish(state); final checkpoint; the work file becomes the output file
+        rule.resync(state, op, apply=False)               # drift since the last recomputation, recorded
+        obs.finish(state); numerics written; final checkpoint; the work file becomes the output file
 
     A checkpoint (also written once before the first avalanche) stores the state arrays, counters,
     random streams and observables' ``state_dict`` and publishes the run file atomically (see
@@ -77,6 +79,8 @@ class Simulation:
         self.wall_before = 0.0  # run time of earlier sessions (resumed runs)
         self.writer = None
         self._stop_signal: int | None = None
+        self.drift_max = 0.0  # largest stress drift found by the exact recomputations
+        self.resync_s = 0.0
 
     # ------------------------------------------------------------------ metadata
     def versions(self) -> dict[str, Any]:
@@ -144,6 +148,7 @@ class Simulation:
                 writer.open_existing()
             else:
                 writer.create(self.scene.to_json(), self.versions(), self.scene.seed)
+            self._numerics = writer.numerics()
             for obs, cfg in zip(self.observables, self.scene.observables):
                 obs.start(self.ctx, writer.recorder(cfg.name, cfg.name, cfg.model_dump_json()))
             if resume:
@@ -151,11 +156,16 @@ class Simulation:
                 self._t0 = time.perf_counter()
                 for rec in writer.recorders:
                     rec.truncate(lengths.get(rec.gpath, {}))
+                g = self._numerics.group
+                if "resync_drift" in g and g["resync_drift"].shape[0]:
+                    self.drift_max = float(np.max(g["resync_drift"][()]))
             else:
                 self._checkpoint("start")
             self._loop(writer, progress)
+            self._resync(apply=False)
             for obs in self.observables:
                 obs.finish(self.state)
+            self._write_numerics()
             self._checkpoint("final", final=True)
         except BaseException:
             writer.abort()  # the output path keeps its last complete checkpoint
@@ -187,6 +197,29 @@ class Simulation:
             return "; nothing was written"
         return f"; nothing after avalanche {w.published_avalanches} was written ({w.path} holds that checkpoint)"
 
+    def _resync(self, apply: bool = True) -> None:
+        t0 = time.perf_counter()
+        drift = self.rule.resync(self.state, self.op, apply=apply)
+        self.resync_s += time.perf_counter() - t0
+        if drift is None:
+            return
+        if not np.isfinite(drift):
+            raise RunError(f"avalanche {int(self.state.counters['avalanches'])}: non-finite stress (drift {drift})")
+        self.drift_max = max(self.drift_max, drift)
+        self._numerics.append("resync_avalanche", int(self.state.counters["avalanches"]), np.int64)
+        self._numerics.append("resync_drift", drift)
+
+    def _write_numerics(self) -> None:
+        g = self._numerics.group
+        num = self.scene.numerics
+        g.attrs["dtype"] = num.dtype
+        g.attrs["recompute_every"] = num.recompute_every
+        g.attrs["drift_max"] = self.drift_max
+        g.attrs["resync_s"] = self.resync_s
+        g.attrs["fft_calls"] = int(getattr(self.op, "fft_calls", 0))
+        for k, v in self.rule.stats().items():
+            g.attrs[k] = v
+
     def _loop(self, writer, progress) -> None:
         st, rule, op, driver = self.state, self.rule, self.op, self.driver
         obs_all = self.observables
@@ -197,6 +230,7 @@ class Simulation:
         self._last_ckpt_t = time.monotonic()
         self._last_ckpt_aval = int(c["avalanches"])
         since_flush = 0
+        every = self.scene.numerics.recompute_every
         while not driver.finished(st):
             n = int(c["avalanches"])
             try:
@@ -213,6 +247,8 @@ class Simulation:
                 c["steps"] += event.steps
                 if load.steady:
                     c["measured"] += 1
+                if every and c["avalanches"] % every == 0:
+                    self._resync()  # scheduled by the counter: a resumed run recomputes at the same avalanches
                 for o in targets:
                     o.after_avalanche(st, load, event)
             except RunError as e:

@@ -7,6 +7,9 @@
     /observables/<name>  attrs: plugin, config (JSON); 1-d resizable datasets (one value per event)
                          and fixed arrays (accumulated histograms)
     /checkpoint          the full run state at the moment the file was written (see checkpoint.py)
+    /numerics            datasets resync_avalanche, resync_drift (one row per exact recomputation
+                         of the stress); attrs: dtype, recompute_every, drift_max, resync_s and the
+                         rule's engine statistics (fft_threshold, columns, fft_steps, fft_calls)
     /timing              attrs: wall_s, steps, avalanches, measured, strain
 
 Crash safety (``docs/reliability.md``). The file at the output path ``RUN.h5`` is never written in
@@ -303,6 +306,16 @@ class RunWriter:
         g.attrs["config"] = config_json
         rec = Recorder(self, g.name)
         self.recorders.append(rec)
+        return rec
+
+    def numerics(self) -> Recorder:
+        """The recorder of the ``/numerics`` group (drift records, engine statistics); part of every
+        checkpoint like the observables' recorders."""
+        rec = next((r for r in self.recorders if r.gpath == "/numerics"), None)
+        if rec is None:
+            self.file.require_group("numerics")
+            rec = Recorder(self, "/numerics")
+            self.recorders.append(rec)
         return rec
 
     # ------------------------------------------------------------------ writing

@@ -16,87 +16,12 @@ _compiled = None
 
 
 def _kernel():
-    """Compile (or load from cache) the Picard avalanche loop on first use."""
+    """The compiled Picard avalanche loop (compiled, or loaded from numba's cache, on first use)."""
     global _compiled
-    if _compiled is not None:
-        return _compiled
-    from numba import njit
+    if _compiled is None:
+        from ._picard_loop import picard_avalanche
 
-    from epframework.engine import add_column, uniform
-
-    @njit(cache=True)
-    def picard_avalanche(sigma, thr, active, eps, deps, alist, amt, touched, tflag, greal3,
-                         dt, p_on, p_off, rng, fft_threshold, max_steps, entry, ints, acc):
-        """Forward-Euler avalanche of the Picard model (γ̇ = 0, τ = 1).
-
-        Per step: every active site j relaxes δε_j = Σ_j dt (all amounts from the stresses at the
-        start of the step), Σ += G ∗ δε (real-space columns here, or by FFT in the caller when more
-        than ``fft_threshold`` sites are active: status NEED_FFT, re-entered with entry = 1); then the
-        switching pass: an active site turns off with probability p_off, an inactive site with
-        Σ_i > Σth_i turns on with probability p_on. Ends when no site is active and every Σ_i ≤ Σth_i.
-
-        ints = [n_active, n_touched, steps]; acc = [size]. Returns a status code.
-        """
-        n = sigma.size
-        na = ints[0]
-        nt = ints[1]
-        steps = ints[2]
-        size = acc[0]
-        skip_prop = entry == 1
-        while True:
-            if not skip_prop:
-                for k in range(na):
-                    amt[k] = sigma[alist[k]] * dt
-                if na > fft_threshold:
-                    for k in range(na):
-                        deps[alist[k]] = amt[k]
-                    ints[0] = na
-                    ints[1] = nt
-                    ints[2] = steps
-                    acc[0] = size
-                    return 1
-                for k in range(na):
-                    j = alist[k]
-                    a = amt[k]
-                    eps[j] += a
-                    size += a
-                    add_column(sigma, greal3, j, a)
-            skip_prop = False
-            steps += 1
-            na = 0
-            unstable = False
-            for i in range(n):
-                if active[i]:
-                    if uniform(rng) < p_off:
-                        active[i] = 0
-                        if sigma[i] > thr[i]:
-                            unstable = True
-                    else:
-                        alist[na] = i
-                        na += 1
-                elif sigma[i] > thr[i]:
-                    unstable = True
-                    if uniform(rng) < p_on:
-                        active[i] = 1
-                        alist[na] = i
-                        na += 1
-                        if tflag[i] == 0:
-                            tflag[i] = 1
-                            touched[nt] = i
-                            nt += 1
-            if na == 0 and not unstable:
-                status = 0
-                break
-            if steps >= max_steps:
-                status = 2
-                break
-        ints[0] = na
-        ints[1] = nt
-        ints[2] = steps
-        acc[0] = size
-        return status
-
-    _compiled = picard_avalanche
+        _compiled = picard_avalanche
     return _compiled
 
 
@@ -130,24 +55,49 @@ class Picard(ActivationRule):
         st.add("sigma0", s0.copy())
         st.add("sigma", s0)
         st.add("threshold", np.full(n, self.config.sigma_th, dtype=dtype))
+        # the threshold is the same on every site and never changes: the compiled loop compares with
+        # the scalar (of the stress dtype, so exactly the array's value) and reads one array less
+        self._thr = np.dtype(dtype).type(self.config.sigma_th)
         st.add("active", np.zeros(n, dtype=np.uint8))
-        st.add("eps", np.zeros(n, dtype=np.float64 if dtype == np.float64 else dtype))
+        # plastic strain in float64 whatever the stress dtype: Σ is recomputed exactly from it (resync)
+        st.add("eps", np.zeros(n, dtype=np.float64))
         self.p_on = -math.expm1(-dt / self.config.tau_on)
         self.p_off = -math.expm1(-dt / self.config.tau_off)
         self.dt = dt
         self.rng = ctx.streams.compiled("rule")
         thr = ctx.numerics.fft_threshold
-        self.fft_threshold = op.auto_fft_threshold() if thr == "auto" else int(thr)
+        if thr == "auto":
+            self.fft_threshold = op.auto_fft_threshold()
+        elif thr == "measured":
+            self.fft_threshold = op.measured_fft_threshold()
+        else:
+            self.fft_threshold = int(thr)
         self.max_steps = ctx.numerics.max_steps
         # work buffers (all zero / irrelevant between avalanches, so not part of the state)
         self._deps = np.zeros(n, dtype=dtype)
         self._alist = np.zeros(n, dtype=np.int64)
+        self._aold = np.zeros(n, dtype=np.int64)
+        self._cand = np.zeros(n, dtype=np.int64)
         self._amt = np.zeros(n, dtype=dtype)
         self._touched = np.zeros(n, dtype=np.int64)
         self._tflag = np.zeros(n, dtype=np.uint8)
-        self._ints = np.zeros(3, dtype=np.int64)
+        self._ints = np.zeros(6, dtype=np.int64)
         self._acc = np.zeros(1, dtype=np.float64)
         self._kern = _kernel()
+        self.columns = 0  # kernel columns added in real space, all avalanches (engine statistics)
+        self.fft_steps = 0  # integration steps propagated by FFT
+
+    def resync(self, state, op, apply=True):
+        """``Σ = Σ(0) + γ + G ∗ ε`` in float64 (γ: the loaded strain); returns max |Σ_exact − Σ|."""
+        exact = state["sigma0"].astype(np.float64) + float(state.counters["strain"]) + op.convolve_exact(state["eps"])
+        sigma = state["sigma"]
+        drift = float(np.max(np.abs(exact - sigma)))
+        if apply:
+            sigma[:] = exact
+        return drift
+
+    def stats(self):
+        return {"fft_threshold": self.fft_threshold, "columns": self.columns, "fft_steps": self.fft_steps}
 
     def relax(self, state, op, load: Load) -> Event:
         sigma, eps, active = state["sigma"], state["eps"], state["active"]
@@ -157,12 +107,12 @@ class Picard(ActivationRule):
         alist[0] = k
         self._touched[0] = k
         self._tflag[k] = 1
-        ints[:] = (1, 1, 0)
+        ints[:] = (1, 1, 0, 0, 0, 0)
         acc[0] = 0.0
         entry = 0
         while True:
-            status = self._kern(sigma, state["threshold"], active, eps, self._deps, alist, self._amt,
-                                self._touched, self._tflag, op.greal3, self.dt, self.p_on, self.p_off,
+            status = self._kern(sigma, self._thr, active, eps, self._deps, alist, self._aold, self._amt,
+                                self._cand, self._touched, self._tflag, op.greal3, self.dt, self.p_on, self.p_off,
                                 self.rng, self.fft_threshold, self.max_steps, entry, ints, acc)
             if status != NEED_FFT:
                 break
@@ -173,6 +123,8 @@ class Picard(ActivationRule):
             acc[0] += float(amounts.sum(dtype=np.float64))
             self._deps[sites] = 0.0
             entry = 1
+        self.columns += int(ints[4])
+        self.fft_steps += int(ints[5])
         nt = int(ints[1])
         self._tflag[self._touched[:nt]] = 0
         steps = int(ints[2])
