@@ -302,3 +302,16 @@ def test_frequent_checkpoints_do_not_grow_the_file(tmp_path):
         Simulation(validate_scene(small_scene(p, avalanches=40, every=every, flush_every=1000))).run()
         sizes.append(p.stat().st_size)
     assert sizes[0] < 1.05 * sizes[1], sizes
+
+
+def test_resume_is_bit_identical_with_exact_recomputations(tmp_path):
+    """The exact stress recomputation (numerics.recompute_every) is scheduled by the avalanche counter,
+    so a resumed run recomputes at the same avalanches; its drift records (/numerics) match too."""
+    ref = tmp_path / "ref.h5"
+    Simulation(validate_scene(small_scene(ref, recompute_every=20))).run()
+    with h5py.File(ref) as f:
+        assert f["numerics/resync_avalanche"].shape[0] > 10
+    crash_then_resume(tmp_path / "r.h5", 163, recompute_every=20)
+    assert_identical(tmp_path / "r.h5", ref)
+    with h5py.File(tmp_path / "r.h5") as f, h5py.File(ref) as g:
+        assert f["numerics"].attrs["drift_max"] == g["numerics"].attrs["drift_max"]
