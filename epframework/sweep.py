@@ -91,6 +91,13 @@ def _run_one(scene_json: str, path: str) -> tuple[str, float]:
     return path, time.perf_counter() - t0
 
 
+def _stored_scene(path: Path) -> Any:
+    from .storage import read_run
+
+    with read_run(path) as f:
+        return json.loads(f.attrs["scene"])
+
+
 def run_sweep(path: str | Path, jobs: int | None = None, echo: Callable[[str], None] = print) -> list[dict[str, Any]]:
     sweep, runs = plan(path)
     out = Path(sweep.output_dir)
@@ -98,7 +105,16 @@ def run_sweep(path: str | Path, jobs: int | None = None, echo: Callable[[str], N
     manifest = {"sweep": str(path), "scene": sweep.scene, "grid": sweep.grid, "set": sweep.set,
                 "runs": [{"name": r["name"], "values": r["values"], "path": Path(r["path"]).name} for r in runs]}
     (out / "sweep.json").write_text(json.dumps(manifest, indent=1))
-    todo = [r for r in runs if not Path(r["path"]).exists()]
+    todo = []
+    for r in runs:
+        p = Path(r["path"])
+        if not p.exists():
+            todo.append(r)
+            continue
+        stored = _stored_scene(p)
+        if stored != json.loads(r["scene"].to_json()):
+            raise SceneError(f"{p}: exists but was made with another scene than the sweep now gives "
+                             f"(remove it, or set another output_dir)")
     echo(f"[ep sweep] {len(runs)} runs, {len(runs) - len(todo)} already done, {len(todo)} to run in {out}")
     jobs = jobs or sweep.jobs
     if jobs == 1:

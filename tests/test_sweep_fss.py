@@ -35,6 +35,10 @@ def test_sweep_runs_resumes_and_analyses(tmp_path):
     msgs.clear()
     run_sweep(p, jobs=1, echo=msgs.append)
     assert "3 already done, 1 to run" in msgs[0]
+    # a finished run made with another scene is never silently reused
+    p2 = write_sweep(tmp_path, {"lattice.shape": [[8, 8], [16, 16]], "seed": [1, 2]}, set={"driver.avalanches": 500})
+    with pytest.raises(SceneError, match="exists but was made with another scene"):
+        run_sweep(p2, jobs=1, echo=msgs.append)
     t = sweep_table(tmp_path / "out")
     assert [s["N"] for s in t["sizes"]] == [64, 256]
     s = t["sizes"][1]

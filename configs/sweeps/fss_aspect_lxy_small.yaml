@@ -1,8 +1,9 @@
-# 3D boxes with fixed Lz and growing Lx = Ly (paper fig. 12: <x_min> ~ L^-4/3 ~ N^-2/3, P0 ~ N^-0.3).
+# 3D boxes with fixed Lz and growing Lx = Ly (paper fig. 12, Lz = 64, Lx = Ly = 16..512: <x_min> ~ L^-4/3
+# ~ N^-2/3, P0 ~ N^-0.3). Small version with Lz = 4; long transient (3D drift), dt = 0.05.
 scene: ../picard3d_slab.yaml
-set: {driver.avalanches: 3000, driver.transient_strain: 20.0}
+set: {driver.avalanches: 3000, driver.transient_strain: 60.0, numerics.dt: 0.05}
 grid:
-  lattice.shape: [[8, 8, 8], [16, 16, 8], [32, 32, 8]]
+  lattice.shape: [[8, 8, 4], [16, 16, 4], [32, 32, 4]]
   seed: [1, 2]
 output_dir: runs/fss_aspect_lxy_small
 jobs: 2

@@ -1,8 +1,9 @@
-# 3D boxes with fixed Lx = Ly and growing Lz (paper fig. 11: <x_min> ~ Lz^-1, P0 nearly constant).
+# 3D boxes with fixed Lx = Ly and growing Lz (paper fig. 11, Lx = Ly = 64, Lz = 8..384: <x_min> ~ Lz^-1,
+# P0 nearly constant). Small version; long transient (3D drift), dt = 0.05 (bias: docs/performance.md).
 scene: ../picard3d_slab.yaml
-set: {driver.avalanches: 3000, driver.transient_strain: 20.0}
+set: {driver.avalanches: 3000, driver.transient_strain: 60.0, numerics.dt: 0.05}
 grid:
-  lattice.shape: [[16, 16, 4], [16, 16, 8], [16, 16, 16], [16, 16, 32]]
+  lattice.shape: [[16, 16, 4], [16, 16, 8], [16, 16, 16]]
   seed: [1, 2]
 output_dir: runs/fss_aspect_lz_small
 jobs: 2
