@@ -27,7 +27,7 @@ STUDIES = {
                            "θ ≈ 0.75 for x in [8e-4, 8e-2] at L = 2048", None),
     "fss_picard3d_small": ("3D Picard, cubic boxes", "<x_min> ~ N^-7/9 ≈ N^-0.78, P0 ~ N^-2/9 ≈ N^-0.22, θ ≈ 0.35-0.37", None),
     "fss_aspect_lz_small": ("3D, Lx = Ly = 16 fixed, Lz grows", "<x_min> ~ Lz^-1 (~N^-1), P0 nearly constant", None),
-    "fss_aspect_lxy_small": ("3D, Lz = 8 fixed, Lx = Ly grow", "<x_min> ~ L^-4/3 (~N^-2/3), P0 ~ N^-0.3, θ ≈ 0.66", None),
+    "fss_aspect_lxy_small": ("3D, Lz = 4 fixed, Lx = Ly grow", "<x_min> ~ L^-4/3 (~N^-2/3), P0 ~ N^-0.3, θ ≈ 0.66", None),
     "fss_quenched_random2d_small": ("Quenched random kernel, 2D", "θ = 1, P0 ~ <x_min> ~ N^-1/2", None),
     "fss_quenched_random3d_small": ("Quenched random kernel, 3D (same N as 2D)", "θ = 1, P0 ~ <x_min> ~ N^-1/2, same as 2D at equal N", None),
     "fss_symmetrized3d_small": ("Symmetrized 3D kernel (synthetic)", "open prediction: <x_min> ~ N^-2/3", None),
@@ -87,6 +87,18 @@ def main() -> None:
         doc += section(name, table, title, expect, png, secs)
         summary[name] = {"fits": table["fits"], "sizes": [{k: v for k, v in s.items() if k not in ("x", "P")}
                                                           for s in table["sizes"]]}
+    head = ["## Summary", "", "| study | <x_min> ~ N^ | P0 ~ N^ | P(<x_min>) ~ N^ | θ at the largest size | paper |",
+            "|---|---|---|---|---|---|"]
+    for name in names:
+        f, big = summary[name]["fits"], summary[name]["sizes"][-1]
+        ex = [f"{f[k]['exponent']:.3f} ± {f[k]['err']:.3f}" if k in f else "–" for k in ("xmin", "P0", "P_xmin")]
+        head.append(f"| {STUDIES[name][0]} | {ex[0]} | {ex[1]} | {ex[2]} | {fmt(big['theta'], big['theta_err'])} "
+                    f"({'×'.join(map(str, big['shape']))}) | {STUDIES[name][1]} |")
+    head += ["", "Where `seed χ²` is ≫ 1 (the smallest 3D boxes, and thin slabs with Lz ≤ 8 at Lx = Ly = 16) the",
+             "seeds have not reached the same state: <x_min> in 3D drifts for tens of units of strain (PHYSICS.md §1)",
+             "and thin boxes stay in long-lived states; those rows need longer transients than these sweeps ran.", ""]
+    at = doc.index("## " + STUDIES[names[0]][0]) if names else len(doc)
+    doc[at:at] = head
     (OUT / "figures" / "results.json").write_text(json.dumps(summary, indent=1))
     if args.only is None:
         (OUT / "results.md").write_text("\n".join(doc))
