@@ -20,7 +20,8 @@ import numpy as np
 
 os.environ.setdefault("EPFRAMEWORK_DISABLE_PLUGIN_AUTOLOAD", "1")
 
-from ep_plugins.walkers import GAUSS, PARETO, TRUNCATED, KickSampler, compiled  # noqa: E402
+from ep_plugins.walkers import (GAUSS, PARETO, TRUNCATED, KickSampler, _Scratch, compiled, free_kicks,  # noqa: E402
+                                reset_kicks)
 
 
 def numpy_free(x, ks, rng, steps):
@@ -41,13 +42,24 @@ def numpy_drift(x, ks, rng, steps):
 
 
 def compiled_free(x, ks, rng, steps):
-    fn = compiled()["free_step"]
+    fn, scratch = compiled(), _Scratch(x.size)
     q = ks.derived(1.0)
     for _ in range(steps):
-        fn(x, ks.kind, q, rng, 0.0, 1.0)
+        free_kicks(fn, x, ks.kind, q, rng, 0.0, 1.0, scratch)
 
 
 def compiled_drift(x, ks, rng, steps):
+    fn, scratch = compiled(), _Scratch(x.size)
+    for _ in range(steps):
+        k = int(np.argmin(x))
+        xm = float(x[k])
+        x -= xm
+        x[k] = 0.0
+        reset_kicks(fn, x, k, ks.kind, ks.derived(max(1.0 / xm, 1.0)), rng, 1.0, 2.0, scratch)
+
+
+def fused_drift(x, ks, rng, steps):
+    """The single fused compiled loop (scalar libm pow per kick), for comparison."""
     fn = compiled()["reset_step"]
     for _ in range(steps):
         k = int(np.argmin(x))
@@ -75,6 +87,8 @@ def main() -> None:
          compiled_free, 1.0),
         ("N walkers with drift (fig. 5)", KickSampler(TRUNCATED, "power_law_kicks", m_n="xmin", mu=1.5, A=0.1),
          numpy_drift, compiled_drift, 2.0),
+        ("  same, one fused loop (libm pow)", KickSampler(TRUNCATED, "power_law_kicks", m_n="xmin", mu=1.5, A=0.1),
+         numpy_drift, fused_drift, 2.0),
     ]
     results = []
     for name, ks, fnp, fc, box in systems:

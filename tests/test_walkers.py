@@ -17,7 +17,7 @@ from scipy import special, stats
 from epframework.config import load_scene, validate_scene
 from epframework.simulation import Simulation
 
-from ep_plugins.walkers import GAUSS, PARETO, TRUNCATED, KickSampler, compiled
+from ep_plugins.walkers import GAUSS, PARETO, TRUNCATED, KickSampler, _Scratch, compiled, free_kicks
 
 ELL = -special.zeta(0.5) / math.sqrt(2.0 * math.pi)  # Milne length / σ = 0.5826
 
@@ -116,15 +116,21 @@ def test_truncated_law_normalization_and_cutoffs(mu, A, m):
     (KickSampler(TRUNCATED, "t", m_n="fixed", mu=1.5, A=0.1), 300.0),
     (KickSampler(TRUNCATED, "t", m_n="fixed", mu=1.95, A=0.5), 50.0),
 ])
-def test_compiled_kicks_follow_the_law(ks, m):
+@pytest.mark.parametrize("split", [False, True])
+def test_compiled_kicks_follow_the_law(ks, m, split):
     """Kicks drawn inside the compiled loop (a walker at 0.5 in a huge box) have the law of the
-    sampler: KS test against numpy draws; mean |ξ| against the exact width (PARETO: σ = ξ0/(1−H))."""
+    sampler: KS test against numpy draws; mean |ξ| against the exact width (PARETO: σ = ξ0/(1−H)).
+    Both paths: the fused compiled loop and the split one the rules use (compiled draws, numpy
+    ``np.power``, compiled update; 20000 walkers span two chunks)."""
     fn = compiled()
     n = 20000
     x = np.full(n, 0.0)
     x += 1e6
     rng = np.array([11, 22, 33, 44], dtype=np.uint64)
-    fn["free_step"](x, ks.kind, ks.derived(m), rng, 0.0, 2e6)
+    if split:
+        free_kicks(fn, x, ks.kind, ks.derived(m), rng, 0.0, 2e6, _Scratch(n))
+    else:
+        fn["free_step"](x, ks.kind, ks.derived(m), rng, 0.0, 2e6)
     xi = x - 1e6
     ref = ks.sample(n, np.random.default_rng(1), m)
     assert stats.ks_2samp(xi, ref).pvalue > 1e-3
@@ -175,10 +181,12 @@ def test_gaussian_walk_finite_step_formula(tmp_path):
 
 def test_gaussian_walk_continuum_limit(tmp_path):
     """σ = 0.01 (ℓ = 0.0058): P(x) in the bulk is within 2.5 % of 6x(1−x) (the finite-step shift is
-    1.1 %, the bin error ≈ 0.7 %: 5000 walkers × 4000 steps after 10 000 ≈ 5 relaxation times), and
+    1.1 %; 20 000 walkers × 4000 steps after 10 000 ≈ 5 relaxation times: the spread of a bin over seeds
+    is ≈ 0.5 %, measured with 4 seeds — successive histograms are correlated over a relaxation time, so
+    with 5000 walkers it was ≈ 1.2 %, not the Poisson 0.7 %, and the check failed for some seeds), and
     much closer than at σ = 0.1 (where the formula predicts 9 % below at x = 1/2, seen clearly)."""
     dev = {}
-    for s, walkers, steps, tr in ((0.01, 5000, 4000, 10000), (0.1, 5000, 1000, 300)):
+    for s, walkers, steps, tr in ((0.01, 20000, 4000, 10000), (0.1, 5000, 1000, 300)):
         d = gaussian_runs(tmp_path, s, walkers, steps, tr, 1, {"lin_max": 1.0, "lin_bins": 10, "every": 4})[0]
         e, p = lin_density(d)
         sel = (e[:-1] >= 0.2 - 1e-9) & (e[1:] <= 0.8 + 1e-9)

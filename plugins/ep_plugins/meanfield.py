@@ -1,7 +1,7 @@
 """The Lin–Wyart mean-field model (paper eq. 8, PHYSICS.md §2) as an activation rule for walkers."""
 from __future__ import annotations
 
-from typing import Literal
+from typing import Literal, Optional
 
 from pydantic import Field, PositiveFloat, PositiveInt
 
@@ -15,7 +15,13 @@ class LinWyartConfig(PluginConfig):
     x_reset: PositiveFloat = Field(1.0, description="a yielding site is set to x_j = x_reset")
     initial_max: PositiveFloat = Field(1.0, description="initial x_i uniform in (0, initial_max): fixes <x>, "
                                        "which the dynamics conserves on average (the stress of the ensemble)")
-    max_yields: PositiveInt = Field(10_000_000, description="an avalanche with more yields than this stops the run")
+    max_yields: PositiveInt = Field(10_000_000, description="an avalanche with more yields than this stops the run "
+                                    "(when window is null)")
+    zero_sum: bool = Field(True, description="re-centre the kicks of each yield to zero sum over the N − 1 other "
+                           "sites, so that Σ x (the stress) is conserved exactly; false: zero-mean kicks, Σ x diffuses")
+    window: Optional[PositiveInt] = Field(None, description="null: an event is a whole avalanche; an integer: an "
+                                          "event is at most this many yields, and if sites are still unstable the "
+                                          "flow goes on in the next event (the flowing state above the yield stress)")
 
 
 class LinWyart(WalkerRule):
@@ -39,7 +45,8 @@ class LinWyart(WalkerRule):
             raise RunError("rule.reset_lin_wyart needs at least 2 sites (lattice.shape: [N], N ≥ 2)")
         import numpy as np
 
-        self._acc = np.zeros(2)
+        self._acc = np.zeros(3)
+        self._buf = np.empty(self.n)
 
     def relax(self, state, op, load):
         c = state.counters
@@ -47,12 +54,14 @@ class LinWyart(WalkerRule):
         c["xmin_events"] += 1
         m = op.m_n(load.x_min, state, self.n)
         q = op.derived(m)
-        status = self.fn["lin_wyart_avalanche"](state["x"], load.trigger, op.kind, q, self.rng,
-                                                self.config.x_reset, self.config.max_yields, self._acc)
+        cfg = self.config
+        limit = cfg.window if cfg.window is not None else cfg.max_yields
+        status = self.fn["lin_wyart_avalanche"](state["x"], load.trigger, op.kind, q, self.rng, cfg.x_reset,
+                                                limit, cfg.zero_sum, self._buf, self._acc)
         yields = int(self._acc[0])
-        if status != 0:
+        if status != 0 and cfg.window is None:
             raise RunError(f"event {int(c['avalanches'])}: more than rule.reset_lin_wyart.max_yields = "
                            f"{self.config.max_yields} yields (the system flows: lower the stress, i.e. raise "
                            "initial_max, or weaken the kicks)")
         return Event(size=float(yields), steps=yields, duration=float(yields), n_sites=yields,
-                     extra={"drop": float(self._acc[1]), "m_n": m})
+                     extra={"drop": float(self._acc[1]), "m_n": m, "unstable": float(self._acc[2])})

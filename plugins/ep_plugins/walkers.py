@@ -31,6 +31,11 @@ MNMode = Literal["xmin", "xmin_mean", "n_sites", "fixed"]
 
 _compiled: dict[str, object] = {}
 
+# numba fastmath flags for the walker loops: contraction (fma), reciprocal and approximate-function
+# rewrites only. No 'nnan'/'ninf' (the comparisons with the walls must stay IEEE), no 'reassoc' (no
+# reduction is reordered): results change at round-off level only.
+FAST = {"contract", "arcp", "afn", "nsz"}
+
 
 def compiled():
     """The compiled walker loops (compiled, or loaded from numba's cache, on first use)."""
@@ -42,90 +47,155 @@ def compiled():
 
     @njit(inline="always")
     def kick(kind, q, rng):
-        """One kick from the law ``kind`` with derived parameters ``q`` (see KickSampler.derived)."""
+        """One kick from the law ``kind`` with derived parameters ``q`` (see KickSampler.derived).
+        Power laws use ONE uniform per kick: its top bit is the sign (``u < 1/2``) and ``v = 2u mod 1``
+        (52 random bits) feeds the inverse CDF; one ``pow`` per non-zero kick."""
         if kind == 0:
             return q[0] * normal(rng)
+        u = 2.0 * uniform(rng)
+        neg = u < 1.0
+        v = u if neg else u - 1.0
         if kind == 1:
-            mag = q[0] * (1.0 - uniform(rng)) ** (-q[1])
+            mag = q[0] * (1.0 - v) ** q[1]
         else:
-            u = uniform(rng)
-            if u < q[3]:
+            if v < q[3]:
                 return 0.0
-            u = (u - q[3]) / (1.0 - q[3])  # uniform on [0, 1) again, given a non-zero kick
-            mag = (q[0] - u * (q[0] - q[1])) ** q[2]
-        if uniform(rng) < 0.5:
-            return -mag
-        return mag
+            y = q[0] - v * q[1]
+            if q[2] == -1.0:  # μ = 1 (Lin–Wyart): no transcendental call
+                mag = 1.0 / y
+            elif q[2] == -0.5:  # μ = 2
+                mag = 1.0 / np.sqrt(y)
+            else:
+                mag = y ** q[2]
+        return -mag if neg else mag
+
+    @njit(cache=True, fastmath=FAST)
+    def power_args(kind, q, rng, y, sg):
+        """First half of a power-law kick pass (the ``pow`` is done by numpy's SIMD ``np.power``
+        in between): one uniform per kick; ``sg`` = −1, 0 (zero kick) or +1; ``y`` the base, so
+        that ``ξ = sg · scale · y^p`` (PARETO: y = 1 − v, p = −H, scale ξ0; TRUNCATED: y = a0 − v c,
+        p = −1/μ, scale 1)."""
+        for i in range(y.size):
+            u = 2.0 * uniform(rng)
+            neg = u < 1.0
+            v = u if neg else u - 1.0
+            s = -1 if neg else 1
+            if kind == 1:
+                y[i] = 1.0 - v
+            elif v < q[3]:
+                y[i] = 1.0
+                s = 0
+            else:
+                y[i] = q[0] - v * q[1]
+            sg[i] = s
+
+    @njit(cache=True, fastmath=FAST)
+    def power_apply_reset(x, start, y, sg, scale, x_reset, box):
+        """Second half for the reset rule: x_i += sg·scale·y (y already raised to p); out of (0, box)
+        → x_reset. Returns the number reinjected."""
+        out = 0
+        for j in range(y.size):
+            i = start + j
+            v = x[i] + sg[j] * (scale * y[j])
+            if v <= 0.0 or v >= box:
+                v = x_reset
+                out += 1
+            x[i] = v
+        return out
+
+    @njit(cache=True, fastmath=FAST)
+    def power_apply_free(x, start, y, sg, scale, rng, lo, hi):
+        """Second half for the free walk: x_i += sg·scale·y; out of (lo, hi) → uniform in (lo, hi)."""
+        width = hi - lo
+        out = 0
+        for j in range(y.size):
+            i = start + j
+            v = x[i] + sg[j] * (scale * y[j])
+            if v <= lo or v >= hi:
+                v = lo + width * (1.0 - uniform(rng))
+                if v >= hi:
+                    v = lo + 0.5 * width
+                out += 1
+            x[i] = v
+        return out
 
     @njit(inline="always")
     def gauss_pair(rng):
-        """Two independent standard normals from one Box–Muller draw (half the cost of ``normal``)."""
-        r = np.sqrt(-2.0 * np.log(1.0 - uniform(rng)))
-        t = 2.0 * np.pi * uniform(rng)
-        return r * np.cos(t), r * np.sin(t)
+        """Two independent standard normals (Marsaglia's polar method: one log and one sqrt per
+        pair, no trigonometric call; 4/π uniforms pairs per pair on average)."""
+        while True:
+            a = 2.0 * uniform(rng) - 1.0
+            b = 2.0 * uniform(rng) - 1.0
+            r2 = a * a + b * b
+            if 0.0 < r2 < 1.0:
+                f = np.sqrt(-2.0 * np.log(r2) / r2)
+                return a * f, b * f
 
-    @njit(inline="always")
-    def kicks(kind, q, rng, buf):
-        """Fill ``buf`` with kicks (Gaussian kicks two at a time)."""
-        n = buf.size
-        if kind == 0:
-            for i in range(0, n - 1, 2):
-                a, b = gauss_pair(rng)
-                buf[i] = q[0] * a
-                buf[i + 1] = q[0] * b
-            if n % 2:
-                buf[n - 1] = q[0] * normal(rng)
-        else:
-            for i in range(n):
-                buf[i] = kick(kind, q, rng)
-
-    @njit(cache=True)
+    @njit(cache=True, fastmath=FAST)
     def free_step(x, kind, q, rng, lo, hi):
         """One step of every walker: ``x_i += ξ_i``; a walker that leaves (lo, hi) is absorbed and
-        reinjected uniformly in (lo, hi). Returns the number absorbed."""
+        reinjected uniformly in (lo, hi). Returns the number absorbed. One fused pass (kick, test,
+        reinjection); Gaussian kicks come in pairs from the polar method."""
         width = hi - lo
         absorbed = 0
-        buf = np.empty(min(x.size, 4096))
-        for start in range(0, x.size, buf.size):
-            m = min(buf.size, x.size - start)
-            kicks(kind, q, rng, buf[:m])
-            for j in range(m):
-                i = start + j
-                v = x[i] + buf[j]
-                if v <= lo or v >= hi:
-                    v = lo + width * (1.0 - uniform(rng))  # (lo, hi]; hi itself has probability 2^-53
-                    if v >= hi:
-                        v = lo + 0.5 * width
-                    absorbed += 1
-                x[i] = v
+        spare = 0.0
+        have = False
+        for i in range(x.size):
+            if kind == 0:
+                if have:
+                    xi = q[0] * spare
+                    have = False
+                else:
+                    g, spare = gauss_pair(rng)
+                    xi = q[0] * g
+                    have = True
+            else:
+                xi = kick(kind, q, rng)
+            v = x[i] + xi
+            if v <= lo or v >= hi:
+                v = lo + width * (1.0 - uniform(rng))  # (lo, hi]; hi itself has probability 2^-53
+                if v >= hi:
+                    v = lo + 0.5 * width
+                absorbed += 1
+            x[i] = v
         return absorbed
 
-    @njit(cache=True)
+    @njit(cache=True, fastmath=FAST)
     def reset_step(x, k, kind, q, rng, x_reset, box):
         """N walkers: reinject walker ``k`` at ``x_reset``, kick every walker, reinject at
         ``x_reset`` (no further kicks) those that land at ``x ≤ 0`` or ``x ≥ box``.
-        Returns the number reinjected after the kicks."""
+        Returns the number reinjected after the kicks. One fused pass."""
         x[k] = x_reset
         out = 0
-        buf = np.empty(min(x.size, 4096))
-        for start in range(0, x.size, buf.size):
-            m = min(buf.size, x.size - start)
-            kicks(kind, q, rng, buf[:m])
-            for j in range(m):
-                i = start + j
-                v = x[i] + buf[j]
-                if v <= 0.0 or v >= box:
-                    v = x_reset
-                    out += 1
-                x[i] = v
+        spare = 0.0
+        have = False
+        for i in range(x.size):
+            if kind == 0:
+                if have:
+                    xi = q[0] * spare
+                    have = False
+                else:
+                    g, spare = gauss_pair(rng)
+                    xi = q[0] * g
+                    have = True
+            else:
+                xi = kick(kind, q, rng)
+            v = x[i] + xi
+            if v <= 0.0 or v >= box:
+                v = x_reset
+                out += 1
+            x[i] = v
         return out
 
-    @njit(cache=True)
-    def lin_wyart_avalanche(x, k, kind, q, rng, x_reset, max_yields, acc):
+    @njit(cache=True, fastmath=FAST)
+    def lin_wyart_avalanche(x, k, kind, q, rng, x_reset, max_yields, zero_sum, buf, acc):
         """Lin–Wyart mean field (paper eq. 8): site ``j`` yields, ``x_j → x_reset``, and every other
-        site gets ``x_i += ξ_i − (x_reset − x_j)/(N − 1)``. Starting with ``j = k``, the most unstable
-        site with ``x ≤ 0`` yields next, until every ``x_i > 0``. acc = [yields, Σ (x_reset − x_j)].
-        Returns 0, or 2 if more than ``max_yields`` yields were needed."""
+        site gets ``x_i += ξ_i − (x_reset − x_j)/(N − 1)``. With ``zero_sum`` the kicks of one yield
+        are re-centred to zero sum (``ξ_i − <ξ>``, mean over the N − 1 others), so that Σ x is
+        conserved exactly (to round-off). Starting with ``j = k``, the most unstable site with
+        ``x ≤ 0`` yields next, until every ``x_i > 0`` or ``max_yields`` yields were done.
+        ``buf``: scratch of size N. acc = [yields, Σ (x_reset − x_j), number of sites with x ≤ 0 at
+        the end]. Returns 0 (stable: every x_i > 0), or 2 (stopped after ``max_yields`` yields)."""
         n = x.size
         j = k
         yields = 0
@@ -135,27 +205,42 @@ def compiled():
             d = (x_reset - xj) / (n - 1)
             drop += x_reset - xj
             x[j] = x_reset
+            shift = d
+            if zero_sum:
+                tot = 0.0
+                for i in range(n):
+                    xi = kick(kind, q, rng)
+                    buf[i] = xi
+                    tot += xi
+                tot -= buf[j]
+                shift = d + tot / (n - 1)
             jmin = -1
             vmin = 0.0
             for i in range(n):
                 if i == j:
                     continue
-                v = x[i] + kick(kind, q, rng) - d
+                if zero_sum:
+                    v = x[i] + buf[i] - shift
+                else:
+                    v = x[i] + kick(kind, q, rng) - shift
                 x[i] = v
                 if v <= vmin:
                     vmin = v
                     jmin = i
             yields += 1
-            if jmin < 0:
+            if jmin < 0 or yields >= max_yields:
                 break
-            if yields >= max_yields:
-                acc[0] = yields
-                acc[1] = drop
-                return 2
             j = jmin
         acc[0] = yields
         acc[1] = drop
-        return 0
+        unstable = 0
+        for i in range(n):
+            if x[i] <= 0.0:
+                unstable += 1
+        acc[2] = unstable
+        if jmin < 0:
+            return 0
+        return 2
 
     @njit(cache=True)
     def fill_uniform(x, lo, hi, rng):
@@ -165,8 +250,59 @@ def compiled():
                 x[i] = 0.5 * (lo + hi)
 
     _compiled.update(free_step=free_step, reset_step=reset_step, lin_wyart_avalanche=lin_wyart_avalanche,
-                     fill_uniform=fill_uniform)
+                     fill_uniform=fill_uniform, power_args=power_args, power_apply_reset=power_apply_reset,
+                     power_apply_free=power_apply_free)
     return _compiled
+
+
+CHUNK = 16384  # walkers per pass of the split power-law step (buffers stay in L2)
+
+
+class _Scratch:
+    """Per-rule scratch buffers of the split power-law step (no run data: rebuilt on resume)."""
+
+    def __init__(self, n: int):
+        m = min(n, CHUNK)
+        self.y = np.empty(m)
+        self.sg = np.empty(m, dtype=np.int8)
+
+
+def _power_exponent(kind: int, q: np.ndarray) -> tuple[float, float]:
+    return (float(q[1]), float(q[0])) if kind == PARETO else (float(q[2]), 1.0)
+
+
+def reset_kicks(fn, x, k, kind, q, rng, x_reset, box, scratch):
+    """The ``reset`` step (see ``reset_step``). Power-law kicks are split in three passes per chunk:
+    compiled draws (one uniform each), numpy's vectorized (SIMD) ``np.power`` in place, compiled
+    update. numba has no vector ``pow``; its scalar ``pow`` (~22 ns) was the cost of the fused loop.
+    Gaussian kicks use the fused compiled loop."""
+    if kind == GAUSS:
+        return fn["reset_step"](x, k, kind, q, rng, x_reset, box)
+    x[k] = x_reset
+    p, scale = _power_exponent(kind, q)
+    out = 0
+    for start in range(0, x.size, CHUNK):
+        m = min(CHUNK, x.size - start)
+        y, sg = scratch.y[:m], scratch.sg[:m]
+        fn["power_args"](kind, q, rng, y, sg)
+        np.power(y, p, out=y)
+        out += fn["power_apply_reset"](x, start, y, sg, scale, x_reset, box)
+    return out
+
+
+def free_kicks(fn, x, kind, q, rng, lo, hi, scratch):
+    """The ``reinject_uniform`` step (see ``free_step``), split like :func:`reset_kicks`."""
+    if kind == GAUSS:
+        return fn["free_step"](x, kind, q, rng, lo, hi)
+    p, scale = _power_exponent(kind, q)
+    out = 0
+    for start in range(0, x.size, CHUNK):
+        m = min(CHUNK, x.size - start)
+        y, sg = scratch.y[:m], scratch.sg[:m]
+        fn["power_args"](kind, q, rng, y, sg)
+        np.power(y, p, out=y)
+        out += fn["power_apply_free"](x, start, y, sg, scale, rng, lo, hi)
+    return out
 
 
 # =========================================================================== the kick sampler
@@ -219,11 +355,15 @@ class KickSampler:
             s = p["sigma"] * (m ** -0.5 if self.m_mode is not None else 1.0)
             q = np.array([s, 0.0, 0.0, 0.0])
         elif self.kind == PARETO:
-            q = np.array([p["xi0"], p["hurst"], 0.0, 0.0])
+            q = np.array([p["xi0"], -p["hurst"], 0.0, 0.0])
         else:
-            mu, A = p["mu"], p["A"]
+            # |ξ| = (a − v' (a − b))^{-1/μ}, a = ξlo^-μ, b = ξup^-μ, v' = (v − z)/(1 − z) uniform given
+            # a non-zero kick (z = 1/M_N the zero-kick weight): folded into (a0 − v c)^{-1/μ}
+            mu = p["mu"]
             xi_up, xi_lo = self.cutoffs(m)
-            q = np.array([xi_lo ** -mu, xi_up ** -mu, -1.0 / mu, 1.0 / m])
+            a, b, z = xi_lo ** -mu, xi_up ** -mu, 1.0 / m
+            c = (a - b) / (1.0 - z) if z < 1.0 else 0.0
+            q = np.array([a + z * c, c, -1.0 / mu, z])
         self._cache_m, self._cache_q = m, q
         return q
 
@@ -257,8 +397,7 @@ class KickSampler:
         q = self.derived(m)
         u = rng.random(n)
         zero = u < q[3]
-        u = (u - q[3]) / (1.0 - q[3])
-        mag = np.abs(q[0] - u * (q[0] - q[1])) ** q[2]
+        mag = np.abs(q[0] - u * q[1]) ** q[2]
         return np.where(zero, 0.0, sign * mag)
 
 
@@ -375,9 +514,10 @@ class FreeWalk(WalkerRule):
         super().setup(ctx, op)
         self.q = op.derived(1.0)
         self.kind = op.kind
+        self.scratch = _Scratch(self.n)
 
     def relax(self, state, op, load):
-        n = self.fn["free_step"](state["x"], self.kind, self.q, self.rng, 0.0, self.config.box)
+        n = free_kicks(self.fn, state["x"], self.kind, self.q, self.rng, 0.0, self.config.box, self.scratch)
         return Event(size=float(n), steps=1, duration=1.0, n_sites=int(n))
 
 
@@ -406,6 +546,7 @@ class Reset(WalkerRule):
     def setup(self, ctx, op):
         self.initial_hi = self.config.box
         super().setup(ctx, op)
+        self.scratch = _Scratch(self.n)
 
     def relax(self, state, op, load):
         c = state.counters
@@ -413,7 +554,8 @@ class Reset(WalkerRule):
         c["xmin_events"] += 1
         m = op.m_n(load.x_min, state, self.n)
         q = op.derived(m)
-        out = self.fn["reset_step"](state["x"], load.trigger, op.kind, q, self.rng, self.config.x_reset, self.config.box)
+        out = reset_kicks(self.fn, state["x"], load.trigger, op.kind, q, self.rng, self.config.x_reset,
+                          self.config.box, self.scratch)
         return Event(size=float(out + 1), steps=1, duration=1.0, n_sites=int(out + 1), extra={"m_n": m})
 
 
