@@ -73,10 +73,16 @@ def test_walker_scene_builds_no_lattice_and_no_fft(tmp_path, monkeypatch):
         scene = load_scene(f"configs/{name}.yaml", ["driver.avalanches=20", "driver.transient=5",
                                                      "lattice.shape=[500]", f"output.path={tmp_path / name}.h5"])
         sim = Simulation(scene)
+        sim.build()
+        s0 = math.fsum(sim.state["x"])
+        sim = Simulation(scene)
         sim.run()
         assert isinstance(sim.op, KickSampler)
         assert set(sim.state.arrays) == {"x"} and sim.state["x"].shape == (500,)
-        assert np.all(sim.state["x"] > 0)
+        if name == "lin_wyart":  # the flowing state: unstable sites (x ≤ 0) exist between events; Σ x is exact
+            assert abs(math.fsum(sim.state["x"]) - s0) < 1e-9 * 500
+        else:
+            assert np.all(sim.state["x"] > 0)
 
 
 def test_show_json_reports_the_histogram(tmp_path):
@@ -365,3 +371,48 @@ def test_lin_wyart_conserves_sum_of_x(tmp_path):
         stress = f["observables/stress/stress"][()]
     assert abs(sim.state["x"].mean() - x0) < 1e-3
     assert np.allclose(stress, 1 - x0, atol=1e-3)
+
+
+def test_lin_wyart_zero_sum_kicks_conserve_sum_exactly(tmp_path):
+    """With ``zero_sum`` (the default) the kicks of each yield are re-centred to zero sum, so eq. 8
+    conserves Σ x exactly: through 300 events of the flowing state (A = 0.1, 300 yields each, ~10⁵
+    yields in all) Σ x changes only by round-off (< 1e-9 relative; measured ~1e-14). With zero-mean
+    kicks that do not sum to zero (``zero_sum: false``) Σ x diffuses by far more (per yield variance
+    ≈ N·Var ξ = N · 2A ξup/N = 0.04, so |ΔΣx| ~ 60 after 10⁵ yields; required > 1)."""
+    out = {}
+    for zs in (True, False):
+        sc = walker_scene(300, {"name": "power_law_kicks", "mu": 1.0, "A": 0.1, "m_n": "n_sites"},
+                          {"name": "reset_lin_wyart", "initial_max": 1.0, "window": 300, "zero_sum": zs},
+                          {"name": "extremal", "shift": False, "transient": 0, "avalanches": 300},
+                          tmp_path / f"lwz{zs}.h5", observables=[{"name": "avalanches"}])
+        sim = Simulation(sc)
+        sim.build()
+        s0 = math.fsum(sim.state["x"])
+        sim = Simulation(sc)
+        sim.run(force=True)
+        with h5py.File(sc.output.path) as f:
+            size = f["observables/avalanches/size"][()]
+        out[zs] = (math.fsum(sim.state["x"]) - s0, size.sum())
+    assert abs(out[True][0]) < 1e-9 * 150, out
+    assert out[True][1] > 5e4  # it did flow (yields happened)
+    assert abs(out[False][0]) > 1.0, out
+
+
+def test_lin_wyart_flowing_state_is_stationary(tmp_path):
+    """The scene's state: fixed stress above the yield stress (x uniform in (0, 1) at the start, Σ ≈ 0.5;
+    Σ x exactly conserved), events of N yields. The flow never stops (every event is a full window),
+    and the block means of x_min (the most unstable site) in the two halves of the measured run agree
+    within 4 block errors (N = 500, 100 + 400 events, 2·10⁵ yields)."""
+    from epframework.analysis import block_sem
+
+    sc = load_scene("configs/lin_wyart.yaml", ["lattice.shape=[500]", "rule.window=500", "driver.transient=100",
+                                               "driver.avalanches=400", f"output.path={tmp_path / 'lwf.h5'}"])
+    Simulation(sc).run(force=True)
+    with h5py.File(sc.output.path) as f:
+        xm = f["observables/xmin/x_min"][()]
+        size = f["observables/avalanches/size"][()]
+        stress = f["observables/stress/stress"][()]
+    assert np.all(size == 500)
+    assert np.ptp(stress) < 1e-12
+    a, b = xm[: xm.size // 2], xm[xm.size // 2:]
+    assert abs(a.mean() - b.mean()) < 4 * math.hypot(block_sem(a), block_sem(b)), (a.mean(), b.mean())
