@@ -301,6 +301,81 @@ def local_slope(e, counts, dens, x):
     return math.log(dens[k + 1] / dens[k - 2]) / math.log(xc[k + 1] / xc[k - 2])
 
 
+def levy_green_box_factor(x, mu, y=1.0):
+    """G(x, y)/x^{μ/2}: the continuum Green function of the Lévy flight of index μ killed outside
+    (0, 2) (the fractional Laplacian's, Blumenthal–Getoor–Ray), source at y, up to a constant, divided
+    by its wall power law. It tends to a constant as x → 0; it is the exact "box" correction of the
+    no-drift system's P(x) far from the wall layer (local slope 0.75 → 0.77 at x = 0.1, 0.83 at 0.3)."""
+    from scipy import integrate
+
+    out = []
+    for xx in np.atleast_1d(x):
+        X, Y = xx - 1.0, y - 1.0
+        r = (1 - X * X) * (1 - Y * Y) / (X - Y) ** 2
+        i = integrate.quad(lambda t: t ** (mu / 2 - 1) / math.sqrt(t + 1), 0, r)[0]
+        out.append(abs(X - Y) ** (mu - 1) * i / xx ** (mu / 2))
+    return np.array(out)
+
+
+def theta_fit(e, c, p, sigma, mu, lo=0.3, hi=0.5):
+    """Fit P(x) = C (x + ℓ)^θ g(x) on [lo σ, hi] (log bins; Poisson errors), g the box factor above,
+    ℓ the wall-layer offset (the analogue of the Gaussian walk's Milne length). Returns θ, its error,
+    ℓ/σ, χ²/dof."""
+    from scipy import optimize
+
+    xc = np.sqrt(e[1:] * e[:-1])
+    sel = (xc > lo * sigma) & (xc < hi) & (c > 0)
+    g = levy_green_box_factor(xc[sel], mu)
+    err = p[sel] / np.sqrt(c[sel])
+    f = lambda x, C, ell, th: C * (x + ell) ** th * g  # noqa: E731
+    popt, pcov = optimize.curve_fit(f, xc[sel], p[sel], p0=[0.5, sigma, mu / 2], sigma=err, absolute_sigma=True)
+    chi2 = float(np.sum(((p[sel] - f(xc[sel], *popt)) / err) ** 2) / (sel.sum() - 3))
+    return float(popt[2]), math.sqrt(pcov[2, 2]), float(popt[1] / sigma), chi2
+
+
+def test_theta_is_mu_over_2_without_drift(tmp_path):
+    """N walkers without drift, A = 0.75 (ξup = 1: no truncation inside the relevant range), M_N = 1/x_min,
+    N = 2·10⁴, 2·10⁴ events after 10⁴ (σ ≈ 0.03: the walk relaxes in ~(1/σ)^μ ≈ 200 events). Raw
+    log-log slopes never settle (the plateau ends at x ~ σ and the box bends P(x) up from x ~ 0.2), so
+    θ is fitted with the exact continuum shape: P = C (x+ℓ)^θ G(x,1)/x^{μ/2} on [0.3σ, 0.5], θ free.
+    Measured for μ = 3/2: θ = 0.7226(37), 0.7255(19), 0.7278(10) at N = 5·10³, 2·10⁴, 10⁵ (σ = 0.062,
+    0.034, 0.017): 3 % below μ/2, creeping up as σ falls; other fit ranges ([σ, 0.5], [3σ, 0.5],
+    [0.3σ, 0.2]) move it by < 0.008. For μ = 1.2: 0.593(1) (μ/2 = 0.6). Tolerance: |θ − μ/2| < 0.04
+    (that finite-σ systematic; the statistical error is < 0.005), and θ(1.5) − θ(1.2) = 0.15 within
+    0.04: the exponent follows μ/2 (a diffusive tail would give 1, the raw slopes 0.5–0.85)."""
+    th = {}
+    for mu in (1.5, 1.2):
+        sim, e, c, p, xm = nwalkers(tmp_path, 20000, False, 20000, 10000, mu=mu, A=0.75, name=f"th{mu}")
+        sigma = sim.op.width(1.0 / xm.mean())
+        th[mu] = theta_fit(e, c, p, sigma, mu)
+        assert th[mu][1] < 0.005, th
+        assert abs(th[mu][0] - mu / 2) < 0.04, th
+        assert th[mu][3] < 15, th
+    assert abs((th[1.5][0] - th[1.2][0]) - 0.15) < 0.04, th
+
+
+def test_plateau_scales_as_sigma_theta_without_drift(tmp_path):
+    """Same system (μ = 3/2, A = 0.75, no drift) at N = 2000, 5000, 20 000 (σ = <|ξ|> at M_N = 1/<x_min>:
+    0.090, 0.062, 0.034, σ ∝ M_N^{-1/μ}): the plateau P0 = density of x below 0.1σ (flat there) scales
+    as σ^a with a = μ/2 within 3 errors (measured 0.747 ± 0.024; Poisson errors on the 3000–5000 counts
+    of each window). A wider window (x < 0.3σ) takes in the start of the rise and gives 0.69 ± 0.013."""
+    from epframework.analysis import fit_power_law
+
+    pts = []
+    for n, ev in ((2000, 40000), (5000, 30000), (20000, 20000)):
+        sim, e, c, p, xm = nwalkers(tmp_path, n, False, ev, 10000, mu=1.5, A=0.75, name=f"p0{n}")
+        sigma = sim.op.width(1.0 / xm.mean())
+        sel = e[1:] <= 0.1 * sigma
+        w, cc = e[1:][sel].max(), c[sel].sum()
+        p0 = cc / (c.sum() * w)
+        assert cc > 1000
+        pts.append((sigma, p0, p0 / math.sqrt(cc)))
+    s, p, err = map(np.array, zip(*pts))
+    assert s[0] / s[-1] > 2.5
+    a, da = fit_power_law(s, p, err)
+    assert abs(a - 0.75) < 3 * da and da < 0.04, (a, da, pts)
+
+
 def test_belly_with_drift_only(tmp_path):
     """N = 1000, μ = 3/2, A = 0.1, M_N = 1/x_min. With the drift P(x) bends over between x = 0.03 and
     0.3 (the log-log slope falls: the "belly" of figure 5b); without it the slope keeps rising up to the

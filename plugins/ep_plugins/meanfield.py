@@ -31,10 +31,17 @@ class LinWyart(WalkerRule):
     conserves ``Σ_i x_i`` (the stress). The triggered site yields first; then, as long as some
     ``x_i ≤ 0``, the most unstable one yields (an avalanche; each yield kicks every other site).
 
-    With the ``extremal`` driver use ``shift: false``: a shift lowers ``Σ x`` by ``N x_min`` per event,
-    which conserving yields can never give back (no steady state). Without shift ``Σ x`` is conserved
-    on average (it diffuses by the sum of the zero-mean kicks), so ``initial_max`` sets the stress.
-    Event size: the number of yields; ``extra["drop"]`` = ``Σ (x_reset − x_j)`` over them."""
+    Eq. 8 is a fixed-stress dynamics. With ``zero_sum`` (default) the kicks of each yield are
+    re-centred to zero sum over the N − 1 others, so ``Σ x`` (the stress ``Σ = 1 − <x>``) is conserved
+    exactly; ``initial_max`` sets it (x uniform in (0, initial_max) at the start). Below the yield
+    stress the dynamics stops; above it, it flows: with ``window`` set, an event is at most ``window``
+    yields and the flow goes on in the next event (the stationary flowing state, docs/meanfield.md).
+    Use the ``extremal`` driver with ``shift: false`` (it then only picks the most unstable site; if
+    none is unstable it forces the weakest one to yield). A shift (stress ramp) lowers ``Σ x`` by
+    ``N x_min`` per event, which conserving yields never give back: the stress rises until the system
+    flows, there is no stationary state.
+    Event size: the number of yields; ``extra["drop"]`` = ``Σ (x_reset − x_j)`` over them,
+    ``extra["unstable"]`` the number of sites with ``x ≤ 0`` at the end of the event."""
 
     Config = LinWyartConfig
 
