@@ -131,54 +131,106 @@ def fig4(quick, numbers):
     numbers["fig4"] = {"runs": res, "P0_exponent_sigma_le_0.03": slope, "P0_exponent_err": err}
 
 
-def fig5(quick, numbers):
-    Ns = (1000, 10000) if quick else (1000, 10000, 100000)
-    fig, ax = plt.subplots(2, 2, figsize=(10, 7))
-    res = []
-    for col, (scene, label) in enumerate((("fig5_walkers_no_drift.yaml", "without drift"),
-                                          ("fig5_walkers_drift.yaml", "with drift"))):
-        for N in Ns:
-            ev = {1000: 100000, 10000: 40000, 100000: 10000}[N] // (4 if quick else 1)
-            r = run(scene, f"fig5_{col}_{N}", [f"lattice.shape=[{N}]", f"driver.transient={ev}",
-                                               f"driver.avalanches={ev}", f"observables.0.every={max(1, 100000 // N)}"])
-            xm = float(r["xmin"].mean())
-            from ep_plugins.walkers import KickSampler, TRUNCATED
+def levy_box_factor(x, mu, y=1.0):
+    """G(x, y)/x^{μ/2} of the Lévy flight killed outside (0, 2) (as in tests/test_walkers.py)."""
+    from scipy import integrate
 
-            ks = KickSampler(TRUNCATED, "power_law_kicks", m_n="xmin", mu=1.5, A=0.1)
-            s = ks.width(1.0 / xm)
-            p0, e0 = p0_of(r, xm / 10)
-            res.append({"drift": col == 1, "N": N, "events": ev, "transient": ev, "xmin_mean": xm,
-                        "sigma_at_mean_xmin": s, "P0": p0, "P0_err": e0, "wall_s": r["wall_s"]})
-            ok = r["lp"] > 0
-            ax[0, col].loglog(r["lx"][ok], r["lp"][ok], ".-", ms=3, lw=0.5, label=f"N = {N}")
-            ax[1, col].loglog(r["lx"][ok] / s, r["lp"][ok] / s ** 0.75, ".-", ms=3, lw=0.5, label=f"N = {N}")
-        xx = np.logspace(-3, -0.5, 20)
-        ax[0, col].loglog(xx, 1.5 * xx ** 0.75, "k--", lw=0.8, label="x^0.75")
-        ax[0, col].set(xlabel="x", ylabel="P(x)", title=f"N walkers {label}", ylim=(1e-3, 3), xlim=(1e-6, 3))
-        ax[1, col].set(xlabel="x/σ", ylabel="P(x)/σ^0.75", title=f"rescaled, {label}", xlim=(1e-4, 1e3))
-        ax[0, col].legend(fontsize=7)
+    out = []
+    for xx in np.atleast_1d(x):
+        X, Y = xx - 1.0, y - 1.0
+        r = (1 - X * X) * (1 - Y * Y) / (X - Y) ** 2
+        out.append(abs(X - Y) ** (mu - 1) * integrate.quad(lambda t: t ** (mu / 2 - 1) / math.sqrt(t + 1), 0, r)[0]
+                   / xx ** (mu / 2))
+    return np.array(out)
+
+
+def theta_fit(r, sigma, mu=1.5, lo=0.3, hi=0.5):
+    """P = C (x+ℓ)^θ G(x,1)/x^{μ/2} on [lo σ, hi], Poisson errors: (θ, error, C, ℓ, χ²/dof)."""
+    from scipy import optimize
+
+    x, p, c = r["lx"], r["lp"], r["lc"]
+    sel = (x > lo * sigma) & (x < hi) & (c > 0)
+    g = levy_box_factor(x[sel], mu)
+    err = p[sel] / np.sqrt(c[sel])
+    f = lambda xx, C, ell, th: C * (xx + ell) ** th * g  # noqa: E731
+    popt, pcov = optimize.curve_fit(f, x[sel], p[sel], p0=[0.5, sigma, mu / 2], sigma=err, absolute_sigma=True)
+    chi2 = float(np.sum(((p[sel] - f(x[sel], *popt)) / err) ** 2) / max(sel.sum() - 3, 1))
+    return float(popt[2]), math.sqrt(pcov[2, 2]), float(popt[0]), float(popt[1]), chi2
+
+
+def fig5(quick, numbers):
+    """Rows: A = 0.1 (the paper's figure 5) and A = 0.75 (ξup = 1, where θ = μ/2 is measurable);
+    columns: raw P(x) without drift, with drift, and the no-drift curves rescaled by σ^0.75."""
+    from ep_plugins.walkers import TRUNCATED, KickSampler
+
+    Ns = (1000, 10000) if quick else (1000, 10000, 100000)
+    evs = {1000: 100000, 10000: 40000, 100000: 15000}
+    fig, ax = plt.subplots(2, 3, figsize=(14, 8))
+    res = []
+    for row, A in enumerate((0.1, 0.75)):
+        ks = KickSampler(TRUNCATED, "power_law_kicks", m_n="xmin", mu=1.5, A=A)
+        for col, (scene, label) in enumerate((("fig5_walkers_no_drift.yaml", "without drift"),
+                                              ("fig5_walkers_drift.yaml", "with drift"))):
+            for N in Ns:
+                ev = evs[N] // (4 if quick else 1)
+                r = run(scene, f"fig5_A{A}_{col}_{N}", [f"lattice.shape=[{N}]", f"kernel.A={A}",
+                                                        f"driver.transient={ev}", f"driver.avalanches={ev}",
+                                                        f"observables.0.every={max(1, 100000 // N)}"])
+                xm = float(r["xmin"].mean())
+                s = ks.width(1.0 / xm)
+                p0, e0 = p0_of(r, 0.1 * s)
+                item = {"A": A, "drift": col == 1, "N": N, "events": ev, "transient": ev, "xmin_mean": xm,
+                        "sigma_at_mean_xmin": s, "P0_below_0.1sigma": p0, "P0_err": e0, "wall_s": r["wall_s"]}
+                ok = r["lp"] > 0
+                ax[row, col].loglog(r["lx"][ok], r["lp"][ok], ".-", ms=3, lw=0.5, label=f"N = {N}")
+                if col == 0:
+                    try:
+                        th, dth, C, ell, chi2 = theta_fit(r, s)
+                        item.update(theta_fit=th, theta_err=dth, ell_over_sigma=ell / s, chi2_dof=chi2)
+                        xx = np.logspace(math.log10(0.3 * s), math.log10(0.5), 30)
+                        ax[row, 0].loglog(xx, C * (xx + ell) ** th * levy_box_factor(xx, 1.5), "k:", lw=0.8)
+                    except Exception as exc:  # a fit that does not converge is reported, not hidden
+                        item.update(theta_fit=None, fit_error=str(exc))
+                    ax[row, 2].loglog(r["lx"][ok] / s, r["lp"][ok] / s ** 0.75, ".-", ms=3, lw=0.5, label=f"N = {N}")
+                res.append(item)
+                print(json.dumps(item, default=float), flush=True)
+            xx = np.logspace(-3, -0.5, 20)
+            ax[row, col].loglog(xx, 1.2 * xx ** 0.75, "k--", lw=0.8, label="x^0.75")
+            ax[row, col].set(xlabel="x", ylabel="P(x)", title=f"{label}, A = {A}", ylim=(1e-3, 3), xlim=(1e-6, 3))
+            ax[row, col].legend(fontsize=7)
+        ax[row, 2].set(xlabel="x/σ", ylabel="P(x)/σ^0.75", title=f"no drift rescaled, A = {A}", xlim=(1e-4, 1e3))
+        ax[row, 2].legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(OUT / "fig5_walkers.png", dpi=110)
+    fig.savefig(OUT / "fig5_walkers.png", dpi=100)
     numbers["fig5"] = res
 
 
 def lin_wyart(quick, numbers):
-    ev = 20000 if quick else 100000
-    r = run("lin_wyart.yaml", "lin_wyart", [f"driver.transient={ev}", f"driver.avalanches={ev}"])
-    fig, ax = plt.subplots(1, 2, figsize=(9, 3.6))
-    ok = r["lp"] > 0
-    ax[0].plot(r["nx"], r["np"], ".", ms=3)
-    ax[0].set(xlabel="x", ylabel="P(x)", title="Lin–Wyart, N = 1000, μ = 1")
-    ax[1].loglog(r["lx"][ok], r["lp"][ok], ".", ms=3)
-    ax[1].set(xlabel="x", ylabel="P(x)", ylim=(1e-3, 3))
-    fig.tight_layout()
-    fig.savefig(OUT / "lin_wyart.png", dpi=110)
+    """The scene's flowing state at fixed stress (events = windows of N yields)."""
+    tr, ev = (300, 600) if quick else (1000, 3000)
+    r = run("lin_wyart.yaml", "lin_wyart", [f"driver.transient={tr}", f"driver.avalanches={ev}"])
     with h5py.File(RUNS / "lin_wyart.h5") as f:
         size = f["observables/avalanches/size"][()]
         stress = f["observables/stress/stress"][()]
-    numbers["lin_wyart"] = {"N": 1000, "events": ev, "xmin_mean": float(r["xmin"].mean()),
-                            "yields_per_event": float(size.mean()), "stress_first": float(stress[0]),
-                            "stress_last": float(stress[-1]), "wall_s": r["wall_s"]}
+    from epframework.analysis import block_sem
+
+    xm = r["xmin"]
+    blocks = np.array_split(xm, 6)
+    bm = [float(b.mean()) for b in blocks]
+    be = [float(block_sem(b)) for b in blocks]
+    fig, ax = plt.subplots(1, 3, figsize=(13, 3.6))
+    ok = r["lp"] > 0
+    ax[0].plot(r["nx"], r["np"], ".", ms=3)
+    ax[0].set(xlabel="x", ylabel="P(x)", title="Lin–Wyart flowing state, N = 1000, μ = 1")
+    ax[1].loglog(r["lx"][ok], r["lp"][ok], ".", ms=3)
+    ax[1].set(xlabel="x", ylabel="P(x) (x > 0 only)", ylim=(1e-3, 3))
+    ax[2].errorbar(np.arange(len(bm)), bm, be, fmt="o")
+    ax[2].set(xlabel=f"block ({ev // 6} windows of N yields)", ylabel="<x_min>", title="stationarity")
+    fig.tight_layout()
+    fig.savefig(OUT / "lin_wyart.png", dpi=110)
+    numbers["lin_wyart"] = {"N": 1000, "windows": ev, "transient_windows": tr, "yields": float(size.sum()),
+                            "xmin_mean": float(xm.mean()), "xmin_block_means": bm, "xmin_block_errs": be,
+                            "stress": float(stress[0]), "stress_ptp": float(np.ptp(stress)), "wall_s": r["wall_s"]}
 
 
 def main():
