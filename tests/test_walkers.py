@@ -17,7 +17,7 @@ from scipy import special, stats
 from epframework.config import load_scene, validate_scene
 from epframework.simulation import Simulation
 
-from ep_plugins.walkers import GAUSS, PARETO, TRUNCATED, KickSampler, compiled
+from ep_plugins.walkers import GAUSS, PARETO, TRUNCATED, KickSampler, _Scratch, compiled, free_kicks
 
 ELL = -special.zeta(0.5) / math.sqrt(2.0 * math.pi)  # Milne length / σ = 0.5826
 
@@ -73,10 +73,16 @@ def test_walker_scene_builds_no_lattice_and_no_fft(tmp_path, monkeypatch):
         scene = load_scene(f"configs/{name}.yaml", ["driver.avalanches=20", "driver.transient=5",
                                                      "lattice.shape=[500]", f"output.path={tmp_path / name}.h5"])
         sim = Simulation(scene)
+        sim.build()
+        s0 = math.fsum(sim.state["x"])
+        sim = Simulation(scene)
         sim.run()
         assert isinstance(sim.op, KickSampler)
         assert set(sim.state.arrays) == {"x"} and sim.state["x"].shape == (500,)
-        assert np.all(sim.state["x"] > 0)
+        if name == "lin_wyart":  # the flowing state: unstable sites (x ≤ 0) exist between events; Σ x is exact
+            assert abs(math.fsum(sim.state["x"]) - s0) < 1e-9 * 500
+        else:
+            assert np.all(sim.state["x"] > 0)
 
 
 def test_show_json_reports_the_histogram(tmp_path):
@@ -116,15 +122,21 @@ def test_truncated_law_normalization_and_cutoffs(mu, A, m):
     (KickSampler(TRUNCATED, "t", m_n="fixed", mu=1.5, A=0.1), 300.0),
     (KickSampler(TRUNCATED, "t", m_n="fixed", mu=1.95, A=0.5), 50.0),
 ])
-def test_compiled_kicks_follow_the_law(ks, m):
+@pytest.mark.parametrize("split", [False, True])
+def test_compiled_kicks_follow_the_law(ks, m, split):
     """Kicks drawn inside the compiled loop (a walker at 0.5 in a huge box) have the law of the
-    sampler: KS test against numpy draws; mean |ξ| against the exact width (PARETO: σ = ξ0/(1−H))."""
+    sampler: KS test against numpy draws; mean |ξ| against the exact width (PARETO: σ = ξ0/(1−H)).
+    Both paths: the fused compiled loop and the split one the rules use (compiled draws, numpy
+    ``np.power``, compiled update; 20000 walkers span two chunks)."""
     fn = compiled()
     n = 20000
     x = np.full(n, 0.0)
     x += 1e6
     rng = np.array([11, 22, 33, 44], dtype=np.uint64)
-    fn["free_step"](x, ks.kind, ks.derived(m), rng, 0.0, 2e6)
+    if split:
+        free_kicks(fn, x, ks.kind, ks.derived(m), rng, 0.0, 2e6, _Scratch(n))
+    else:
+        fn["free_step"](x, ks.kind, ks.derived(m), rng, 0.0, 2e6)
     xi = x - 1e6
     ref = ks.sample(n, np.random.default_rng(1), m)
     assert stats.ks_2samp(xi, ref).pvalue > 1e-3
@@ -175,10 +187,12 @@ def test_gaussian_walk_finite_step_formula(tmp_path):
 
 def test_gaussian_walk_continuum_limit(tmp_path):
     """σ = 0.01 (ℓ = 0.0058): P(x) in the bulk is within 2.5 % of 6x(1−x) (the finite-step shift is
-    1.1 %, the bin error ≈ 0.7 %: 5000 walkers × 4000 steps after 10 000 ≈ 5 relaxation times), and
+    1.1 %; 20 000 walkers × 4000 steps after 10 000 ≈ 5 relaxation times: the spread of a bin over seeds
+    is ≈ 0.5 %, measured with 4 seeds — successive histograms are correlated over a relaxation time, so
+    with 5000 walkers it was ≈ 1.2 %, not the Poisson 0.7 %, and the check failed for some seeds), and
     much closer than at σ = 0.1 (where the formula predicts 9 % below at x = 1/2, seen clearly)."""
     dev = {}
-    for s, walkers, steps, tr in ((0.01, 5000, 4000, 10000), (0.1, 5000, 1000, 300)):
+    for s, walkers, steps, tr in ((0.01, 20000, 4000, 10000), (0.1, 5000, 1000, 300)):
         d = gaussian_runs(tmp_path, s, walkers, steps, tr, 1, {"lin_max": 1.0, "lin_bins": 10, "every": 4})[0]
         e, p = lin_density(d)
         sel = (e[:-1] >= 0.2 - 1e-9) & (e[1:] <= 0.8 + 1e-9)
@@ -287,6 +301,81 @@ def local_slope(e, counts, dens, x):
     return math.log(dens[k + 1] / dens[k - 2]) / math.log(xc[k + 1] / xc[k - 2])
 
 
+def levy_green_box_factor(x, mu, y=1.0):
+    """G(x, y)/x^{μ/2}: the continuum Green function of the Lévy flight of index μ killed outside
+    (0, 2) (the fractional Laplacian's, Blumenthal–Getoor–Ray), source at y, up to a constant, divided
+    by its wall power law. It tends to a constant as x → 0; it is the exact "box" correction of the
+    no-drift system's P(x) far from the wall layer (local slope 0.75 → 0.77 at x = 0.1, 0.83 at 0.3)."""
+    from scipy import integrate
+
+    out = []
+    for xx in np.atleast_1d(x):
+        X, Y = xx - 1.0, y - 1.0
+        r = (1 - X * X) * (1 - Y * Y) / (X - Y) ** 2
+        i = integrate.quad(lambda t: t ** (mu / 2 - 1) / math.sqrt(t + 1), 0, r)[0]
+        out.append(abs(X - Y) ** (mu - 1) * i / xx ** (mu / 2))
+    return np.array(out)
+
+
+def theta_fit(e, c, p, sigma, mu, lo=0.3, hi=0.5):
+    """Fit P(x) = C (x + ℓ)^θ g(x) on [lo σ, hi] (log bins; Poisson errors), g the box factor above,
+    ℓ the wall-layer offset (the analogue of the Gaussian walk's Milne length). Returns θ, its error,
+    ℓ/σ, χ²/dof."""
+    from scipy import optimize
+
+    xc = np.sqrt(e[1:] * e[:-1])
+    sel = (xc > lo * sigma) & (xc < hi) & (c > 0)
+    g = levy_green_box_factor(xc[sel], mu)
+    err = p[sel] / np.sqrt(c[sel])
+    f = lambda x, C, ell, th: C * (x + ell) ** th * g  # noqa: E731
+    popt, pcov = optimize.curve_fit(f, xc[sel], p[sel], p0=[0.5, sigma, mu / 2], sigma=err, absolute_sigma=True)
+    chi2 = float(np.sum(((p[sel] - f(xc[sel], *popt)) / err) ** 2) / (sel.sum() - 3))
+    return float(popt[2]), math.sqrt(pcov[2, 2]), float(popt[1] / sigma), chi2
+
+
+def test_theta_is_mu_over_2_without_drift(tmp_path):
+    """N walkers without drift, A = 0.75 (ξup = 1: no truncation inside the relevant range), M_N = 1/x_min,
+    N = 2·10⁴, 2·10⁴ events after 10⁴ (σ ≈ 0.03: the walk relaxes in ~(1/σ)^μ ≈ 200 events). Raw
+    log-log slopes never settle (the plateau ends at x ~ σ and the box bends P(x) up from x ~ 0.2), so
+    θ is fitted with the exact continuum shape: P = C (x+ℓ)^θ G(x,1)/x^{μ/2} on [0.3σ, 0.5], θ free.
+    Measured for μ = 3/2: θ = 0.7226(37), 0.7255(19), 0.7278(10) at N = 5·10³, 2·10⁴, 10⁵ (σ = 0.062,
+    0.034, 0.017): 3 % below μ/2, creeping up as σ falls; other fit ranges ([σ, 0.5], [3σ, 0.5],
+    [0.3σ, 0.2]) move it by < 0.008. For μ = 1.2: 0.593(1) (μ/2 = 0.6). Tolerance: |θ − μ/2| < 0.04
+    (that finite-σ systematic; the statistical error is < 0.005), and θ(1.5) − θ(1.2) = 0.15 within
+    0.04: the exponent follows μ/2 (a diffusive tail would give 1, the raw slopes 0.5–0.85)."""
+    th = {}
+    for mu in (1.5, 1.2):
+        sim, e, c, p, xm = nwalkers(tmp_path, 20000, False, 20000, 10000, mu=mu, A=0.75, name=f"th{mu}")
+        sigma = sim.op.width(1.0 / xm.mean())
+        th[mu] = theta_fit(e, c, p, sigma, mu)
+        assert th[mu][1] < 0.005, th
+        assert abs(th[mu][0] - mu / 2) < 0.04, th
+        assert th[mu][3] < 15, th
+    assert abs((th[1.5][0] - th[1.2][0]) - 0.15) < 0.04, th
+
+
+def test_plateau_scales_as_sigma_theta_without_drift(tmp_path):
+    """Same system (μ = 3/2, A = 0.75, no drift) at N = 2000, 5000, 20 000 (σ = <|ξ|> at M_N = 1/<x_min>:
+    0.090, 0.062, 0.034, σ ∝ M_N^{-1/μ}): the plateau P0 = density of x below 0.1σ (flat there) scales
+    as σ^a with a = μ/2 within 3 errors (measured 0.747 ± 0.024; Poisson errors on the 3000–5000 counts
+    of each window). A wider window (x < 0.3σ) takes in the start of the rise and gives 0.69 ± 0.013."""
+    from epframework.analysis import fit_power_law
+
+    pts = []
+    for n, ev in ((2000, 40000), (5000, 30000), (20000, 20000)):
+        sim, e, c, p, xm = nwalkers(tmp_path, n, False, ev, 10000, mu=1.5, A=0.75, name=f"p0{n}")
+        sigma = sim.op.width(1.0 / xm.mean())
+        sel = e[1:] <= 0.1 * sigma
+        w, cc = e[1:][sel].max(), c[sel].sum()
+        p0 = cc / (c.sum() * w)
+        assert cc > 1000
+        pts.append((sigma, p0, p0 / math.sqrt(cc)))
+    s, p, err = map(np.array, zip(*pts))
+    assert s[0] / s[-1] > 2.5
+    a, da = fit_power_law(s, p, err)
+    assert abs(a - 0.75) < 3 * da and da < 0.04, (a, da, pts)
+
+
 def test_belly_with_drift_only(tmp_path):
     """N = 1000, μ = 3/2, A = 0.1, M_N = 1/x_min. With the drift P(x) bends over between x = 0.03 and
     0.3 (the log-log slope falls: the "belly" of figure 5b); without it the slope keeps rising up to the
@@ -357,3 +446,48 @@ def test_lin_wyart_conserves_sum_of_x(tmp_path):
         stress = f["observables/stress/stress"][()]
     assert abs(sim.state["x"].mean() - x0) < 1e-3
     assert np.allclose(stress, 1 - x0, atol=1e-3)
+
+
+def test_lin_wyart_zero_sum_kicks_conserve_sum_exactly(tmp_path):
+    """With ``zero_sum`` (the default) the kicks of each yield are re-centred to zero sum, so eq. 8
+    conserves Σ x exactly: through 300 events of the flowing state (A = 0.1, 300 yields each, ~10⁵
+    yields in all) Σ x changes only by round-off (< 1e-9 relative; measured ~1e-14). With zero-mean
+    kicks that do not sum to zero (``zero_sum: false``) Σ x diffuses by far more (per yield variance
+    ≈ N·Var ξ = N · 2A ξup/N = 0.04, so |ΔΣx| ~ 60 after 10⁵ yields; required > 1)."""
+    out = {}
+    for zs in (True, False):
+        sc = walker_scene(300, {"name": "power_law_kicks", "mu": 1.0, "A": 0.1, "m_n": "n_sites"},
+                          {"name": "reset_lin_wyart", "initial_max": 1.0, "window": 300, "zero_sum": zs},
+                          {"name": "extremal", "shift": False, "transient": 0, "avalanches": 300},
+                          tmp_path / f"lwz{zs}.h5", observables=[{"name": "avalanches"}])
+        sim = Simulation(sc)
+        sim.build()
+        s0 = math.fsum(sim.state["x"])
+        sim = Simulation(sc)
+        sim.run(force=True)
+        with h5py.File(sc.output.path) as f:
+            size = f["observables/avalanches/size"][()]
+        out[zs] = (math.fsum(sim.state["x"]) - s0, size.sum())
+    assert abs(out[True][0]) < 1e-9 * 150, out
+    assert out[True][1] > 5e4  # it did flow (yields happened)
+    assert abs(out[False][0]) > 1.0, out
+
+
+def test_lin_wyart_flowing_state_is_stationary(tmp_path):
+    """The scene's state: fixed stress above the yield stress (x uniform in (0, 1) at the start, Σ ≈ 0.5;
+    Σ x exactly conserved), events of N yields. The flow never stops (every event is a full window),
+    and the block means of x_min (the most unstable site) in the two halves of the measured run agree
+    within 4 block errors (N = 500, 100 + 400 events, 2·10⁵ yields)."""
+    from epframework.analysis import block_sem
+
+    sc = load_scene("configs/lin_wyart.yaml", ["lattice.shape=[500]", "rule.window=500", "driver.transient=100",
+                                               "driver.avalanches=400", f"output.path={tmp_path / 'lwf.h5'}"])
+    Simulation(sc).run(force=True)
+    with h5py.File(sc.output.path) as f:
+        xm = f["observables/xmin/x_min"][()]
+        size = f["observables/avalanches/size"][()]
+        stress = f["observables/stress/stress"][()]
+    assert np.all(size == 500)
+    assert np.ptp(stress) < 1e-12
+    a, b = xm[: xm.size // 2], xm[xm.size // 2:]
+    assert abs(a.mean() - b.mean()) < 4 * math.hypot(block_sem(a), block_sem(b)), (a.mean(), b.mean())

@@ -1,7 +1,7 @@
 """The Lin–Wyart mean-field model (paper eq. 8, PHYSICS.md §2) as an activation rule for walkers."""
 from __future__ import annotations
 
-from typing import Literal
+from typing import Literal, Optional
 
 from pydantic import Field, PositiveFloat, PositiveInt
 
@@ -15,7 +15,13 @@ class LinWyartConfig(PluginConfig):
     x_reset: PositiveFloat = Field(1.0, description="a yielding site is set to x_j = x_reset")
     initial_max: PositiveFloat = Field(1.0, description="initial x_i uniform in (0, initial_max): fixes <x>, "
                                        "which the dynamics conserves on average (the stress of the ensemble)")
-    max_yields: PositiveInt = Field(10_000_000, description="an avalanche with more yields than this stops the run")
+    max_yields: PositiveInt = Field(10_000_000, description="an avalanche with more yields than this stops the run "
+                                    "(when window is null)")
+    zero_sum: bool = Field(True, description="re-centre the kicks of each yield to zero sum over the N − 1 other "
+                           "sites, so that Σ x (the stress) is conserved exactly; false: zero-mean kicks, Σ x diffuses")
+    window: Optional[PositiveInt] = Field(None, description="null: an event is a whole avalanche; an integer: an "
+                                          "event is at most this many yields, and if sites are still unstable the "
+                                          "flow goes on in the next event (the flowing state above the yield stress)")
 
 
 class LinWyart(WalkerRule):
@@ -25,10 +31,17 @@ class LinWyart(WalkerRule):
     conserves ``Σ_i x_i`` (the stress). The triggered site yields first; then, as long as some
     ``x_i ≤ 0``, the most unstable one yields (an avalanche; each yield kicks every other site).
 
-    With the ``extremal`` driver use ``shift: false``: a shift lowers ``Σ x`` by ``N x_min`` per event,
-    which conserving yields can never give back (no steady state). Without shift ``Σ x`` is conserved
-    on average (it diffuses by the sum of the zero-mean kicks), so ``initial_max`` sets the stress.
-    Event size: the number of yields; ``extra["drop"]`` = ``Σ (x_reset − x_j)`` over them."""
+    Eq. 8 is a fixed-stress dynamics. With ``zero_sum`` (default) the kicks of each yield are
+    re-centred to zero sum over the N − 1 others, so ``Σ x`` (the stress ``Σ = 1 − <x>``) is conserved
+    exactly; ``initial_max`` sets it (x uniform in (0, initial_max) at the start). Below the yield
+    stress the dynamics stops; above it, it flows: with ``window`` set, an event is at most ``window``
+    yields and the flow goes on in the next event (the stationary flowing state, docs/meanfield.md).
+    Use the ``extremal`` driver with ``shift: false`` (it then only picks the most unstable site; if
+    none is unstable it forces the weakest one to yield). A shift (stress ramp) lowers ``Σ x`` by
+    ``N x_min`` per event, which conserving yields never give back: the stress rises until the system
+    flows, there is no stationary state.
+    Event size: the number of yields; ``extra["drop"]`` = ``Σ (x_reset − x_j)`` over them,
+    ``extra["unstable"]`` the number of sites with ``x ≤ 0`` at the end of the event."""
 
     Config = LinWyartConfig
 
@@ -39,7 +52,8 @@ class LinWyart(WalkerRule):
             raise RunError("rule.reset_lin_wyart needs at least 2 sites (lattice.shape: [N], N ≥ 2)")
         import numpy as np
 
-        self._acc = np.zeros(2)
+        self._acc = np.zeros(3)
+        self._buf = np.empty(self.n)
 
     def relax(self, state, op, load):
         c = state.counters
@@ -47,12 +61,14 @@ class LinWyart(WalkerRule):
         c["xmin_events"] += 1
         m = op.m_n(load.x_min, state, self.n)
         q = op.derived(m)
-        status = self.fn["lin_wyart_avalanche"](state["x"], load.trigger, op.kind, q, self.rng,
-                                                self.config.x_reset, self.config.max_yields, self._acc)
+        cfg = self.config
+        limit = cfg.window if cfg.window is not None else cfg.max_yields
+        status = self.fn["lin_wyart_avalanche"](state["x"], load.trigger, op.kind, q, self.rng, cfg.x_reset,
+                                                limit, cfg.zero_sum, self._buf, self._acc)
         yields = int(self._acc[0])
-        if status != 0:
+        if status != 0 and cfg.window is None:
             raise RunError(f"event {int(c['avalanches'])}: more than rule.reset_lin_wyart.max_yields = "
                            f"{self.config.max_yields} yields (the system flows: lower the stress, i.e. raise "
                            "initial_max, or weaken the kicks)")
         return Event(size=float(yields), steps=yields, duration=float(yields), n_sites=yields,
-                     extra={"drop": float(self._acc[1]), "m_n": m})
+                     extra={"drop": float(self._acc[1]), "m_n": m, "unstable": float(self._acc[2])})
