@@ -50,11 +50,14 @@ def density(counts: np.ndarray, edges: np.ndarray, total: float) -> np.ndarray:
 
 
 def fit_power_law(x: np.ndarray, y: np.ndarray, yerr: np.ndarray | None = None) -> tuple[float, float]:
-    """Least-squares slope of log y against log x, with its standard error."""
+    """Least-squares slope of log y against log x, with its standard error (two points: the exact
+    slope, its error propagated from ``yerr``, NaN without errors)."""
     lx, ly = np.log(np.asarray(x, float)), np.log(np.asarray(y, float))
-    w = None
-    if yerr is not None:
-        rel = np.asarray(yerr, float) / np.asarray(y, float)
-        w = 1.0 / np.maximum(rel, 1e-300)
+    rel = None if yerr is None else np.asarray(yerr, float) / np.asarray(y, float)
+    if lx.size == 2:
+        run = lx[1] - lx[0]
+        err = float(np.hypot(rel[0], rel[1]) / abs(run)) if rel is not None else float("nan")
+        return float((ly[1] - ly[0]) / run), err
+    w = None if rel is None else 1.0 / np.maximum(rel, 1e-300)
     coef, cov = np.polyfit(lx, ly, 1, w=w, cov="unscaled" if w is not None else True)
     return float(coef[0]), float(np.sqrt(cov[0, 0]))

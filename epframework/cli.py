@@ -221,6 +221,11 @@ def fss(ctx: click.Context, directory: str, as_json: bool, plot: str | None, the
                    f"{s['P_xmin']:>9.4g} ± {s['P_xmin_err']:<8.2g} {s['theta']:>6.3f} ± {s['theta_err']:<5.2g}")
     for k, f in table["fits"].items():
         click.echo(f"  {k} ~ N^({f['exponent']:.3f} ± {f['err']:.3f})")
+    av = table.get("avalanches") or {}
+    if av:
+        click.echo(f"  avalanches: tau = {av['tau']:.3f} ± {av['tau_err']:.3f}, d_f = {av['d_f']:.3f} ± {av['d_f_err']:.3f}; "
+                   f"d*alpha = {av['d_alpha']:.3f} vs d - d_f(2 - tau) = {av['d_minus_df_2_minus_tau']:.3f} "
+                   f"± {av['relation_err']:.3f}")
 
 
 @main.command()

@@ -47,6 +47,7 @@ def run_metrics(path: str | Path, p0_window: tuple[float, float] = (0.05, 0.5),
         x = f["observables/xmin/x_min"][()]
         h = f["observables/distance_histogram"]
         edges, counts, samples = h["log_edges"][()], h["log_counts"][()], float(h["samples"][0])
+        sizes = f["observables/avalanches/size"][()] if "observables/avalanches/size" in f else np.zeros(0)
     xm = float(x.mean())
     p0, p0e = _window(edges, counts, samples, p0_window[0] * xm, p0_window[1] * xm)
     px, pxe = _window(edges, counts, samples, xm / math.sqrt(2), xm * math.sqrt(2))
@@ -62,7 +63,54 @@ def run_metrics(path: str | Path, p0_window: tuple[float, float] = (0.05, 0.5),
     return {"path": str(path), "shape": shape, "N": int(np.prod(shape)), "seed": scene["seed"], "xmin_drift": drift,
             "avalanches": int(x.size), "xmin": xm, "xmin_err": block_sem(x), "P0": p0, "P0_err": p0e,
             "P_xmin": px, "P_xmin_err": pxe, "theta": theta, "theta_err": theta_err,
-            "theta_range": [lo, hi], "x": centre.tolist(), "P": dens.tolist()}
+            "theta_range": [lo, hi], "x": centre.tolist(), "P": dens.tolist(),
+            "S_mean": float(sizes.mean()) if sizes.size else float("nan"),
+            "S_mean_err": block_sem(sizes) if sizes.size else float("nan"),
+            "S_c": float((sizes**2).mean() / sizes.mean()) if sizes.size else float("nan"), "_sizes": sizes}
+
+
+def size_distribution(sizes: np.ndarray, per_decade: int = 8) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Log-binned density P(S) of avalanche sizes: bin centres, density, Poisson error."""
+    sizes = sizes[sizes > 0]
+    lo, hi = np.log10(sizes.min()), np.log10(sizes.max())
+    edges = np.logspace(lo, hi + 1e-9, max(2, int(np.ceil((hi - lo) * per_decade))) + 1)
+    c, _ = np.histogram(sizes, edges)
+    w = np.diff(edges) * sizes.size
+    return np.sqrt(edges[:-1] * edges[1:]), c / w, np.sqrt(np.maximum(c, 1)) / w
+
+
+def avalanche_exponents(sizes_by_n: list[tuple[int, int, np.ndarray]], s_lo: float = 1.0) -> dict[str, Any]:
+    """τ, d_f and the relation ``d α = d − d_f (2 − τ)`` (PHYSICS.md §4) from the avalanche sizes.
+
+    ``sizes_by_n``: (N, d, pooled sizes) per lattice size. The cutoff ``S_c = <S²>/<S>`` scales as
+    ``L^{d_f}`` (L = N^{1/d}); τ is fitted on the log-binned P(S) of the largest size between ``s_lo`` and
+    ``S_c/2``; α from ``<S> ~ N^{1−α}`` (the identity ``<x_min> = κ<S>/N``). The relation's two sides are
+    then compared: ``d − d_f (2 − τ)`` against ``d α``.
+    """
+    out: dict[str, Any] = {}
+    if len(sizes_by_n) < 2 or any(s.size < 10 for _, _, s in sizes_by_n):
+        return out
+    n = np.array([a for a, _, _ in sizes_by_n], float)
+    d = sizes_by_n[-1][1]
+    L = n ** (1.0 / d)
+    sc = np.array([(s**2).mean() / s.mean() for _, _, s in sizes_by_n])
+    sm = np.array([s.mean() for _, _, s in sizes_by_n])
+    smerr = np.array([block_sem(s) for _, _, s in sizes_by_n])
+    df, dferr = fit_power_law(L, sc)
+    one_minus_alpha, oma_err = fit_power_law(n, sm, smerr)
+    x, p, e = size_distribution(sizes_by_n[-1][2])
+    sel = (x >= s_lo) & (x <= sc[-1] / 2) & (p > 0)
+    tau = tau_err = float("nan")
+    if sel.sum() >= 4:
+        slope, tau_err = fit_power_law(x[sel], p[sel], e[sel])
+        tau = -slope
+    alpha = 1.0 - one_minus_alpha
+    out = {"d_f": df, "d_f_err": dferr, "tau": tau, "tau_err": tau_err, "tau_range": [s_lo, float(sc[-1] / 2)],
+           "alpha_from_S": alpha, "alpha_from_S_err": oma_err, "d": d,
+           "d_alpha": d * alpha, "d_minus_df_2_minus_tau": d - df * (2 - tau),
+           "relation_err": float(math.hypot(dferr * (2 - tau), df * tau_err)) if np.isfinite(tau) else float("nan"),
+           "P_S": {"S": x.tolist(), "P": p.tolist()}}
+    return out
 
 
 def _combine(vals: list[float], errs: list[float]) -> tuple[float, float]:
@@ -100,6 +148,9 @@ def sweep_table(directory: str | Path, **kw: Any) -> dict[str, Any]:
             row["xmin_seed_chi2"] = float(np.sum((v - v.mean()) ** 2 / e**2) / (len(rs) - 1))
         else:
             row["xmin_seed_chi2"] = float("nan")
+        for k in ("S_mean", "S_c"):
+            row[k], row[k + "_err"] = _combine([r[k] for r in rs], [r.get(k + "_err", float("nan")) for r in rs])
+        row["_sizes"] = np.concatenate([r["_sizes"] for r in rs])
         row["xmin_P_xmin"] = row["xmin"] * row["P_xmin"]
         row["xmin_P_xmin_err"] = row["xmin_P_xmin"] * math.hypot(row["xmin_err"] / row["xmin"],
                                                                  row["P_xmin_err"] / row["P_xmin"])
@@ -114,13 +165,15 @@ def sweep_table(directory: str | Path, **kw: Any) -> dict[str, Any]:
             y = np.array([s[k] for s in sizes])
             e = np.array([s[k + "_err"] for s in sizes])
             if np.all(np.isfinite(y)) and np.all(y > 0):
-                if len(sizes) == 2:
-                    slope = float(np.log(y[1] / y[0]) / np.log(n[1] / n[0]))
-                    err = float(math.hypot(e[0] / y[0], e[1] / y[1]) / np.log(n[1] / n[0]))
-                else:
-                    slope, err = fit_power_law(n, y, e)
+                slope, err = fit_power_law(n, y, e)
                 fits[k] = {"exponent": slope, "err": err}
-    return {"directory": str(directory), "sizes": sizes, "fits": fits}
+    aval = avalanche_exponents([(s["N"], len(s["shape"]), s["_sizes"]) for s in sizes])
+    for s in sizes:
+        if s["_sizes"].size:
+            x, pp, _ = size_distribution(s["_sizes"])
+            s["P_S"] = {"S": x.tolist(), "P": pp.tolist()}
+        del s["_sizes"]
+    return {"directory": str(directory), "sizes": sizes, "fits": fits, "avalanches": aval}
 
 
 def plot_sweep(table: dict[str, Any], out: str | Path, title: str = "") -> str:
@@ -133,7 +186,7 @@ def plot_sweep(table: dict[str, Any], out: str | Path, title: str = "") -> str:
 
     sizes = table["sizes"]
     fits = table["fits"]
-    fig, ax = plt.subplots(1, 3, figsize=(15, 4.4))
+    fig, ax = plt.subplots(1, 4, figsize=(20, 4.4))
     a = fits.get("xmin", {}).get("exponent", float("nan"))
     b = fits.get("P_xmin", {}).get("exponent", float("nan"))
     for s in sizes:
@@ -158,6 +211,15 @@ def plot_sweep(table: dict[str, Any], out: str | Path, title: str = "") -> str:
             ax[2].plot(n, c * n ** f["exponent"], "-", color=line[0].get_color(), lw=0.8)
     ax[2].set(xscale="log", yscale="log", xlabel="N", title="finite-size scaling")
     ax[2].legend(fontsize=8)
+    av = table.get("avalanches", {})
+    for s in sizes:
+        if "P_S" in s:
+            ok = np.array(s["P_S"]["P"]) > 0
+            ax[3].loglog(np.array(s["P_S"]["S"])[ok], np.array(s["P_S"]["P"])[ok], ".-", ms=3)
+    ttl = "avalanche sizes"
+    if av and np.isfinite(av.get("tau", float("nan"))):
+        ttl += f": τ = {av['tau']:.2f}±{av['tau_err']:.2f}, d_f = {av['d_f']:.2f}±{av['d_f_err']:.2f}"
+    ax[3].set(xlabel="S", ylabel="P(S)", title=ttl)
     if title:
         fig.suptitle(title)
     fig.tight_layout()

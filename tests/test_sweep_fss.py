@@ -73,3 +73,22 @@ def test_sweep_errors_name_the_run(tmp_path):
     p = write_sweep(tmp_path, {"seed": [1]}, colour="red")
     with pytest.raises(SceneError, match="colour: Extra inputs are not permitted"):
         plan(p)
+
+
+def test_avalanche_exponents_recover_a_known_distribution():
+    """Synthetic sizes with P(S) ∝ S^-τ up to a cutoff ∝ L^d_f: τ, d_f and d α = d − d_f(2 − τ) come back."""
+    from epframework.fss import avalanche_exponents
+
+    rng = np.random.default_rng(5)
+    tau, df, d = 1.3, 1.0, 2
+    data = []
+    for L in (16, 32, 64, 128):
+        smin, smax = 0.01, 5.0 * L**df
+        u = rng.uniform(size=200_000)
+        a = 1.0 - tau  # inverse CDF of the truncated power law on [smin, smax]
+        s = (smin**a + u * (smax**a - smin**a)) ** (1.0 / a)
+        data.append((L * L, d, s))
+    out = avalanche_exponents(data)
+    assert abs(out["tau"] - tau) < max(0.03, 3 * out["tau_err"])
+    assert abs(out["d_f"] - df) < 0.05
+    assert abs(out["d_alpha"] - out["d_minus_df_2_minus_tau"]) < 0.1

@@ -24,7 +24,7 @@ OUT = ROOT / "docs"
 STUDIES = {
     "fss_picard2d_small": ("2D Picard, Eshelby kernel",
                            "<x_min> ~ N^-2/3, P(<x_min>) ~ N^-1/3, <x_min>P(<x_min>) ~ 1/N, P0 ~ N^-1/3 (slowly), "
-                           "θ ≈ 0.75 for x in [8e-4, 8e-2] at L = 2048", None),
+                           "θ ≈ 0.75 for x in [8e-4, 8e-2] at L = 2048; d_f ≈ 1, τ ≈ 1.33, d α = d − d_f(2 − τ)", None),
     "fss_picard3d_small": ("3D Picard, cubic boxes", "<x_min> ~ N^-7/9 ≈ N^-0.78, P0 ~ N^-2/9 ≈ N^-0.22, θ ≈ 0.35-0.37", None),
     "fss_aspect_lz_small": ("3D, Lx = Ly = 16 fixed, Lz grows", "<x_min> ~ Lz^-1 (~N^-1), P0 nearly constant", None),
     "fss_aspect_lxy_small": ("3D, Lz = 4 fixed, Lx = Ly grow", "<x_min> ~ L^-4/3 (~N^-2/3), P0 ~ N^-0.3, θ ≈ 0.66", None),
@@ -51,6 +51,12 @@ def section(name: str, table: dict, title: str, expect: str, png: str, seconds: 
     lines.append("")
     lines.append("Fitted exponents in N: " + ", ".join(
         f"`{k}` {f['exponent']:.3f} ± {f['err']:.3f}" for k, f in table["fits"].items()) + ".")
+    av = table.get("avalanches") or {}
+    if av:
+        lines += ["", f"Avalanche sizes (S = Σ ε, `epframework.fss.avalanche_exponents`): τ = {fmt(av['tau'], av['tau_err'])} "
+                  f"(fit of P(S) at the largest size on S ∈ [{av['tau_range'][0]:.3g}, {av['tau_range'][1]:.3g}]), "
+                  f"d_f = {fmt(av['d_f'], av['d_f_err'])} (from S_c = <S²>/<S> ~ L^d_f); "
+                  f"d α = {av['d_alpha']:.3f} against d − d_f(2 − τ) = {fmt(av['d_minus_df_2_minus_tau'], av['relation_err'])}."]
     lines += ["", f"(compute: {seconds:.0f} s for the runs not already on disk)", ""]
     return lines
 
@@ -72,7 +78,8 @@ def main() -> None:
            "with the fitted exponents a (of <x_min>) and b (of P(<x_min>)); the quantities against N with fits.",
            "Columns `drift` (largest relative change of <x_min> between the first and last 3 of 10 blocks of a run)",
            "and `seed χ²` (reduced χ² of the seeds' <x_min> about their mean) test stationarity: a χ² ≫ 1 means the",
-           "seeds disagree beyond their error bars and that size is not in its steady state yet.", ""]
+           "seeds disagree beyond their error bars and that size is not in its steady state yet.",
+           "d_f is fitted against L = N^(1/d): meaningful for the square and cubic sweeps only.", ""]
     summary = {}
     for name in names:
         title, expect, trange = STUDIES[name]
@@ -85,15 +92,19 @@ def main() -> None:
         png = f"{name}.png"
         plot_sweep(table, OUT / "figures" / png, title=title)
         doc += section(name, table, title, expect, png, secs)
-        summary[name] = {"fits": table["fits"], "sizes": [{k: v for k, v in s.items() if k not in ("x", "P")}
+        summary[name] = {"fits": table["fits"],
+                         "avalanches": {k: v for k, v in (table.get("avalanches") or {}).items() if k != "P_S"},
+                         "sizes": [{k: v for k, v in s.items() if k not in ("x", "P", "P_S")}
                                                           for s in table["sizes"]]}
-    head = ["## Summary", "", "| study | <x_min> ~ N^ | P0 ~ N^ | P(<x_min>) ~ N^ | θ at the largest size | paper |",
-            "|---|---|---|---|---|---|"]
+    head = ["## Summary", "", "| study | <x_min> ~ N^ | P0 ~ N^ | P(<x_min>) ~ N^ | θ at the largest size | τ | d_f | paper |",
+            "|---|---|---|---|---|---|---|---|"]
     for name in names:
         f, big = summary[name]["fits"], summary[name]["sizes"][-1]
         ex = [f"{f[k]['exponent']:.3f} ± {f[k]['err']:.3f}" if k in f else "–" for k in ("xmin", "P0", "P_xmin")]
+        av = summary[name]["avalanches"]
         head.append(f"| {STUDIES[name][0]} | {ex[0]} | {ex[1]} | {ex[2]} | {fmt(big['theta'], big['theta_err'])} "
-                    f"({'×'.join(map(str, big['shape']))}) | {STUDIES[name][1]} |")
+                    f"({'×'.join(map(str, big['shape']))}) | {fmt(av.get('tau', float('nan')), av.get('tau_err', float('nan')))} | "
+                    f"{fmt(av.get('d_f', float('nan')), av.get('d_f_err', float('nan')))} | {STUDIES[name][1]} |")
     head += ["", "Where `seed χ²` is ≫ 1 (the smallest 3D boxes, and thin slabs with Lz ≤ 8 at Lx = Ly = 16) the",
              "seeds have not reached the same state: <x_min> in 3D drifts for tens of units of strain (PHYSICS.md §1)",
              "and thin boxes stay in long-lived states; those rows need longer transients than these sweeps ran.", ""]
