@@ -3,7 +3,7 @@
 scene: ../picard2d.yaml
 set: {driver.avalanches: 4000, driver.transient_strain: 3.0}   # dt: the default (0.01)
 grid:
-  lattice.shape: [[16, 16], [32, 32], [64, 64]]
+  lattice.shape: [[16, 16], [32, 32], [64, 64], [128, 128]]
   seed: [1, 2, 3]
 output_dir: runs/fss_picard2d_small
 jobs: 2
