@@ -23,4 +23,9 @@ def ep_register_plugins():
     from .walkers import Extremal, FreeWalk, FreeWalkDriver, GaussianKicks, HeavyTailedKicks, PowerLawKicks, Reset
 
     plugins += [GaussianKicks, HeavyTailedKicks, PowerLawKicks, FreeWalk, Reset, LinWyart, FreeWalkDriver, Extremal]
+
+    # mechanical noise on test sites (paper: effective mechanical noise; docs/mechanical_noise.md)
+    from .noise import MechanicalNoise
+
+    plugins += [MechanicalNoise]
     return plugins

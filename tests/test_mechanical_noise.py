@@ -1,0 +1,152 @@
+"""The mechanical_noise observable (docs/mechanical_noise.md): exact values, its estimators on
+synthetic walks of known Hurst exponent, a short real run, bit-identical resume."""
+import h5py
+import numpy as np
+import pytest
+
+from epframework.config import load_scene, validate_scene
+from epframework.errors import RunError
+from epframework.simulation import Simulation, resume_run
+
+from conftest import picard_scene
+from ep_plugins.noise import MechanicalNoise, analyse, hill_tail, hurst, spread_sites
+from reliability_helpers import ROOT, assert_identical, datasets, small_scene
+
+NOISE = {"name": "mechanical_noise", "sites": 8}
+
+
+class Stop(BaseException):
+    pass
+
+
+def run(scene):
+    sim = Simulation(validate_scene(scene))
+    sim.run()
+    return sim
+
+
+def test_recorded_noise_is_the_kernel_sum_over_other_sites(tmp_path):
+    sites = [0, 5, 17, 100, 255]
+    sim = run(picard_scene(avalanches=300, path=tmp_path / "r.h5",
+                           observables=[{"name": "mechanical_noise", "sites": sites}, {"name": "avalanches"}]))
+    st, op = sim.state, sim.op
+    eps = st["eps"]
+    # Σ_{j≠i} G_ij ε_j, independently: the full convolution minus the self term G_ii ε_i = −g0 ε_i
+    exact = op.convolve_exact(eps) - (-op.g0) * eps
+    # and directly in real space, from the kernel's real-space array
+    g = op.greal.reshape(-1)
+    i = sites[2]
+    n = eps.size
+    shape = op.shape
+    ci = np.unravel_index(i, shape)
+    direct = sum(g[np.ravel_multi_index(tuple((a - b) % L for a, b, L in zip(ci, np.unravel_index(j, shape), shape)), shape)]
+                 * eps[j] for j in range(n) if j != i)
+    assert abs(direct - exact[i]) < 1e-10
+    with h5py.File(tmp_path / "r.h5") as f:
+        g5 = f["observables/mechanical_noise"]
+        assert g5["sites"][()].tolist() == sites
+        last = np.array([g5[f"noise_{k:03d}"][-1] for k in range(len(sites))])
+        assert all(g5[f"noise_{k:03d}"].shape == (300,) for k in range(len(sites)))
+        mean = g5["lattice_mean"][-1]
+    assert np.max(np.abs(last - exact[sites])) < 1e-10 and np.abs(exact[sites]).max() > 1e-3
+    assert abs(mean - exact.mean()) < 1e-10
+
+
+def test_observable_does_not_change_the_run(tmp_path):
+    a = run(picard_scene(avalanches=100, path=tmp_path / "a.h5", observables=[{"name": "xmin"}]))
+    b = run(picard_scene(avalanches=100, path=tmp_path / "b.h5", observables=[{"name": "xmin"}, NOISE]))
+    for k in a.state.arrays:
+        assert np.array_equal(a.state[k], b.state[k]), k
+    with h5py.File(tmp_path / "a.h5") as fa, h5py.File(tmp_path / "b.h5") as fb:
+        assert np.array_equal(fa["observables/xmin/x_min"][()], fb["observables/xmin/x_min"][()])
+
+
+def test_spread_sites_are_distinct_and_spread():
+    for shape, k in (((16, 16), 16), ((64, 64), 16), ((32, 32), 7), ((8, 8, 8), 20), ((4, 4), 16)):
+        s = spread_sites(shape, k)
+        assert np.unique(s).size == k and s.min() >= 0 and s.max() < np.prod(shape)
+    rows, cols = np.unravel_index(spread_sites((64, 64), 16), (64, 64))
+    assert np.unique(rows).size == 16 and np.unique(cols).size == 16
+    with pytest.raises(RunError, match="mechanical_noise.sites"):
+        spread_sites((4, 4), 17)
+
+
+def test_needs_a_lattice_rule(tmp_path):
+    scene = load_scene(ROOT / "configs" / "fig3_gaussian_walk.yaml").model_dump(mode="json")
+    scene.update(observables=[{"name": "mechanical_noise"}], output={"path": str(tmp_path / "w.h5")})
+    scene["lattice"]["shape"] = [100]
+    scene["driver"].update(transient=10, avalanches=10)
+    with pytest.raises(RunError, match="observables.mechanical_noise needs state array 'sigma'"):
+        run(scene)
+
+
+def test_site_outside_the_lattice(tmp_path):
+    with pytest.raises(RunError, match="outside the lattice"):
+        run(picard_scene(avalanches=5, path=tmp_path / "r.h5", observables=[{"name": "mechanical_noise", "sites": [256]}]))
+
+
+# --------------------------------------------------------------------------- estimators on synthetic walks
+def stable(rng, alpha, size):
+    """Symmetric α-stable variates (Chambers–Mallows–Stuck)."""
+    v = rng.uniform(-np.pi / 2, np.pi / 2, size)
+    w = rng.exponential(1.0, size)
+    return np.sin(alpha * v) / np.cos(v) ** (1 / alpha) * (np.cos((1 - alpha) * v) / w) ** ((1 - alpha) / alpha)
+
+
+@pytest.mark.parametrize("alpha", [2.0, 1.7, 1.5])
+def test_hurst_of_levy_flights_is_one_over_mu(alpha):
+    """16 walks of 20 000 steps (α = 2: Brownian, H = 1/2). The median absolute displacement of a
+    stable walk scales exactly as k^{1/α}: the estimator has no bias beyond sampling, so it must be
+    within 4 of its own block error bars (plus 0.01 for the error bar's own uncertainty, 8 blocks).
+    The drift is removed with the sample mean kick, whose error falls as n^{1/α − 1}: slowly near α = 1
+    (at α = 1.2 and this length the residual drift biases H by ~0.05, docs/mechanical_noise.md)."""
+    rng = np.random.default_rng(int(alpha * 10))
+    x = np.cumsum(stable(rng, alpha, (16, 20000)) + 0.3, axis=1)  # with a drift, removed by analyse
+    out = analyse(x)
+    assert 0 < out["hurst_err"] < 0.03
+    assert abs(out["hurst"] - 1 / alpha) < 4 * out["hurst_err"] + 0.01, out
+    if alpha < 2:  # the mean square displacement does not see μ (it scales as k for iid kicks)
+        assert abs(out["hurst_msd"] - 0.5) < abs(out["hurst"] - 0.5)
+
+
+def test_hill_recovers_a_pareto_tail():
+    rng = np.random.default_rng(3)
+    mu = 1.5
+    x = rng.pareto(mu, 200000) + 1.0  # P(>t) = t^{-μ}, t ≥ 1: exact power law, Hill unbiased
+    t = hill_tail(x * rng.choice([-1, 1], x.size))
+    assert abs(t["mu"] - mu) < 4 * t["mu_err"]
+
+
+def test_hurst_without_data():
+    assert np.isnan(hurst(np.zeros((2, 5)))["hurst"])
+    assert analyse(np.zeros((3, 1))) == {"sites": 3, "count": 1}
+
+
+# --------------------------------------------------------------------------- a real run and resume
+def test_short_run_gives_a_superdiffusive_hurst_exponent(tmp_path):
+    """2D Picard L = 32, 4000 avalanches: the walk is between Brownian and ballistic (the value at
+    larger sizes and its dependence on the lag window: docs/mechanical_noise.md)."""
+    p = tmp_path / "r.h5"
+    run(picard_scene(shape=(32, 32), avalanches=4000, transient=3.0, path=p, observables=[{"name": "mechanical_noise"}]))
+    with h5py.File(p) as f:
+        s = MechanicalNoise.summarize(f["observables/mechanical_noise"])
+    assert s["sites"] == 16 and s["count"] == 4000
+    assert 0.5 < s["hurst"] < 1.0 and 0 < s["hurst_err"] < 0.05
+    assert 1.0 < s["kick_tail_mu"] < 2.5
+
+
+def test_resume_is_bit_identical(tmp_path):
+    obs = [{"name": "xmin"}, NOISE, {"name": "avalanches"}]
+    ref = tmp_path / "ref.h5"
+    run(small_scene(ref, observables=obs))
+    p = tmp_path / "r.h5"
+
+    def progress(sim):
+        if sim.state.counters["avalanches"] == 137:
+            raise Stop
+
+    with pytest.raises(Stop):
+        Simulation(validate_scene(small_scene(p, observables=obs))).run(progress=progress)
+    resume_run(p)
+    assert_identical(p, ref)
+    assert any(k.startswith("observables/mechanical_noise/noise_") for k in datasets(p))
