@@ -109,6 +109,26 @@ def test_hurst_of_levy_flights_is_one_over_mu(alpha):
         assert abs(out["hurst_msd"] - 0.5) < abs(out["hurst"] - 0.5)
 
 
+def skewed_stable(rng, alpha, size):
+    """Totally skewed (β = 1) α-stable variates (Chambers–Mallows–Stuck), 1 < α < 2."""
+    v = rng.uniform(-np.pi / 2, np.pi / 2, size)
+    w = rng.exponential(1.0, size)
+    t = np.tan(np.pi * alpha / 2)
+    b = np.arctan(t) / alpha
+    return ((1 + t * t) ** (1 / (2 * alpha)) * np.sin(alpha * (v + b)) / np.cos(v) ** (1 / alpha)
+            * (np.cos(v - alpha * (v + b)) / w) ** ((1 - alpha) / alpha))
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_hurst_of_a_skewed_levy_flight(seed):
+    """One-sided heavy tail compensated by a drift (like the noise: rare large kicks of one sign, the
+    mean removed): still H = 1/α. The sample mean of skewed kicks converges more slowly, so the
+    tolerance adds 0.04 (the spread seen over seeds, n^{1/α−1} ≈ 0.015 relative drift error)."""
+    x = np.cumsum(skewed_stable(np.random.default_rng(seed), 1.5, (16, 20000)), axis=1)
+    out = analyse(x)
+    assert abs(out["hurst"] - 1 / 1.5) < 4 * out["hurst_err"] + 0.04, out
+
+
 def test_hill_recovers_a_pareto_tail():
     rng = np.random.default_rng(3)
     mu = 1.5

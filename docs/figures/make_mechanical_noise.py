@@ -1,5 +1,5 @@
 """Figure and numbers of docs/mechanical_noise.md: the mechanical noise on 16 test sites of the 2D
-Picard model (configs/mechanical_noise2d.yaml) at L = 32 and 64, several seeds.
+Picard model (configs/mechanical_noise2d.yaml) at L = 32, 64 and 128, several seeds.
 
     PYTHONPATH=.:plugins python docs/figures/make_mechanical_noise.py [--quick]
 
@@ -30,7 +30,7 @@ ROOT = Path(__file__).resolve().parents[2]
 OUT = ROOT / "docs" / "figures"
 RUNS = ROOT / "runs" / "figures"
 QUICK = "--quick" in sys.argv
-SIZES = [32, 64]
+SIZES = [32, 64, 128]
 SEEDS = [1, 2, 3] if not QUICK else [1, 2]
 AVALANCHES = 10000 if not QUICK else 2000
 WINDOWS = {"default (1 … n/10)": (1, 0), "10 … 100": (10, 100)}
