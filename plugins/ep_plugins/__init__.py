@@ -23,4 +23,9 @@ def ep_register_plugins():
     from .walkers import Extremal, FreeWalk, FreeWalkDriver, GaussianKicks, HeavyTailedKicks, PowerLawKicks, Reset
 
     plugins += [GaussianKicks, HeavyTailedKicks, PowerLawKicks, FreeWalk, Reset, LinWyart, FreeWalkDriver, Extremal]
+
+    # event-driven instantaneous yielding (PHYSICS.md §1b, docs/event_driven.md)
+    from .event_driven import EshelbyNormalized, EventDriven
+
+    plugins += [EshelbyNormalized, EventDriven]
     return plugins

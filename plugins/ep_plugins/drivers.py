@@ -15,18 +15,31 @@ class QuasistaticConfig(PluginConfig):
     transient_strain: float = Field(
         3.0, ge=0.0, description="avalanches are discarded until the loaded strain Σ Δγ reaches this"
     )
+    transient_failures_per_site: float = Field(
+        0.0, ge=0.0, description="and until the counter `failures` (kept by rules that count failures, e.g. "
+        "event_driven) reaches this many per site; 0: no condition"
+    )
 
 
 class Quasistatic(Driver):
     """Extremal quasistatic loading (paper appendix A.1): from a stable configuration add
     ``x_min = min_i x_i`` to every stress (``Δγ = x_min``, μ = 1) and trigger the site that reached
     its threshold. Counters: ``strain`` (loaded strain). Events are measured once ``strain`` has
-    reached ``transient_strain``."""
+    reached ``transient_strain`` and (if ``transient_failures_per_site`` > 0) the rule's counter
+    ``failures`` has reached ``transient_failures_per_site × N``."""
 
     Config = QuasistaticConfig
 
+    def setup(self, ctx, rule, op):
+        self.n_sites = ctx.n_sites
+
     def steady(self, state) -> bool:
-        return state.counters["strain"] >= self.config.transient_strain
+        c = state.counters
+        ok = c["strain"] >= self.config.transient_strain
+        tf = self.config.transient_failures_per_site
+        if tf > 0.0:
+            ok = ok and c.get("failures", 0) >= tf * self.n_sites
+        return ok
 
     def load(self, state, rule) -> Load:
         steady = self.steady(state)

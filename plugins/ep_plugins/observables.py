@@ -148,7 +148,9 @@ class AvalanchesConfig(PluginConfig):
 class Avalanches(Observable):
     """Per measured avalanche: ``size`` (S = Σ_i ε_i accumulated), ``steps``, ``duration`` and
     ``n_sites`` (distinct sites that yielded). The group's attributes ``n_sites_total`` and ``kappa``
-    give the steady-state identity ``<x_min> = κ <S> / N`` in the summary."""
+    give the steady-state identity ``<x_min> = κ <S> / N`` in the summary. Rules whose ``size`` is not the
+    plastic strain (``event_driven``: the number of failures) give it as ``extra["plastic_strain"]``;
+    it is then recorded as ``plastic_strain`` and used for the identity."""
 
     Config = AvalanchesConfig
 
@@ -165,6 +167,9 @@ class Avalanches(Observable):
         r.append("steps", event.steps, np.int64)
         r.append("duration", event.duration)
         r.append("n_sites", event.n_sites, np.int64)
+        ps = event.extra.get("plastic_strain")
+        if ps is not None:
+            r.append("plastic_strain", ps)
 
     @classmethod
     def summarize(cls, group):
@@ -176,7 +181,12 @@ class Avalanches(Observable):
             out[f"{k}_mean"] = float(v.mean()) if v.size else float("nan")
         if "kappa" in group.attrs and s.size:
             f = float(group.attrs["kappa"]) / float(group.attrs["n_sites_total"])
-            out["kappa_size_over_n"] = {"mean": f * out["size_mean"], "sem": f * out["size_sem"]}
+            if "plastic_strain" in group:
+                p = _series(group, "plastic_strain")
+                out["plastic_strain_mean"] = float(p.mean())
+                out["kappa_size_over_n"] = {"mean": f * float(p.mean()), "sem": f * analysis.block_sem(p)}
+            else:
+                out["kappa_size_over_n"] = {"mean": f * out["size_mean"], "sem": f * out["size_sem"]}
         return out
 
 
