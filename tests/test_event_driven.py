@@ -76,6 +76,19 @@ def test_normalized_kernel(shape, mode):
     assert np.ptp(ratio) < 1e-12 * ratio.max() and ratio.min() > 0
 
 
+@pytest.mark.parametrize("kappa", [0.0, 0.5, 1.0, 3.0])
+def test_normalized_kernel_with_kappa(kappa):
+    from epframework.engine import Propagator
+    from ep_plugins.event_driven import EshelbyNormalized
+
+    gq = EshelbyNormalized(kappa=kappa, mode="stress").fourier((10, 14), None)
+    op = Propagator(gq)
+    assert op.kappa == kappa and abs(op.g0 - 1.0) < 1e-12
+    if kappa in (0.0, 1.0):  # the two modes
+        mode = "stress" if kappa == 0.0 else "strain"
+        assert np.array_equal(gq, EshelbyNormalized(mode=mode).fourier((10, 14), None))
+
+
 # --------------------------------------------------------------------------- avalanches
 @settings(max_examples=12, deadline=None)
 @given(order=st.sampled_from(ORDERS), seed=st.integers(0, 10_000), lx=st.integers(4, 12), ly=st.integers(4, 12))
@@ -260,3 +273,19 @@ def test_a_second_process_loads_the_event_loop_from_cache(tmp_path):
     stats = json.loads(r.stdout.strip().splitlines()[-1])
     for name, (hits, misses) in stats.items():
         assert misses == 0 and hits >= 1, (name, hits, misses)
+
+
+def test_the_scene_file_runs(tmp_path):
+    from pathlib import Path
+
+    from epframework.config import load_scene
+    from epframework.report import summarize_run
+
+    cfg = Path(__file__).parent.parent / "configs" / "event_driven2d.yaml"
+    scene = load_scene(cfg, ["lattice.shape=[16,16]", "driver.avalanches=200", f"output.path={tmp_path / 's.h5'}"])
+    assert scene.kernel.name == "eshelby_normalized" and scene.rule.name == "event_driven"
+    sim = Simulation(scene)
+    sim.run()
+    assert sim.state.counters["failures"] >= 2 * 256 and stable(sim.state)
+    obs = summarize_run(str(tmp_path / "s.h5"))["observables"]
+    assert obs["avalanches"]["count"] == 200 and obs["avalanches"]["plastic_strain_mean"] > 0

@@ -13,7 +13,7 @@ from epframework.registry import get_registry
 
 REG = get_registry()
 FOURIER_KERNELS = {n: c for n, c in REG.plugins("kernel").items() if hasattr(c, "fourier")}
-DIMS = {"eshelby": (2, 3), "eshelby_symmetrized": (3,), "quenched_random": (1, 2, 3)}
+DIMS = {"eshelby": (2, 3), "eshelby_symmetrized": (3,), "quenched_random": (1, 2, 3), "eshelby_normalized": (2, 3)}
 
 
 def shapes(d):

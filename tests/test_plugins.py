@@ -90,7 +90,7 @@ def test_duplicate_and_unknown_names(fake_dist):
     reg.add(fake_ep_plugin.Flat, source="a")
     with pytest.raises(PluginError, match="duplicate kernel plugin name 'flat_test'"):
         reg.add(Other, source="b")
-    with pytest.raises(PluginError, match=r"unknown rule plugin 'nope'; available: picard"):
+    with pytest.raises(PluginError, match=r"unknown rule plugin 'nope'; available: (\w+, )*picard(, |$)"):
         reg.get("rule", "nope")
 
 

@@ -4,7 +4,7 @@ See docs/event_driven.md."""
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import Literal, Optional
 
 import numpy as np
 from pydantic import Field, NonNegativeFloat, PositiveFloat
@@ -35,6 +35,10 @@ class EshelbyNormalizedConfig(PluginConfig):
         "strain", description="strain: imposed strain, G_{q=0} = −1 (Σ_j G_ij = −1); stress: imposed stress, "
         "G_{q=0} = 0 (a failure conserves Σ_i Σ_i)"
     )
+    kappa: Optional[float] = Field(
+        None, ge=0.0, description="G_{q=0} = −κ for any κ < N (overrides mode; strain is κ = 1, stress κ = 0); "
+        "G_ii = −1 still"
+    )
 
 
 class EshelbyNormalized(FourierKernel):
@@ -42,7 +46,8 @@ class EshelbyNormalized(FourierKernel):
     its ``q ≠ 0`` part multiplied by ``c > 0`` so that ``G_ii = −1`` exactly, and ``G_{q=0} = −1``
     (``mode: strain``) or 0 (``mode: stress``). ``G_ii = (G_0 + c Σ_{q≠0} G_q)/N`` gives
     ``c = −(N + G_0)/Σ_{q≠0} G_q``: in strain mode the ``q ≠ 0`` part divided by (minus) its mean over
-    the ``N − 1`` modes; in stress mode by ``(N − 1)/N`` of it, so that ``G_ii = −1`` there too."""
+    the ``N − 1`` modes; in stress mode by ``(N − 1)/N`` of it, so that ``G_ii = −1`` there too.
+    ``kappa`` (optional) sets ``G_0 = −κ`` directly, with the same rule for ``c``."""
 
     Config = EshelbyNormalizedConfig
 
@@ -55,7 +60,10 @@ class EshelbyNormalized(FourierKernel):
         if not s < 0.0:
             raise SceneError(f"kernel.eshelby_normalized: the Eshelby kernel of lattice.shape {list(shape)} "
                              "has no non-zero mode")
-        g0 = -1.0 if self.config.mode == "strain" else 0.0
+        c = self.config
+        g0 = -float(c.kappa) if c.kappa is not None else (-1.0 if c.mode == "strain" else 0.0)
+        if n + g0 <= 0.0:
+            raise SceneError(f"kernel.eshelby_normalized.kappa: must be below N = {n} for G_ii = −1")
         g = g * (-(n + g0) / s)
         g.flat[0] = g0
         return g
