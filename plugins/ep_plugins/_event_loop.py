@@ -4,7 +4,6 @@
 Module-level functions on purpose, like ``_picard_loop``: numba's on-disk cache serves them to every
 new process (tests/test_event_driven.py checks it).
 """
-import numpy as np
 from numba import njit
 
 from epframework.engine import add_column, normal, uniform
