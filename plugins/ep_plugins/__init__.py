@@ -28,4 +28,9 @@ def ep_register_plugins():
     from .noise import MechanicalNoise
 
     plugins += [MechanicalNoise]
+
+    # event-driven instantaneous yielding (PHYSICS.md §1b, docs/event_driven.md)
+    from .event_driven import EshelbyNormalized, EventDriven
+
+    plugins += [EshelbyNormalized, EventDriven]
     return plugins
