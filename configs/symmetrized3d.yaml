@@ -4,7 +4,7 @@ description: symmetrized 3D kernel (synthetic)
 lattice: {shape: [16, 16, 16]}
 kernel: {name: eshelby_symmetrized, kappa: 1.0}
 rule: {name: picard}
-driver: {name: quasistatic, transient_strain: 30.0, avalanches: 20000}
+driver: {name: quasistatic, transient_strain: 60.0, avalanches: 20000}
 observables: [{name: xmin}, {name: distance_histogram}, {name: avalanches}, {name: stress}]
 numerics: {dt: 0.05}
 output: {path: runs/symmetrized3d.h5}
