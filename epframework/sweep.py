@@ -95,7 +95,12 @@ def _stored_scene(path: Path) -> Any:
     from .storage import read_run
 
     with read_run(path) as f:
-        return json.loads(f.attrs["scene"])
+        stored = json.loads(f.attrs["scene"])
+    # through today's models: keys added since (with their defaults) do not make an old run different
+    try:
+        return json.loads(validate_scene(stored).to_json())
+    except SceneError:
+        return stored
 
 
 def run_sweep(path: str | Path, jobs: int | None = None, echo: Callable[[str], None] = print) -> list[dict[str, Any]]:
@@ -111,8 +116,7 @@ def run_sweep(path: str | Path, jobs: int | None = None, echo: Callable[[str], N
         if not p.exists():
             todo.append(r)
             continue
-        stored = _stored_scene(p)
-        if stored != json.loads(r["scene"].to_json()):
+        if _stored_scene(p) != json.loads(r["scene"].to_json()):
             raise SceneError(f"{p}: exists but was made with another scene than the sweep now gives "
                              f"(remove it, or set another output_dir)")
     echo(f"[ep sweep] {len(runs)} runs, {len(runs) - len(todo)} already done, {len(todo)} to run in {out}")

@@ -61,6 +61,63 @@ def section(name: str, table: dict, title: str, expect: str, png: str, seconds: 
     return lines
 
 
+def transient_3d(seeds=(1, 2), shape=(12, 12, 12), avalanches=80_000) -> list[str]:
+    """<x_min> against loaded strain from a cold start in 3D: how long the transient is."""
+    import h5py
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from epframework.config import load_scene, validate_scene
+    from epframework.simulation import Simulation
+
+    windows = [0, 10, 20, 40, 60, 80, 100, 120]
+    rows, fig = [], plt.figure(figsize=(6, 4))
+    for seed in seeds:
+        path = ROOT / "runs" / "transient3d" / f"L{shape[0]}_seed{seed}.h5"
+        over = [f"lattice.shape={list(shape)}", "driver.transient_strain=0", f"driver.avalanches={avalanches}",
+                "numerics.dt=0.05", f"seed={seed}", f"output.path={path}"]
+        scene = load_scene(ROOT / "configs" / "picard3d.yaml", over)
+        stored = None
+        if path.exists():
+            with h5py.File(path, "r") as f:
+                stored = json.loads(validate_scene(json.loads(f.attrs["scene"])).to_json())
+        if stored != json.loads(scene.to_json()):
+            path.parent.mkdir(parents=True, exist_ok=True)
+            Simulation(scene).run(force=True)
+        with h5py.File(path, "r") as f:
+            x = f["observables/xmin/x_min"][()]
+        strain = np.cumsum(x)
+        means = []
+        for a, b in zip(windows[:-1], windows[1:]):
+            sel = (strain >= a) & (strain < b)
+            means.append((x[sel].mean(), x[sel].std() / np.sqrt(max(sel.sum(), 1))) if sel.sum() > 10 else (np.nan, np.nan))
+        rows.append((seed, means))
+        k = 500
+        m = x[: x.size // k * k].reshape(-1, k).mean(axis=1)
+        plt.plot(strain[k - 1:: k][: m.size], m, ".-", ms=3, label=f"seed {seed}")
+    plt.xlabel("loaded strain")
+    plt.ylabel(f"<x_min> over {k} avalanches")
+    plt.title(f"3D Picard {'×'.join(map(str, shape))}, cold start (compatible initial stress)")
+    plt.legend()
+    plt.tight_layout()
+    plt.savefig(OUT / "figures" / "transient_3d.png", dpi=110)
+    plt.close()
+    lines = ["## The 3D transient", "",
+             f"`<x_min>` against the loaded strain from the start of a run (3D Picard, {'×'.join(map(str, shape))}, "
+             f"dt = 0.05, {avalanches} avalanches per seed; windows of strain; error: naive sem within the window, "
+             "an underestimate since successive avalanches are correlated). The stress is flat after a strain of ~1; "
+             "`<x_min>` is not. This is why the 3D sweeps discard a strain of 60–80.", "",
+             "![transient](figures/transient_3d.png)", "",
+             "| seed | " + " | ".join(f"strain {a}–{b}" for a, b in zip(windows[:-1], windows[1:])) + " |",
+             "|---|" + "---|" * (len(windows) - 1)]
+    for seed, means in rows:
+        lines.append(f"| {seed} | " + " | ".join("–" if not np.isfinite(m) else fmt(m, e) for m, e in means) + " |")
+    return lines + [""]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--jobs", type=int, default=2)
@@ -112,6 +169,7 @@ def main() -> None:
     doc[at:at] = head
     (OUT / "figures" / "results.json").write_text(json.dumps(summary, indent=1))
     if args.only is None:
+        doc += transient_3d()
         (OUT / "results.md").write_text("\n".join(doc))
     print("\n".join(doc))
 
