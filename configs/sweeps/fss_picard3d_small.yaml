@@ -4,7 +4,7 @@ scene: ../picard3d.yaml
 # dt = 0.05 to keep the sweep to minutes (its bias on <x_min>, about +4% at L = 32 in 2D: docs/performance.md).
 set: {driver.avalanches: 4000, driver.transient_strain: 80.0, numerics.dt: 0.05}
 grid:
-  lattice.shape: [[8, 8, 8], [12, 12, 12], [16, 16, 16]]
+  lattice.shape: [[8, 8, 8], [12, 12, 12], [16, 16, 16], [20, 20, 20]]
   seed: [1, 2, 3]
 output_dir: runs/fss_picard3d_small
 jobs: 2
