@@ -12,7 +12,7 @@ A sweep file (YAML)::
 
 ``ep sweep FILE`` validates every run before starting any, then runs them; a run's file appears under
 its final name only when the run is complete, so an interrupted sweep resumes by running again (finished
-runs are skipped). ``sweep.json`` in the output directory lists the runs and their grid values.
+runs are skipped, a run that was under way continues from its last checkpoint in ``NAME.h5.partial``). ``sweep.json`` in the output directory lists the runs and their grid values.
 """
 from __future__ import annotations
 
@@ -80,13 +80,25 @@ def plan(path: str | Path, overrides: dict[str, Any] | None = None) -> tuple[Swe
 
 
 def _run_one(scene_json: str, path: str) -> tuple[str, float]:
+    """Run one point of the sweep into ``PATH.partial`` and rename it when complete. A ``.partial`` left
+    by an interrupted sweep holds the run's last checkpoint: it is resumed (bit-identically) when it was
+    made with the same scene, and started again otherwise."""
     from .config import scene_from_json
-    from .simulation import Simulation
+    from .simulation import Simulation, resume_run
 
     scene = scene_from_json(scene_json)
     tmp = path + ".partial"
     t0 = time.perf_counter()
-    Simulation(scene).run(output=tmp, force=True)
+    resumed = False
+    if Path(tmp).exists():
+        try:
+            if _stored_scene(Path(tmp)) == json.loads(scene.to_json()):
+                resume_run(tmp)
+                resumed = True
+        except Exception:  # an unreadable or foreign partial file is simply redone
+            resumed = False
+    if not resumed:
+        Simulation(scene).run(output=tmp, force=True)
     os.replace(tmp, path)  # the final name exists only for complete runs
     return path, time.perf_counter() - t0
 

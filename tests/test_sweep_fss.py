@@ -30,11 +30,40 @@ def test_sweep_runs_resumes_and_analyses(tmp_path):
     runs = run_sweep(p, jobs=1, echo=msgs.append)
     assert len(runs) == 4 and all(Path(r["path"]).exists() for r in runs)
     assert json.loads((tmp_path / "out" / "sweep.json").read_text())["runs"][0]["values"]
-    # an interrupted sweep resumes: a missing run is redone, the others are skipped
-    Path(runs[-1]["path"]).unlink()
+    # an interrupted sweep resumes: a missing run is redone, the others are skipped; a run interrupted
+    # midway (its .partial holds a checkpoint) continues from it and ends bit-identical
+    import shutil
+
+    from epframework.config import scene_from_json
+    from epframework.simulation import Simulation
+
+    last = Path(runs[-1]["path"])
+    ref = tmp_path / "ref.h5"
+    shutil.copy(last, ref)
+    last.unlink()
+    partial = Path(str(last) + ".partial")
+
+    class Stop(BaseException):
+        pass
+
+    def stop(sim):
+        if sim.state.counters["avalanches"] == 250:
+            raise Stop
+
+    scene = scene_from_json(runs[-1]["scene"].to_json())
+    with pytest.raises(Stop):
+        Simulation(scene).run(output=str(partial), force=True, progress=stop, checkpoint_every_avalanches=100)
+    assert partial.exists()
     msgs.clear()
     run_sweep(p, jobs=1, echo=msgs.append)
     assert "3 already done, 1 to run" in msgs[0]
+    assert not partial.exists()
+    import h5py
+
+    with h5py.File(last) as f, h5py.File(ref) as g:
+        assert json.loads(f.attrs["sessions"])[-1]["from_avalanche"] == 200  # it was resumed
+        for k in ("xmin/x_min", "avalanches/size", "stress/stress"):
+            assert np.array_equal(f["observables/" + k][()], g["observables/" + k][()])
     # a finished run made with another scene is never silently reused
     p2 = write_sweep(tmp_path, {"lattice.shape": [[8, 8], [16, 16]], "seed": [1, 2]}, set={"driver.avalanches": 500})
     with pytest.raises(SceneError, match="exists but was made with another scene"):
