@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import resource
 import sys
 import time
@@ -40,6 +39,7 @@ from baseline_numpy import NumpyPicard  # noqa: E402
 from common import ROOT, Driven, fit_power, scene  # noqa: E402
 
 from epframework.engine import stream_pass  # noqa: E402
+from epframework.engine.propagator import best_time  # noqa: E402
 
 # (dim, L, transient strain, measured avalanches, baseline avalanches)
 SIZES = [
@@ -52,17 +52,6 @@ SIZES = [
     (3, 32, 1.0, 80, 3),
 ]
 QUICK = [(2, 32, 2.0, 1000, 10), (2, 64, 1.5, 300, 4), (3, 16, 1.5, 300, 4)]
-
-
-def best_time(f, reps, repeats=5):
-    f()
-    t = math.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(reps):
-            f()
-        t = min(t, (time.perf_counter() - t0) / reps)
-    return t
 
 
 def one_site_step_us(d, nsteps):

@@ -178,6 +178,20 @@ def stream_pass(sigma, c):
         sigma[np.uint64(i)] += c
 
 
+def best_time(f, reps: int, repeats: int = 5) -> float:
+    """Seconds per call of ``f``: one warm-up call, then the best of ``repeats`` timings of ``reps`` calls."""
+    import time
+
+    f()
+    t = math.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            f()
+        t = min(t, (time.perf_counter() - t0) / reps)
+    return t
+
+
 class Propagator:
     """Exact stress redistribution for a translation-invariant kernel given by ``G_q``."""
 
@@ -297,8 +311,6 @@ class Propagator:
     def measure_costs(self, repeats: int = 5) -> tuple[float, float]:
         """Time, on this machine, one kernel column (the fused pass with one active site, per column)
         and one FFT step (convolution + the unstable-site scan); best of ``repeats``. Makes the FFT plan."""
-        import time
-
         sigma = np.zeros(self.n, dtype=self.dtype)
         deps = np.zeros(self.n, dtype=self.dtype)
         cand = np.zeros(self.n, dtype=np.int64)
@@ -308,14 +320,7 @@ class Propagator:
         thr = self.dtype.type(1.0)
 
         def best(f, reps):
-            f()
-            t = math.inf
-            for _ in range(repeats):
-                t0 = time.perf_counter()
-                for _ in range(reps):
-                    f()
-                t = min(t, (time.perf_counter() - t0) / reps)
-            return t
+            return best_time(f, reps, repeats)
 
         reps = max(1, 200_000 // self.n)
         col = best(lambda: add_columns_scan(sigma, self.greal3, sites, amounts, k, thr, cand), reps) / k

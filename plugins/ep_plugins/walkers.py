@@ -131,6 +131,17 @@ def compiled():
                 f = np.sqrt(-2.0 * np.log(r2) / r2)
                 return a * f, b * f
 
+    @njit(inline="always")
+    def draw_kick(kind, q, rng, spare, have):
+        """One kick; Gaussian kicks (kind 0) come in pairs from the polar method, the second one kept
+        in ``spare`` until the next call. Returns (kick, spare, have)."""
+        if kind == 0:
+            if have:
+                return q[0] * spare, spare, False
+            g, spare = gauss_pair(rng)
+            return q[0] * g, spare, True
+        return kick(kind, q, rng), spare, have
+
     @njit(cache=True, fastmath=FAST)
     def free_step(x, kind, q, rng, lo, hi):
         """One step of every walker: ``x_i += ξ_i``; a walker that leaves (lo, hi) is absorbed and
@@ -141,16 +152,7 @@ def compiled():
         spare = 0.0
         have = False
         for i in range(x.size):
-            if kind == 0:
-                if have:
-                    xi = q[0] * spare
-                    have = False
-                else:
-                    g, spare = gauss_pair(rng)
-                    xi = q[0] * g
-                    have = True
-            else:
-                xi = kick(kind, q, rng)
+            xi, spare, have = draw_kick(kind, q, rng, spare, have)
             v = x[i] + xi
             if v <= lo or v >= hi:
                 v = lo + width * (1.0 - uniform(rng))  # (lo, hi]; hi itself has probability 2^-53
@@ -170,16 +172,7 @@ def compiled():
         spare = 0.0
         have = False
         for i in range(x.size):
-            if kind == 0:
-                if have:
-                    xi = q[0] * spare
-                    have = False
-                else:
-                    g, spare = gauss_pair(rng)
-                    xi = q[0] * g
-                    have = True
-            else:
-                xi = kick(kind, q, rng)
+            xi, spare, have = draw_kick(kind, q, rng, spare, have)
             v = x[i] + xi
             if v <= 0.0 or v >= box:
                 v = x_reset
