@@ -13,6 +13,6 @@ observables:
   - {name: distance_histogram}
   - {name: avalanches}
   - {name: stress}
-numerics: {dt: 0.01, dtype: float64}  # dt: docs/performance.md
+numerics: {dt: 0.01, dtype: float64}  # dt: only for scheme euler (the default, auto, runs exact here); docs/performance.md
 output: {path: runs/picard2d.h5}
 seed: 1

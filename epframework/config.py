@@ -76,16 +76,20 @@ class NumericsConfig(CoreConfig):
     """Time integration, precision and FFT settings of a run."""
     dt: PositiveFloat = Field(
         0.01,
-        description="forward-Euler time step (units of τ), at least 1e-4 (an avalanche lasts a few τ: smaller "
-        "steps make it millions of steps long); 0.01 is the cheapest dt whose bias of "
-        "<x_min>, flow stress and P(x→0) is within 1% of the dt → 0 limit (docs/performance.md); "
-        "the upper bound is the kernel's forward-Euler stability, checked when the run is built",
+        description="forward-Euler time step (units of τ) of scheme euler (the exact scheme has none), at least "
+        "1e-4 (an avalanche lasts a few τ: smaller steps make it millions of steps long); 0.01 is the "
+        "cheapest dt whose bias of <x_min>, flow stress and P(x→0) is within 1% of the dt → 0 limit "
+        "(docs/performance.md); the upper bound is the kernel's forward-Euler stability, checked when "
+        "the run is built",
     )
-    scheme: Literal["euler", "exact"] = Field(
-        "euler",
+    scheme: Literal["auto", "euler", "exact"] = Field(
+        "auto",
         description="integration of the avalanche: euler = forward Euler with time step dt; exact = "
         "continuous time, event by event (no time step: dt is ignored; rules that offer it: see "
-        "docs/architecture.md, The exact scheme)",
+        "docs/architecture.md, The exact scheme); auto = exact where the rule's law and the driver allow "
+        "it (the quasistatic Picard family: faster and without dt bias, docs/performance.md), euler "
+        "otherwise (time-driven drivers, laws exact does not integrate); the scheme used is stored in "
+        "/numerics",
     )
     dtype: Literal["float64", "float32"] = "float64"
     fft_threshold: Union[NonNegativeInt, Literal["auto", "measured"]] = Field(
@@ -183,7 +187,7 @@ def build_scene_model(registry: Any) -> type[BaseModel]:
             check_values(self)
             check_plugins_fit(self, classes)
             have = schemes.get(self.rule.name, ("euler",))
-            if self.numerics.scheme not in have:
+            if self.numerics.scheme != "auto" and self.numerics.scheme not in have:
                 raise ValueError(f"numerics.scheme: {self.numerics.scheme!r} is not available for rule "
                                  f"{self.rule.name!r} (it has: {', '.join(have)})")
             from .state import check_fit  # declared state: every array a part needs, another provides
@@ -521,4 +525,13 @@ def scene_from_json(text: Any, registry: Any = None) -> BaseModel:
         data = json.loads(text)
     except (ValueError, RecursionError) as e:
         raise SceneError(f"scene: not valid JSON ({' '.join(str(e).split())})") from None
-    return validate_scene(data, registry)
+    return validate_scene(stored_defaults(data), registry)
+
+
+def stored_defaults(data: Any) -> Any:
+    """A stored scene with the values its run used where today's defaults differ: a run file written
+    before ``numerics.scheme`` existed ran forward Euler (today's default, ``auto``, may pick exact)."""
+    num = data.get("numerics") if isinstance(data, dict) else None
+    if isinstance(num, dict) and "scheme" not in num:
+        data = {**data, "numerics": {**num, "scheme": "euler"}}
+    return data

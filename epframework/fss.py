@@ -156,10 +156,10 @@ def _parameter(key: str) -> bool:
 def _normalized_scene(text: str) -> dict[str, Any]:
     """The stored scene through today's models, so that keys added since (at their defaults) do not
     make an old run differ from a new one."""
-    from .config import validate_scene
+    from .config import stored_defaults, validate_scene
     from .errors import SceneError
 
-    stored = json.loads(text)
+    stored = stored_defaults(json.loads(text))
     try:
         return json.loads(validate_scene(stored).to_json())
     except SceneError:

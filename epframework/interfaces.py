@@ -153,8 +153,14 @@ class ActivationRule(Plugin, ABC):
     #: True if ``relax`` integrates the stress by forward Euler with ``numerics.dt`` (``Σ_q ← (1 + dt G_q) Σ_q``
     #: when every site is active): the run is then refused unless ``dt·max|G_q| < 2``
     euler_dt: ClassVar[bool] = False
-    #: the values of ``numerics.scheme`` the rule accepts (a scene asking for another is refused)
+    #: the values of ``numerics.scheme`` the rule accepts (a scene asking for another is refused;
+    #: ``auto`` is always accepted and resolved by :meth:`auto_scheme`)
     schemes: ClassVar[tuple[str, ...]] = ("euler",)
+
+    def auto_scheme(self, ctx: Context) -> str:
+        """The scheme that ``numerics.scheme: auto`` runs with this rule under a quasistatic driver
+        (called before ``setup``; a time-driven driver always gets ``euler``); default: ``euler``."""
+        return "euler" if "euler" in self.schemes else self.schemes[0]
 
     def setup(self, ctx: Context, op: Any) -> None:
         """Allocate the rule's arrays in ``ctx.state`` (called once, before the driver's setup)."""

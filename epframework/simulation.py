@@ -116,6 +116,9 @@ class Simulation:
         ctx.op = self.op
         ctx.rule = self.rule
         ctx.fft_threshold = self.resolve_fft_threshold()
+        if ctx.numerics.scheme == "auto":  # the scheme used is the same on resume: same scene, same rule
+            scheme = "euler" if self.driver.timed else _built(f"rule.{sc.rule.name}", self.rule.auto_scheme, ctx)
+            ctx.numerics = ctx.numerics.model_copy(update={"scheme": scheme})
         _built(f"rule.{sc.rule.name}", self.rule.setup, ctx, self.op)
         missing = [c for c in getattr(self.rule, "counters", ()) if c not in self.state.counters]
         if missing:
@@ -148,7 +151,7 @@ class Simulation:
         gq = getattr(self.op, "gq", None)
         if gq is None:
             return
-        num, kname = self.scene.numerics, f"kernel.{self.scene.kernel.name}"
+        num, kname = self.ctx.numerics, f"kernel.{self.scene.kernel.name}"
         gmax = float(np.max(np.abs(gq)))
         if getattr(self.rule, "euler_dt", False) and num.scheme == "euler" and num.dt * gmax >= 2.0:
             raise RunError(f"numerics.dt: {num.dt} is beyond the forward-Euler stable range of {kname}: "
@@ -307,7 +310,7 @@ class Simulation:
 
     def _write_numerics(self) -> None:
         g = self._numerics.group
-        num = self.scene.numerics
+        num = self.ctx.numerics  # the scheme auto resolved to
         g.attrs["dtype"] = num.dtype
         g.attrs["scheme"] = num.scheme
         if num.scheme == "exact":

@@ -286,7 +286,7 @@ def test_positive_fourier_mode_is_refused_before_the_run(tmp_path):
 def test_endless_avalanche_names_max_steps(tmp_path):
     """κ = 0 conserves stress: once the mean stress nears the threshold avalanches need not end."""
     p = tmp_path / "r.h5"
-    d = small_scene(p, shape=(8, 8), kernel={"name": "eshelby", "kappa": 0.0}, max_steps=2000)
+    d = small_scene(p, shape=(8, 8), kernel={"name": "eshelby", "kappa": 0.0}, max_steps=2000, scheme="euler")
     with pytest.raises(RunError, match=r"avalanche \d+ did not stop within numerics.max_steps = 2000 steps") as e:
         Simulation(validate_scene(d)).run()
     assert "\n" not in str(e.value) and "was written" in str(e.value)

@@ -38,7 +38,7 @@ def test_bit_identical_to_the_reference_loop(make_scene, tmp_path, monkeypatch, 
     """Candidate tracking, fused column passes and the scalar threshold change no bit of the run:
     same additions per site in the same order, same random draws in the same order."""
     case = dict(case)
-    kw = dict(avalanches=300, transient=0.5, observables=[{"name": "xmin"}, {"name": "avalanches"}])
+    kw = dict(avalanches=300, transient=0.5, observables=[{"name": "xmin"}, {"name": "avalanches"}], scheme="euler")
     kw.update(case)
     fast = run_state(make_scene(path=tmp_path / "fast.h5", **kw))
     ref_rule = type("ReferencePicard", (FrozenPicard,), {"loop": staticmethod(reference_wrapper)})
@@ -77,7 +77,7 @@ def test_columns_and_fft_give_the_same_run_to_round_off(make_scene, tmp_path):
     """Whole runs, columns only (threshold huge) against FFT only (threshold 0): the switching
     decisions compare stresses with thresholds, so round-off could in principle flip one; on this
     run none does and the stresses agree to round-off."""
-    kw = dict(shape=(32, 32), avalanches=150, transient=0.3, observables=[])
+    kw = dict(shape=(32, 32), avalanches=150, transient=0.3, observables=[], scheme="euler")
     cols = run_state(make_scene(path=tmp_path / "c.h5", fft_threshold=10**9, **kw))
     ffts = run_state(make_scene(path=tmp_path / "f.h5", fft_threshold=0, **kw))
     assert cols.op.fft_calls == 0 and cols.rule.columns > 0

@@ -581,3 +581,79 @@ def test_exact_with_a_time_driven_driver_is_refused_in_one_line(tmp_path):
     msg = str(e.value)
     assert "\n" not in msg and msg.startswith("numerics.scheme: exact") and "strain_rate" in msg
     assert not (tmp_path / "sr.h5").exists()
+
+
+# --------------------------------------------------------------------------- the default: numerics.scheme auto
+def _scheme_used(d):
+    import h5py
+
+    from epframework.config import validate_scene
+    from epframework.simulation import Simulation
+
+    scene = validate_scene(d)
+    assert scene.numerics.scheme == "auto"  # what the scene (and the run file) says
+    Simulation(scene).run()
+    with h5py.File(d["output"]["path"]) as f:
+        return str(f["numerics"].attrs["scheme"]), json_scene(f)["numerics"]["scheme"]
+
+
+def json_scene(f):
+    import json
+
+    return json.loads(f.attrs["scene"])
+
+
+AUTO_CASES = {  # scene changes → the scheme auto must pick
+    "picard quasistatic": ({}, "exact"),
+    "picard 3D": ({"lattice": {"shape": [6, 6, 6]}}, "exact"),
+    "lattice_law picard pieces": ({"rule": {"name": "lattice_law"}}, "exact"),
+    "lattice_law immediate onset": ({"rule": {"name": "lattice_law", "onset": "immediate"}}, "euler"),
+    "lattice_law thermal onset": ({"rule": {"name": "lattice_law", "onset": "thermal", "temperature": 0.05}},
+                                  "euler"),
+    "event_driven": ({"rule": {"name": "event_driven"}, "kernel": {"name": "eshelby_normalized"}}, "euler"),
+    "strain_rate driver": ({"driver": {"name": "strain_rate", "rate": 0.05, "strain": 0.3, "transient_strain": 0.1,
+                                       "sample_strain": 0.05}, "observables": [{"name": "flow"}]}, "euler"),
+}
+
+
+@pytest.mark.parametrize("case", list(AUTO_CASES))
+def test_auto_resolves_to_exact_exactly_where_the_exact_scheme_applies(tmp_path, case):
+    """The default scheme is exact for the quasistatic time-stepped family with the law it integrates and
+    euler for everything else; /numerics records the scheme used, the stored scene keeps auto."""
+    change, want = AUTO_CASES[case]
+    d = scene_dict(tmp_path / "r.h5", shape=(8, 8), avalanches=30, transient=0.2)
+    d["numerics"] = {"max_steps": 200_000}
+    d.update(change)
+    used, stored = _scheme_used(d)
+    assert (used, stored) == (want, "auto")
+
+
+def test_auto_equals_an_explicit_exact_scene_bit_for_bit(tmp_path):
+    from reliability_helpers import assert_identical
+
+    sims = []
+    for name, num in (("auto", {}), ("exact", {"scheme": "exact"})):
+        sims.append(run_scene(tmp_path / f"{name}.h5", shape=(12, 12), avalanches=200, transient=0.5, **num)[1])
+    a, b = sims
+    assert a.keys() == b.keys()
+    for k in a:
+        if k != "numerics":
+            assert np.array_equal(a[k], b[k]), k
+
+
+def test_the_budget_scales_with_the_stress_so_other_units_cost_the_same(tmp_path):
+    """Strain accrues at a rate ~ Σ: with σ_th = 2^63 − 1 an avalanche
+    costs as many events as in units σ_th = 1, instead of one sync per budget of 2 (the scene that found
+    this: a huge threshold ran ten million events in its first avalanche)."""
+    events = []
+    for sigma_th in (1.0, float(2**63 - 1)):
+        d = scene_dict(tmp_path / f"s{sigma_th:g}.h5", shape=(6, 6), avalanches=20, transient=0.2)
+        d["rule"]["sigma_th"] = sigma_th
+        d["numerics"] = {"scheme": "exact", "max_steps": 100_000}
+        from epframework.config import validate_scene
+        from epframework.simulation import Simulation
+
+        sim = Simulation(validate_scene(d))
+        sim.run()
+        events.append(sim.rule.scheme.av.counts["events"] / sim.state.counters["avalanches"])
+    assert events[1] < 20 * events[0], events

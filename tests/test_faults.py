@@ -106,13 +106,13 @@ def test_strict_yaml(tmp_path, text, expect):
 def test_unstable_euler_step_is_refused_before_any_file(tmp_path):
     """dt·max|G_q| ≥ 2 makes the all-active Euler step Σ_q ← (1 + dt G_q) Σ_q grow: refused at build."""
     p = tmp_path / "r.h5"
-    d = small_scene(p, kernel={"name": "eshelby", "kappa": 3.0}, dt=0.7)  # max|G_q| = 3: 2.1 ≥ 2
+    d = small_scene(p, kernel={"name": "eshelby", "kappa": 3.0}, dt=0.7, scheme="euler")  # max|G_q| = 3: 2.1 ≥ 2
     with pytest.raises(RunError) as e:
         Simulation(validate_scene(d)).run()
     assert str(e.value).startswith("numerics.dt: 0.7 is beyond the forward-Euler stable range of kernel.eshelby: "
                                    "dt·max|G_q| = 2.1 ≥ 2"), str(e.value)
     assert not p.exists() and scratch_files(p) == []
-    Simulation(validate_scene(small_scene(p, kernel={"name": "eshelby", "kappa": 3.0}, dt=0.6, avalanches=20))).run()
+    Simulation(validate_scene(small_scene(p, kernel={"name": "eshelby", "kappa": 3.0}, dt=0.6, avalanches=20, scheme="euler"))).run()
 
 
 @pytest.mark.parametrize("change,expect", [
@@ -360,7 +360,7 @@ def test_force_keeps_the_old_file_when_the_new_run_fails_at_once(tmp_path):
     p = tmp_path / "r.h5"
     Simulation(validate_scene(small_scene(p, avalanches=20))).run()
     old = p.read_bytes()
-    bad = small_scene(p, shape=(8, 8), kernel={"name": "eshelby", "kappa": 0.0}, max_steps=1)
+    bad = small_scene(p, shape=(8, 8), kernel={"name": "eshelby", "kappa": 0.0}, max_steps=1, scheme="euler")
     with pytest.raises(RunError, match=r"avalanche 0 did not stop .*; r.h5 still holds|avalanche 0 did not stop") as e:
         Simulation(validate_scene(bad)).run(force=True)
     assert "\n" not in str(e.value)
@@ -406,9 +406,9 @@ def test_measured_fft_threshold_is_measured_once_and_kept_on_resume(tmp_path, mo
 
 def test_engine_counters_add_up_over_resumed_sessions(tmp_path):
     ref, p = tmp_path / "ref.h5", tmp_path / "r.h5"
-    Simulation(validate_scene(small_scene(ref, fft_threshold=3))).run()
+    Simulation(validate_scene(small_scene(ref, fft_threshold=3, scheme="euler"))).run()
     with pytest.raises(Stop):
-        Simulation(validate_scene(small_scene(p, fft_threshold=3))).run(progress=stop_at(90))
+        Simulation(validate_scene(small_scene(p, fft_threshold=3, scheme="euler"))).run(progress=stop_at(90))
     with pytest.raises(Stop):
         resume_run(p, progress=stop_at(200))
     resume_run(p)

@@ -45,7 +45,7 @@ PICARD_CASES = [
 
 @pytest.mark.parametrize("case", PICARD_CASES, ids=lambda c: "-".join(f"{k}={v}" for k, v in c.items()))
 def test_picard_is_bit_identical_to_the_frozen_loop(tmp_path, case):
-    kw = dict(avalanches=300, transient=0.5, observables=[{"name": "xmin"}, {"name": "avalanches"}])
+    kw = dict(avalanches=300, transient=0.5, observables=[{"name": "xmin"}, {"name": "avalanches"}], scheme="euler")
     kw.update(case)
     new = run(picard_scene(path=tmp_path / "new.h5", **kw))
     old = run(picard_scene(path=tmp_path / "old.h5", **kw), FrozenPicard)

@@ -122,5 +122,9 @@ def test_files_of_the_previous_format_still_open(name, tmp_path):
         return
     sim = resume_run(p)
     assert sim is not None and int(sim.state.counters["measured"]) == 300
+    # written before numerics.scheme existed: it ran Euler and resumes with Euler, not today's default
+    assert sim.ctx.numerics.scheme == "euler"
+    with h5py.File(p) as f:
+        assert f["numerics"].attrs["scheme"] == "euler"
     info = summarize_run(str(p))
     assert info["complete"] and info["observables"]["xmin"]["count"] == 300

@@ -13,7 +13,7 @@ def test_drift_of_a_long_float64_run_at_L256_stays_below_1e_9(make_scene, tmp_pa
     The mean stress is flat from a loaded strain of about 0.85 at this size (stress–strain curve),
     so the last ~100 avalanches are steady-state ones (each ~180 steps, several active sites)."""
     sim = Simulation(make_scene(shape=(256, 256), avalanches=100, transient=0.85, observables=[{"name": "stress"}],
-                                recompute_every=0, path=tmp_path / "long.h5"))
+                                recompute_every=0, scheme="euler", path=tmp_path / "long.h5"))
     path = sim.run()
     c = sim.state.counters
     assert c["measured"] == 100 and c["steps"] > 50_000

@@ -1,7 +1,7 @@
 # 3D boxes with fixed Lx = Ly and growing Lz (paper fig. 11, Lx = Ly = 64, Lz = 8..384: <x_min> ~ Lz^-1,
-# P0 nearly constant). Small version; long transient (3D drift), dt = 0.05 (bias: docs/performance.md).
+# P0 nearly constant). Small version; long transient (3D drift); exact scheme (the default).
 scene: ../picard3d_slab.yaml
-set: {driver.avalanches: 3000, driver.transient_strain: 60.0, numerics.dt: 0.05}
+set: {driver.avalanches: 3000, driver.transient_strain: 60.0}
 grid:
   lattice.shape: [[16, 16, 4], [16, 16, 8], [16, 16, 16]]
   seed: [1, 2]

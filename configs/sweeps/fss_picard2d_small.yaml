@@ -1,7 +1,7 @@
 # Finite-size scaling of the 2D Picard model on small lattices (a quick version of paper figs. 6-8).
 # ep sweep configs/sweeps/fss_picard2d_small.yaml && ep fss runs/fss_picard2d_small --plot fss2d.png
 scene: ../picard2d.yaml
-set: {driver.avalanches: 4000, driver.transient_strain: 3.0}   # dt: the default (0.01)
+set: {driver.avalanches: 4000, driver.transient_strain: 3.0}   # scheme: the default (exact)
 grid:
   lattice.shape: [[16, 16], [32, 32], [64, 64], [128, 128]]
   seed: [1, 2, 3]

@@ -1,8 +1,8 @@
 # 3D cubic boxes (paper fig. 9-10: <x_min> ~ N^-7/9, P0 ~ N^-2/9), small sizes.
 scene: ../picard3d.yaml
 # <x_min> drifts down for tens of units of strain (at 12^3 it settles after ~60): transient 80.
-# dt = 0.05 to keep the sweep to minutes (its bias on <x_min>, about +4% at L = 32 in 2D: docs/performance.md).
-set: {driver.avalanches: 4000, driver.transient_strain: 80.0, numerics.dt: 0.05}
+# Integrated by the default exact scheme (no dt bias: docs/performance.md).
+set: {driver.avalanches: 4000, driver.transient_strain: 80.0}
 grid:
   lattice.shape: [[8, 8, 8], [12, 12, 12], [16, 16, 16], [20, 20, 20]]
   seed: [1, 2, 3]

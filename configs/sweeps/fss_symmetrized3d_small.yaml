@@ -1,7 +1,7 @@
 # Symmetrized (synthetic) 3D kernel: the paper's open prediction <x_min> ~ N^-2/3.
 scene: ../symmetrized3d.yaml
-# dt = 0.05 to keep the sweep to minutes (bias: docs/performance.md).
-set: {driver.avalanches: 4000, driver.transient_strain: 40.0, numerics.dt: 0.05}
+# Integrated by the default exact scheme (no dt bias: docs/performance.md).
+set: {driver.avalanches: 4000, driver.transient_strain: 40.0}
 grid:
   lattice.shape: [[8, 8, 8], [12, 12, 12], [16, 16, 16]]
   seed: [1, 2, 3]

@@ -200,8 +200,14 @@ class ExactScheme(Scheme):
         tau_on, tau_off = self.rates(rule.plugin_name(), rule.pieces)
         self.fft_threshold = resolve_fft_threshold(ctx, rule.op)
         self.max_steps = ctx.numerics.max_steps
+        # the strain budget between syncs sets only how many syncs and candidates there are, not the
+        # result; it scales with the stress (strain accrues at a rate ~ Σ), so that a scene in other
+        # stress units (σ_th = 1e18) costs as many events as one with σ_th = 1
+        st = ctx.state
+        scale = max([1.0] + [float(np.max(np.abs(a), where=np.isfinite(a), initial=0.0))
+                             for a in (st["threshold"], st["sigma"])])
         self.av = ExactAvalanche(rule.op, tau_on, tau_off, rule.rng, self.fft_threshold, self.max_steps,
-                                 loop=rule.loop, p_renew=rule.params["renew"])
+                                 loop=rule.loop, p_renew=rule.params["renew"], budget=2.0 * scale)
         ctx.state.add("active", np.zeros(ctx.n_sites, dtype=np.uint8))
 
     @property
@@ -331,6 +337,20 @@ class LatticeRule(ActivationRule):
             cls.euler_dt = cls.Scheme.family == "time_stepped"
         if "schemes" not in cls.__dict__:  # numerics.scheme values: the exact scheme runs time-stepped laws
             cls.schemes = ("euler", "exact") if cls.family == "time_stepped" else ("euler",)
+
+    def auto_scheme(self, ctx: Any) -> str:
+        """``exact`` when the scheme family is time-stepped and the law is one the exact scheme integrates
+        (delayed onset, rate offset, continuous relaxation), ``euler`` otherwise."""
+        if "exact" not in self.schemes or type(self.make_scheme()) is not PicardScheme:
+            return "euler"  # an event family, or a scheme of the rule's own that exact would replace
+        pieces = dict(self.law(ctx))
+        if any(slot not in pieces for slot in ExactScheme.integrated):
+            return "euler"
+        try:
+            ExactScheme.rates(self.plugin_name(), pieces)
+        except SceneError:
+            return "euler"
+        return "exact"
 
     def make_scheme(self) -> Scheme:
         """The scheme instance of this run (override to pass options, e.g. an order)."""
