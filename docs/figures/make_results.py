@@ -78,7 +78,7 @@ def transient_3d(seeds=(1, 2), shape=(12, 12, 12), avalanches=80_000) -> list[st
     for seed in seeds:
         path = ROOT / "runs" / "transient3d" / f"L{shape[0]}_seed{seed}.h5"
         over = [f"lattice.shape={list(shape)}", "driver.transient_strain=0", f"driver.avalanches={avalanches}",
-                "numerics.dt=0.05", f"seed={seed}", f"output.path={path}"]
+                f"seed={seed}", f"output.path={path}"]
         scene = load_scene(ROOT / "configs" / "picard3d.yaml", over)
         stored = None
         if path.exists():
@@ -107,7 +107,7 @@ def transient_3d(seeds=(1, 2), shape=(12, 12, 12), avalanches=80_000) -> list[st
     plt.close()
     lines = ["## The 3D transient", "",
              f"`<x_min>` against the loaded strain from the start of a run (3D Picard, {'×'.join(map(str, shape))}, "
-             f"dt = 0.05, {avalanches} avalanches per seed; windows of strain; error: naive sem within the window, "
+             f"exact scheme, {avalanches} avalanches per seed; windows of strain; error: naive sem within the window, "
              "an underestimate since successive avalanches are correlated). The stress is flat after a strain of ~1; "
              "`<x_min>` is not. This is why the 3D sweeps discard a strain of 60–80.", "",
              "![transient](figures/transient_3d.png)", "",
