@@ -319,11 +319,17 @@ def _tag(v) -> str:
 
 
 def _print_fss(table) -> None:
-    click.echo(f"{'shape':>14} {'seeds':>5} {'aval':>8} {'<x_min>':>22} {'P0':>20} {'P(<x_min>)':>20} {'theta':>14}")
+    click.echo(f"{'shape':>14} {'seeds':>5} {'aval':>8} {'<x_min>':>22} {'P0':>20} {'P(<x_min>)':>20} {'theta':>14} "
+               f"{'theta (window)':>34}")
     for s in table["sizes"]:
+        w = s.get("theta_w_window") or [float("nan")] * 2
         click.echo(f"{'x'.join(map(str, s['shape'])):>14} {s['seeds']:>5} {s['avalanches']:>8} "
                    f"{s['xmin']:>11.4g} ± {s['xmin_err']:<8.2g} {s['P0']:>9.4g} ± {s['P0_err']:<8.2g} "
-                   f"{s['P_xmin']:>9.4g} ± {s['P_xmin_err']:<8.2g} {s['theta']:>6.3f} ± {s['theta_err']:<5.2g}")
+                   f"{s['P_xmin']:>9.4g} ± {s['P_xmin_err']:<8.2g} {s['theta']:>6.3f} ± {s['theta_err']:<5.2g} "
+                   f"{s.get('theta_w', float('nan')):>6.3f} ± {s.get('theta_w_err', float('nan')):<5.2g} "
+                   f"[{w[0]:.2g}, {w[1]:.2g}]")
+    click.echo("  theta: fixed window [10 <x_min>, 0.1]; theta (window): the widest window above the plateau "
+               "that a straight line fits (seed-spread errors), NaN if none does")
     for k, f in table["fits"].items():
         click.echo(f"  {k} ~ N^({f['exponent']:.3f} ± {f['err']:.3f})")
     av = table.get("avalanches") or {}

@@ -8,9 +8,17 @@ Definitions (per run, from the stored histogram and series):
   lies below ``<x_min>``; default 0.05–0.5);
 - ``P_xmin``: the density pooled over ``x ∈ [<x_min>/√2, √2 <x_min>]``;
 - ``theta``: slope of ``log P`` against ``log x`` over ``theta_range`` (default ``[10 <x_min>, 0.1]``);
+- ``never_yielded``: the fraction of sites whose plastic strain is exactly 0 at the end of the run (they
+  never yielded: that part of the lattice still holds its initial stress); per size the largest over
+  seeds, ``never_yielded_max``; a steady state needs it to be 0;
 - ``xmin_drift``: (mean of the last 3 − mean of the first 3 of 10 blocks of ``x_min``) / ``<x_min>``;
   per size ``xmin_drift_max`` and ``xmin_seed_chi2``, the reduced χ² of the seeds' ``<x_min>`` about
   their mean: values ≫ 1 say the seeds disagree beyond their error bars (transient not over);
+- ``theta_w`` (with ``theta_w_err``, ``theta_w_window``, ``theta_w_x_c``, ``theta_w_chi2`` and the whole
+  table ``theta_w_windows``): θ of the seeds' pooled ``P(x)`` from the widest window above the plateau
+  crossover that a straight line fits (:func:`epframework.analysis.theta_windows`); the error of each
+  bin is the larger of the spread between the seeds' densities (std/√n, at least 2 seeds) and the
+  pooled Poisson error (alone with one seed, which is too small for correlated snapshots);
 - runs are pooled only when their stored scenes agree in every value but the seed (and the output
   section): runs that differ otherwise are refused, or tabulated as separate series with ``by``;
 - per size, values are averaged over seeds; the error is the spread between seeds (std/√n) when there
@@ -51,6 +59,11 @@ def run_metrics(path: str | Path, p0_window: tuple[float, float] = (0.05, 0.5),
         h = f["observables/distance_histogram"]
         edges, counts, samples = h["log_edges"][()], h["log_counts"][()], float(h["samples"][0])
         sizes = f["observables/avalanches/size"][()] if "observables/avalanches/size" in f else np.zeros(0)
+        eps = f["checkpoint/state/eps"][()] if "checkpoint/state/eps" in f else None
+    # sites whose plastic strain is still exactly zero at the end: they never yielded, so the run has not
+    # forgotten its initial state there (plastic strain that stays in bands of the kernel's soft
+    # directions leaves most of a large lattice untouched after a few units of strain)
+    never = float(np.mean(eps == 0.0)) if eps is not None and eps.size else float("nan")
     xm = float(x.mean())
     p0, p0e = _window(edges, counts, samples, p0_window[0] * xm, p0_window[1] * xm)
     px, pxe = _window(edges, counts, samples, xm / math.sqrt(2), xm * math.sqrt(2))
@@ -64,6 +77,7 @@ def run_metrics(path: str | Path, p0_window: tuple[float, float] = (0.05, 0.5),
     blocks = np.array(block_means(x, 10))
     drift = float((blocks[-3:].mean() - blocks[:3].mean()) / xm) if blocks.size == 10 else float("nan")
     return {"path": str(path), "shape": shape, "N": int(np.prod(shape)), "seed": scene["seed"], "xmin_drift": drift,
+            "never_yielded": never,
             "avalanches": int(x.size), "xmin": xm, "xmin_err": block_sem(x), "P0": p0, "P0_err": p0e,
             "P_xmin": px, "P_xmin_err": pxe, "theta": theta, "theta_err": theta_err,
             "theta_range": [lo, hi], "x": centre.tolist(), "P": dens.tolist(),
@@ -285,6 +299,7 @@ def _series_table(files: list[Path], scene: dict[str, Any], **kw: Any) -> dict[s
         # first and last 3 of 10 blocks, and the reduced chi² of the seeds about their mean (≫ 1: the seeds
         # disagree beyond their own error bars — transient not over, or quenched disorder)
         row["xmin_drift_max"] = float(max(abs(r["xmin_drift"]) for r in rs))
+        row["never_yielded_max"] = float(max(r["never_yielded"] for r in rs))
         if len(rs) >= 2:
             v = np.array([r["xmin"] for r in rs])
             e = np.array([r["xmin_err"] for r in rs])
@@ -302,7 +317,9 @@ def _series_table(files: list[Path], scene: dict[str, Any], **kw: Any) -> dict[s
         h = pooled["distance_histogram"]
         edges = np.asarray(h["log_edges"], float)
         row["x"] = np.sqrt(edges[:-1] * edges[1:]).tolist()
-        row["P"] = (np.asarray(h["log_counts"], float) / (float(np.asarray(h["samples"])[0]) * np.diff(edges))).tolist()
+        counts, samples = np.asarray(h["log_counts"], float), float(np.asarray(h["samples"])[0])
+        row["P"] = (counts / (samples * np.diff(edges))).tolist()
+        row.update(_theta_by_window(np.asarray(row["x"]), np.asarray(row["P"]), counts, samples, edges, rs, row["P0"]))
         row["_sizes"] = np.asarray(pooled["avalanches"]["size"], float) if "avalanches" in pooled else np.zeros(0)
         sizes.append(row)
     fits = {}
@@ -321,6 +338,27 @@ def _series_table(files: list[Path], scene: dict[str, Any], **kw: Any) -> dict[s
             s["P_S"] = {"S": x.tolist(), "P": pp.tolist()}
         del s["_sizes"]
     return {"sizes": sizes, "fits": fits, "avalanches": aval}
+
+
+def density_errors(p: np.ndarray, counts: np.ndarray, samples: float, edges: np.ndarray,
+                   per_seed: list[np.ndarray]) -> np.ndarray:
+    """Errors of a pooled density ``p``: the larger of the seeds' spread (std/√n of their densities, with at
+    least 2 seeds) and the pooled Poisson error ``√counts / (samples·Δx)``."""
+    poisson = np.sqrt(counts) / (samples * np.diff(edges))
+    if len(per_seed) < 2:
+        return poisson
+    d = np.asarray(per_seed, dtype=np.float64)
+    spread = d.std(axis=0, ddof=1) / math.sqrt(d.shape[0])
+    return np.maximum(spread, poisson)
+
+
+def _theta_by_window(x, p, counts, samples, edges, rs, p0) -> dict[str, Any]:
+    from .analysis import theta_windows
+
+    per_seed = [np.asarray(r["P"], float) for r in rs if len(r["P"]) == p.size]
+    w = theta_windows(x, p, density_errors(p, counts, samples, edges, per_seed), p0)
+    return {"theta_w": w["theta"], "theta_w_err": w["theta_err"], "theta_w_window": w["window"],
+            "theta_w_x_c": w["x_c"], "theta_w_chi2": w["chi2_red"], "theta_w_windows": w["windows"]}
 
 
 def strict_json(obj: Any) -> Any:

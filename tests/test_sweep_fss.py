@@ -87,6 +87,43 @@ def test_sweep_runs_resumes_and_analyses(tmp_path):
     assert "fits" in json.loads(r.stdout)
 
 
+def test_never_yielded_is_the_fraction_of_sites_with_zero_plastic_strain(tmp_path):
+    """A run stopped early keeps sites that never yielded; a long one has none; the table takes the largest."""
+    import h5py
+
+    from epframework.config import validate_scene
+    from epframework.simulation import Simulation
+
+    from conftest import picard_scene
+
+    fr = {}
+    for name, aval in (("short", 3), ("long", 4000)):
+        path = tmp_path / name / "r.h5"
+        path.parent.mkdir()
+        Simulation(validate_scene(picard_scene(shape=(16, 16), avalanches=aval, transient=0.0, path=path))).run()
+        with h5py.File(path) as f:
+            want = float(np.mean(f["checkpoint/state/eps"][()] == 0.0))
+        fr[name] = run_metrics(path)["never_yielded"]
+        assert fr[name] == want
+        assert sweep_table(path.parent)["sizes"][0]["never_yielded_max"] == want
+    assert fr["short"] > 0.5 and fr["long"] == 0.0
+
+
+def test_density_errors_are_the_seed_spread_or_poisson_whichever_is_larger():
+    from epframework.fss import density_errors
+
+    edges = np.array([1.0, 2.0, 3.0, 4.0])
+    counts = np.array([100.0, 400.0, 0.0])
+    samples = 10.0
+    poisson = np.sqrt(counts) / samples
+    assert np.array_equal(density_errors(counts / samples, counts, samples, edges, []), poisson)
+    seeds = [np.array([10.0, 40.0, 0.0]), np.array([10.0, 40.0, 0.0])]  # identical seeds: spread 0 → Poisson
+    assert np.array_equal(density_errors(counts / samples, counts, samples, edges, seeds), poisson)
+    seeds = [np.array([0.0, 40.0, 0.0]), np.array([20.0, 40.0, 0.0])]  # spread 10/√2 in bin 0 > Poisson 1
+    e = density_errors(counts / samples, counts, samples, edges, seeds)
+    assert e[0] == pytest.approx(np.std([0.0, 20.0], ddof=1) / np.sqrt(2)) and e[1] == poisson[1]
+
+
 def test_window_density_is_exact_on_a_uniform_histogram():
     from epframework.fss import _window
 

@@ -5,7 +5,8 @@ Sources (compact JSON, no ``.h5``): ``docs/figures/results.json`` (the small swe
 keyed by the ``*_paper`` sweep name; absent until the campaigns have run) and
 ``docs/figures/mechanical_noise.json``. A row's agreement is ``yes`` when the paper-scale value is within
 two error bars (or ``tol``, for the paper's approximate values) of the paper's, ``no`` otherwise, and
-``open`` while only the small sweeps have been measured. The table, and the campaigns' estimated cost
+``open`` while only the small sweeps have been measured or while a size of the campaign is not in its
+steady state (sites that never yielded, or a seed χ² above 3). The table, and the campaigns' estimated cost
 from ``docs/figures/paper_cost.json`` (``docs/figures/time_paper_points.py``), are written between the
 markers in ``docs/paper_results.md``.
 
@@ -47,6 +48,7 @@ ROWS = [
     ("2D Picard: <x_min> P(<x_min>) ~ N^a", -1.0, 0.02, "picard2d", fits("xmin_P_xmin"), "L = 16…512"),
     ("2D Picard: P0 ~ N^a (slow approach)", -1 / 3, 0.05, "picard2d", fits("P0"), "L = 16…512"),
     ("2D Picard: θ (largest L)", 0.75, 0.03, "picard2d", largest("theta"), "L = 512"),
+    ("2D Picard: θ (largest L, widest accepted window)", 0.75, 0.03, "picard2d", largest("theta_w"), "L = 512"),
     ("2D Picard: τ", 1.33, 0.03, "picard2d", aval("tau", "tau_err"), "L = 512"),
     ("2D Picard: d_f", 1.0, 0.05, "picard2d", aval("d_f", "d_f_err"), "L = 16…512"),
     ("2D Picard: d α − [d − d_f(2 − τ)]", 0.0, 0.0, "picard2d", relation, "L = 16…512"),
@@ -91,6 +93,20 @@ def sizes_of(s: dict) -> str:
     return f"{'×'.join(map(str, shapes[0]))} … {'×'.join(map(str, shapes[-1]))}" if shapes else "—"
 
 
+def unsteady(s: dict) -> str:
+    """Why a campaign's sizes are not all in the steady state ('' if they are): sites that never yielded
+    (``never_yielded_max`` > 0) or seeds that disagree (``xmin_seed_chi2`` > 3)."""
+    bad = []
+    for row in s.get("sizes", []):
+        shape = "×".join(map(str, row["shape"]))
+        ny, chi = row.get("never_yielded_max"), row.get("xmin_seed_chi2")
+        if finite(ny) and ny > 0:
+            bad.append(f"{shape}: {100 * ny:.0f}% of sites never yielded")
+        elif finite(chi) and chi > 3:
+            bad.append(f"{shape}: seed χ² {chi:.1f}")
+    return "; ".join(bad)
+
+
 def table() -> str:
     small = json.loads((HERE / "results.json").read_text())
     paper_path = HERE / "paper_results.json"
@@ -111,6 +127,9 @@ def table() -> str:
             cell_paper = f"{fmt(v, e)} ({sizes_of(s)})"
             if finite(v, e):
                 agree = "yes" if abs(v - pv) <= 2 * e + tol else "no"
+                why = unsteady(s)
+                if why:  # a value from sizes that have not reached the steady state is not a result yet
+                    agree = f"open: would be {agree}, but not in steady state ({why})"
         lines.append(f"| {name} | {pv:.3g} | {cell_small} | {cell_paper} | {agree} |")
     for name, pv, where, target in OPEN:  # noqa: B007
         lines.append(f"| {name} | {pv} | see {where} | not run ({target}) | open |")

@@ -38,16 +38,26 @@ def fmt(v, e):
     return f"{v:.4g} ± {e:.2g}"
 
 
+def theta_w(s: dict) -> str:
+    """θ from the widest accepted window, with the window, or a dash when no window is accepted."""
+    t, w = s.get("theta_w"), s.get("theta_w_window") or [None, None]
+    if t is None or t != t:
+        return "–"
+    return f"{fmt(t, s['theta_w_err'])} on [{w[0]:.2g}, {w[1]:.2g}]"
+
+
 def section(name: str, table: dict, title: str, expect: str, png: str, seconds: float) -> list[str]:
     lines = [f"## {title}", "", f"Sweep `configs/sweeps/{name}.yaml`; paper: {expect}.", "",
              f"![{title}](figures/{png})", "",
-             "| shape | N | seeds | measured avalanches | <x_min> | P0 | P(<x_min>) | <x_min>·P(<x_min>) | θ | drift | seed χ² |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| shape | N | seeds | measured avalanches | <x_min> | P0 | P(<x_min>) | <x_min>·P(<x_min>) | θ | "
+             "θ (window) | drift | seed χ² | never yielded |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for s in table["sizes"]:
         lines.append(f"| {'×'.join(map(str, s['shape']))} | {s['N']} | {s['seeds']} | {s['avalanches']} | "
                      f"{fmt(s['xmin'], s['xmin_err'])} | {fmt(s['P0'], s['P0_err'])} | {fmt(s['P_xmin'], s['P_xmin_err'])} | "
                      f"{fmt(s['xmin_P_xmin'], s['xmin_P_xmin_err'])} | {fmt(s['theta'], s['theta_err'])} | "
-                     f"{s['xmin_drift_max']:.2f} | {s['xmin_seed_chi2']:.1f} |")
+                     f"{theta_w(s)} | {s['xmin_drift_max']:.2f} | {s['xmin_seed_chi2']:.1f} | "
+                     f"{100 * s['never_yielded_max']:.0f}% |")
     lines.append("")
     lines.append("Fitted exponents in N: " + ", ".join(
         f"`{k}` {f['exponent']:.3f} ± {f['err']:.3f}" for k, f in table["fits"].items()) + ".")
@@ -135,7 +145,11 @@ def main() -> None:
            "with the fitted exponents a (of <x_min>) and b (of P(<x_min>)); the quantities against N with fits.",
            "Columns `drift` (largest relative change of <x_min> between the first and last 3 of 10 blocks of a run)",
            "and `seed χ²` (reduced χ² of the seeds' <x_min> about their mean) test stationarity: a χ² ≫ 1 means the",
-           "seeds disagree beyond their error bars and that size is not in its steady state yet.",
+           "seeds disagree beyond their error bars and that size is not in its steady state yet. `never yielded`",
+           "(the largest over seeds of the fraction of sites whose plastic strain is still 0 at the end) must be 0%",
+           "for a steady state: where it is not, part of the lattice still holds its initial stress.",
+           "`θ` is the fit on the fixed window [10 <x_min>, 0.1]; `θ (window)` the widest window above the plateau",
+           "crossover that a straight line fits within the seeds' spread (`epframework.analysis.theta_windows`), – if none.",
            "d_f is fitted against L = N^(1/d): meaningful for the square and cubic sweeps only.", ""]
     summary = {}
     for name in names:

@@ -1,0 +1,61 @@
+"""Store the compact summary of a paper-scale campaign in docs/figures/paper_results.json (no ``.h5``).
+
+    python docs/figures/collect_paper_summary.py configs/sweeps/fss_picard2d_paper.yaml [--note TEXT]
+
+The summary is the campaign's ``ep fss`` table (``epframework.fss.sweep_table``: per size the means with
+errors, the stationarity checks, P(x) and θ by window; the fits in N; τ, d_f) with the campaign's wall
+time and the machine, keyed by the sweep's name. The θ-by-window table is kept for the largest size only.
+``docs/figures/make_paper_table.py`` and ``docs/figures/make_paper_figures.py`` read it.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parents[1]
+
+
+def compact(table: dict) -> dict:
+    """The table without what only the ``.h5`` files need: θ windows below the largest size."""
+    sizes = table["sizes"]
+    for s in sizes[:-1]:
+        s.pop("theta_w_windows", None)
+    return {"sizes": sizes, "fits": table["fits"], "avalanches": table.get("avalanches") or {},
+            "skipped": table.get("skipped", [])}
+
+
+def main() -> None:
+    from epframework.fss import strict_json, sweep_table
+    from epframework.sweep import plan
+
+    ap = argparse.ArgumentParser()
+    ap.add_argument("sweep")
+    ap.add_argument("--note", default="", help="how and where the campaign ran (stored with the summary)")
+    a = ap.parse_args()
+    sweep_file = Path(a.sweep).resolve()
+    os.chdir(ROOT)  # output directories are relative to the repository root
+    sweep, _ = plan(sweep_file)
+    table = compact(sweep_table(sweep.output_dir))
+    walls = []  # run time of each run, all its sessions (the final checkpoint's wall_s)
+    import h5py
+
+    for p in sorted(Path(sweep.output_dir).glob("*.h5")):
+        with h5py.File(p, "r") as f:
+            walls.append(float(f["checkpoint"].attrs["wall_s"]))
+    table["campaign"] = {"sweep": str(sweep_file.relative_to(ROOT)), "runs": len(walls),
+                         "cpu_s": sum(walls), "machine": f"{platform.machine()}, {os.cpu_count()} cores",
+                         "note": a.note}
+    out = HERE / "paper_results.json"
+    data = json.loads(out.read_text()) if out.exists() else {}
+    data[sweep_file.stem] = strict_json(table)
+    out.write_text(json.dumps(data, indent=1, allow_nan=False))
+    print(f"wrote {out} [{sweep_file.stem}]: {len(table['sizes'])} sizes, {len(walls)} runs, "
+          f"{sum(walls) / 3600:.2f} CPU-h")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,105 @@
+"""How long the 2D Picard transient is: the fraction of sites that never yielded, the spread of the plastic
+strain and the mean stress against the loaded strain, from a cold start, for several L.
+
+    NUMBA_NUM_THREADS=1 python docs/figures/make_transient_2d.py [--sizes 64 128 256] [--strain 60 60 30]
+
+Each size runs `configs/picard2d.yaml` (seed 1, the default exact scheme) with no transient and records,
+every `--every` units of loaded strain, the fraction of sites whose plastic strain is still exactly 0 (they
+never yielded), the coefficient of variation of the plastic strain over sites and the mean stress. Writes
+docs/figures/transient_2d.json and docs/figures/transient_2d.png.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+class Done(Exception):
+    """Raised by the progress callback when the run has reached the strain asked for."""
+
+
+def trace(L: int, strain_max: float, every: float, seed: int = 1) -> dict:
+    """One cold-start run of size L up to ``strain_max``: one row per window of ``every`` units of strain."""
+    from epframework.config import load_scene
+    from epframework.simulation import Simulation
+
+    out = ROOT / "runs" / "transient2d" / f"L{L}.h5"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    scene = load_scene(ROOT / "configs" / "picard2d.yaml",
+                       [f"lattice.shape=[{L}, {L}]", "driver.transient_strain=0", "driver.avalanches=100000000",
+                        f"seed={seed}", f"output.path={out}", "observables=[]"])
+    rows: list[dict] = []
+    acc = {"next": every, "t0": time.perf_counter()}
+
+    def progress(sim):
+        st = sim.state
+        c = st.counters
+        gamma = float(c["strain"])
+        if gamma >= acc["next"]:
+            eps = st["eps"]
+            rows.append({"strain": gamma, "avalanches": int(c["avalanches"]),
+                         "never_yielded": float(np.mean(eps == 0.0)),
+                         "eps_cv": float(np.std(eps) / max(np.mean(eps), 1e-300)),
+                         "stress": float(np.mean(st["sigma"], dtype=np.float64)),
+                         "wall_s": time.perf_counter() - acc["t0"]})
+            acc["next"] += every
+            print(f"L={L} strain {gamma:.2f}: never yielded {rows[-1]['never_yielded']:.4f}, "
+                  f"eps cv {rows[-1]['eps_cv']:.3f}, stress {rows[-1]['stress']:.4f}, {rows[-1]['wall_s']:.0f} s",
+                  flush=True)
+            if gamma >= strain_max:
+                raise Done
+
+    sim = Simulation(scene)
+    try:
+        sim.run(force=True, progress=progress, checkpoint_every_s=0, handle_signals=False)
+    except Done:
+        pass
+    return {"L": L, "seed": seed, "every": every, "rows": rows}
+
+
+def plot(results: list[dict], path: Path) -> None:
+    """Never-yielded fraction and the spread of the plastic strain against loaded strain, one line per L."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 2, figsize=(9, 3.6))
+    for r in results:
+        g = [row["strain"] for row in r["rows"]]
+        ax[0].plot(g, [row["never_yielded"] for row in r["rows"]], ".-", label=f"L = {r['L']}")
+        ax[1].plot(g, [row["eps_cv"] for row in r["rows"]], ".-", label=f"L = {r['L']}")
+    ax[0].set_xlabel("loaded strain")
+    ax[0].set_ylabel("fraction of sites never yielded")
+    ax[1].set_xlabel("loaded strain")
+    ax[1].set_ylabel("std(ε) / mean(ε) over sites")
+    for a in ax:
+        a.legend()
+        a.set_xscale("log")
+    ax[1].set_yscale("log")
+    fig.suptitle("2D Picard, cold start (compatible initial stress, std 0.1), seed 1")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--sizes", type=int, nargs="*", default=[64, 128, 256])
+    ap.add_argument("--strain", type=float, nargs="*", default=[60.0, 60.0, 30.0])
+    ap.add_argument("--every", type=float, default=0.5)
+    a = ap.parse_args()
+    results = [trace(L, s, a.every) for L, s in zip(a.sizes, a.strain)]
+    out = ROOT / "docs" / "figures" / "transient_2d.json"
+    out.write_text(json.dumps(results, indent=1))
+    plot(results, ROOT / "docs" / "figures" / "transient_2d.png")
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()
