@@ -1,6 +1,7 @@
 """Store the compact summary of a paper-scale campaign in docs/figures/paper_results.json (no ``.h5``).
 
     python docs/figures/collect_paper_summary.py configs/sweeps/fss_picard2d_paper.yaml [--note TEXT]
+    python docs/figures/collect_paper_summary.py --dir runs/OLD --key NAME [--note TEXT]   # an earlier version
 
 The summary is the campaign's ``ep fss`` table (``epframework.fss.sweep_table``: per size the means with
 errors, the stationarity checks, P(x) and θ by window; the fits in N; τ, d_f) with the campaign's wall
@@ -33,27 +34,34 @@ def main() -> None:
     from epframework.sweep import plan
 
     ap = argparse.ArgumentParser()
-    ap.add_argument("sweep")
+    ap.add_argument("sweep", nargs="?", help="the campaign's sweep file (its output_dir, keyed by its name)")
+    ap.add_argument("--dir", help="summarize this run directory instead (e.g. a campaign's earlier version)")
+    ap.add_argument("--key", help="the key to store it under (with --dir)")
     ap.add_argument("--note", default="", help="how and where the campaign ran (stored with the summary)")
     a = ap.parse_args()
-    sweep_file = Path(a.sweep).resolve()
+    if (a.sweep is None) == (a.dir is None) or (a.dir is not None and not a.key):
+        ap.error("give a sweep file, or --dir with --key")
     os.chdir(ROOT)  # output directories are relative to the repository root
-    sweep, _ = plan(sweep_file)
-    table = compact(sweep_table(sweep.output_dir))
+    if a.sweep:
+        sweep_file = Path(a.sweep).resolve()
+        directory, key, source = Path(plan(sweep_file)[0].output_dir), sweep_file.stem, str(sweep_file.relative_to(ROOT))
+    else:
+        directory, key, source = Path(a.dir), a.key, a.dir
+    table = compact(sweep_table(directory))
     walls = []  # run time of each run, all its sessions (the final checkpoint's wall_s)
     import h5py
 
-    for p in sorted(Path(sweep.output_dir).glob("*.h5")):
+    for p in sorted(directory.glob("*.h5")):
         with h5py.File(p, "r") as f:
             walls.append(float(f["checkpoint"].attrs["wall_s"]))
-    table["campaign"] = {"sweep": str(sweep_file.relative_to(ROOT)), "runs": len(walls),
+    table["campaign"] = {"source": source, "runs": len(walls),
                          "cpu_s": sum(walls), "machine": f"{platform.machine()}, {os.cpu_count()} cores",
                          "note": a.note}
     out = HERE / "paper_results.json"
     data = json.loads(out.read_text()) if out.exists() else {}
-    data[sweep_file.stem] = strict_json(table)
+    data[key] = strict_json(table)
     out.write_text(json.dumps(data, indent=1, allow_nan=False))
-    print(f"wrote {out} [{sweep_file.stem}]: {len(table['sizes'])} sizes, {len(walls)} runs, "
+    print(f"wrote {out} [{key}]: {len(table['sizes'])} sizes, {len(walls)} runs, "
           f"{sum(walls) / 3600:.2f} CPU-h")
 
 

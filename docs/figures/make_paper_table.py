@@ -22,6 +22,7 @@ HERE = Path(__file__).resolve().parent
 DOC = HERE.parent / "paper_results.md"
 BEGIN, END = "<!-- table:begin -->", "<!-- table:end -->"
 COST_BEGIN, COST_END = "<!-- cost:begin -->", "<!-- cost:end -->"
+CAMP_BEGIN, CAMP_END = "<!-- campaigns:begin -->", "<!-- campaigns:end -->"
 
 
 def fits(key: str):
@@ -153,14 +154,42 @@ def cost_table() -> str:
                      f"{c['s_per_steady_avalanche'][0]:.2g}, {c['s_per_steady_avalanche'][1]:.2g} | "
                      f"{c['exponent_transient']:.2f}, {c['exponent_avalanche']:.2f} | {c['largest_point_cpu_h']:.3g} | "
                      f"{c['campaign_cpu_h']:.3g} | {c['campaign_cpu_h'] / 2:.3g} |")
-        if name == "fss_picard2d_paper.yaml":  # the optional L = 1024 point, from the same fit
-            n2 = math.prod(c["timed"][1])
-            sweep = {"transient": 3.0, "avalanches": 10000}
-            one = (c["s_per_unit_strain"][1] * (1024**2 / n2) ** c["exponent_transient"] * sweep["transient"]
-                   + c["s_per_steady_avalanche"][1] * (1024**2 / n2) ** c["exponent_avalanche"] * sweep["avalanches"]) / 3600
-            lines.append(f"| `fss_picard2d_1024_paper.yaml` | extrapolated from the line above | | | | {one:.3g} | "
-                         f"{3 * one:.3g} | {3 * one / 2:.3g} |")
     return "\n".join(lines)
+
+
+def campaign_tables() -> str:
+    """Per campaign in ``paper_results.json``: its runs and cost, then one row per size with the
+    stationarity checks, the fits in N and the avalanche exponents."""
+    path = HERE / "paper_results.json"
+    if not path.exists():
+        return "(no campaign has run yet)"
+    out = []
+    for key, s in json.loads(path.read_text()).items():
+        c = s.get("campaign", {})
+        out += [f"### `{key}`", "", f"Source `{c.get('source', '?')}`: {c.get('runs', '?')} runs, "
+                f"{c.get('cpu_s', float('nan')) / 3600:.2f} CPU-h of run time ({c.get('machine', '?')}). {c.get('note', '')}", "",
+                "| shape | seeds | measured avalanches | <x_min> | P0 | P(<x_min>) | θ [10<x_min>, 0.1] | θ (window) | "
+                "drift | seed χ² | never yielded |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+        for r in s["sizes"]:
+            w = r.get("theta_w_window") or [None, None]
+            tw = (f"{fmt(r['theta_w'], r['theta_w_err'])} on [{w[0]:.2g}, {w[1]:.2g}]"
+                  if finite(r.get("theta_w"), r.get("theta_w_err")) else "no window accepted")
+            ny = r.get("never_yielded_max")
+            out.append(f"| {'×'.join(map(str, r['shape']))} | {r['seeds']} | {r['avalanches']} | "
+                       f"{r['xmin']:.4g} ± {r['xmin_err']:.2g} | {r['P0']:.4g} ± {r['P0_err']:.2g} | "
+                       f"{r['P_xmin']:.4g} ± {r['P_xmin_err']:.2g} | {fmt(r['theta'], r['theta_err'])} | {tw} | "
+                       f"{r['xmin_drift_max']:.3f} | {r['xmin_seed_chi2']:.2f} | "
+                       f"{'—' if not finite(ny) else f'{100 * ny:.1f}%'} |")
+        f = s.get("fits", {})
+        out += ["", "Fits in N: " + ", ".join(f"`{k}` {v['exponent']:.3f} ± {v['err']:.3f}" for k, v in f.items()) + "."]
+        a = s.get("avalanches") or {}
+        if finite(a.get("tau"), a.get("d_f")):
+            out += ["", f"τ = {fmt(a['tau'], a['tau_err'])} (maximum likelihood at the largest size, S in "
+                    f"[{a['tau_range'][0]:.3g}, {a['tau_range'][1]:.3g}], n = {a.get('tau_n', '?')}), d_f = "
+                    f"{fmt(a['d_f'], a['d_f_err'])}; d α = {a['d_alpha']:.3f} against d − d_f(2 − τ) = "
+                    f"{fmt(a['d_minus_df_2_minus_tau'], a['relation_err'])}."]
+        out.append("")
+    return "\n".join(out)
 
 
 def fill(text: str, begin: str, end: str, body: str) -> str:
@@ -172,6 +201,7 @@ def fill(text: str, begin: str, end: str, body: str) -> str:
 
 def main() -> None:
     text = fill(DOC.read_text(), BEGIN, END, table())
+    text = fill(text, CAMP_BEGIN, CAMP_END, campaign_tables())
     DOC.write_text(fill(text, COST_BEGIN, COST_END, cost_table()))
     print(table())
     print(cost_table())

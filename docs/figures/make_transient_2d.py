@@ -6,7 +6,8 @@ strain and the mean stress against the loaded strain, from a cold start, for sev
 Each size runs `configs/picard2d.yaml` (seed 1, the default exact scheme) with no transient and records,
 every `--every` units of loaded strain, the fraction of sites whose plastic strain is still exactly 0 (they
 never yielded), the coefficient of variation of the plastic strain over sites and the mean stress. Writes
-docs/figures/transient_2d.json and docs/figures/transient_2d.png.
+docs/figures/transient_2d.json, docs/figures/transient_2d.png and the table in docs/paper_results.md
+(``--render``: only the figure and the table, from the JSON).
 """
 from __future__ import annotations
 
@@ -88,15 +89,48 @@ def plot(results: list[dict], path: Path) -> None:
     fig.savefig(path, dpi=110)
 
 
+def table(results: list[dict]) -> str:
+    """Markdown: per L, the fraction never yielded at a few strains and the first strain at which it is 0."""
+    marks = [3.0, 10.0, 20.0, 30.0, 60.0]
+    lines = ["| L | " + " | ".join(f"never yielded at strain {m:g}" for m in marks) + " | strain when every site has yielded |",
+             "|---|" + "---|" * (len(marks) + 1)]
+    for r in results:
+        rows = r["rows"]
+        cells = []
+        for m in marks:
+            at = [row for row in rows if row["strain"] >= m]
+            cells.append(f"{100 * at[0]['never_yielded']:.1f}%" if at and at[0]["strain"] < m + r["every"] else "—")
+        zero = next((row["strain"] for row in rows if row["never_yielded"] == 0.0), None)
+        last = rows[-1]["strain"] if rows else 0.0
+        cells.append(f"{zero:.1f}" if zero is not None else f"> {last:.0f}")
+        lines.append(f"| {r['L']} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def fill_doc(results: list[dict]) -> None:
+    """Write the table between the transient markers of docs/paper_results.md."""
+    doc = ROOT / "docs" / "paper_results.md"
+    text = doc.read_text()
+    begin, end = "<!-- transient:begin -->", "<!-- transient:end -->"
+    head, rest = text.split(begin, 1)
+    _, tail = rest.split(end, 1)
+    doc.write_text(head + begin + "\n" + table(results) + "\n" + end + tail)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--sizes", type=int, nargs="*", default=[64, 128, 256])
     ap.add_argument("--strain", type=float, nargs="*", default=[60.0, 60.0, 30.0])
     ap.add_argument("--every", type=float, default=0.5)
+    ap.add_argument("--render", action="store_true", help="only redo the figure and the table from the JSON")
     a = ap.parse_args()
-    results = [trace(L, s, a.every) for L, s in zip(a.sizes, a.strain)]
     out = ROOT / "docs" / "figures" / "transient_2d.json"
-    out.write_text(json.dumps(results, indent=1))
+    if a.render:
+        results = json.loads(out.read_text())
+    else:
+        results = [trace(L, s, a.every) for L, s in zip(a.sizes, a.strain)]
+        out.write_text(json.dumps(results, indent=1))
+    fill_doc(results)
     plot(results, ROOT / "docs" / "figures" / "transient_2d.png")
     print(f"wrote {out}")
 
