@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from pathlib import Path
 
 from epframework.fss import plot_sweep, sweep_table
@@ -67,8 +66,19 @@ def section(name: str, table: dict, title: str, expect: str, png: str, seconds: 
                   f"(fit of P(S) at the largest size on S ∈ [{av['tau_range'][0]:.3g}, {av['tau_range'][1]:.3g}]), "
                   f"d_f = {fmt(av['d_f'], av['d_f_err'])} (from S_c = <S²>/<S> ~ L^d_f); "
                   f"d α = {av['d_alpha']:.3f} against d − d_f(2 − τ) = {fmt(av['d_minus_df_2_minus_tau'], av['relation_err'])}."]
-    lines += ["", f"(compute: {seconds:.0f} s for the runs not already on disk)", ""]
+    lines += ["", f"(compute: {seconds:.0f} s of run time in all, one core per run, summed over the runs' sessions)", ""]
     return lines
+
+
+def run_seconds(directory: Path) -> float:
+    """Run time of every complete run in ``directory`` (the final checkpoint's ``wall_s``, all sessions)."""
+    import h5py
+
+    total = 0.0
+    for p in directory.glob("*.h5"):
+        with h5py.File(p, "r") as f:
+            total += float(f["checkpoint"].attrs["wall_s"])
+    return total
 
 
 def transient_3d(seeds=(1, 2), shape=(12, 12, 12), avalanches=80_000) -> list[str]:
@@ -155,10 +165,9 @@ def main() -> None:
     for name in names:
         title, expect, trange = STUDIES[name]
         sweep_file = SWEEPS / f"{name}.yaml"
-        t0 = time.perf_counter()
         run_sweep(sweep_file, jobs=args.jobs)
-        secs = time.perf_counter() - t0
         sweep, _ = plan(sweep_file)
+        secs = run_seconds(Path(sweep.output_dir))
         table = sweep_table(sweep.output_dir, theta_range=trange)
         png = f"{name}.png"
         plot_sweep(table, OUT / "figures" / png, title=title)
