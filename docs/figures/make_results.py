@@ -185,9 +185,13 @@ def main() -> None:
         head.append(f"| {STUDIES[name][0]} | {ex[0]} | {ex[1]} | {ex[2]} | {fmt(big['theta'], big['theta_err'])} "
                     f"({'×'.join(map(str, big['shape']))}) | {fmt(av.get('tau', float('nan')), av.get('tau_err', float('nan')))} | "
                     f"{fmt(av.get('d_f', float('nan')), av.get('d_f_err', float('nan')))} | {STUDIES[name][1]} |")
-    head += ["", "Where `seed χ²` is ≫ 1 (the smallest 3D boxes, and thin slabs with Lz ≤ 8 at Lx = Ly = 16) the",
-             "seeds have not reached the same state: <x_min> in 3D drifts for tens of units of strain (docs/physics.md, section 1)",
-             "and thin boxes stay in long-lived states; those rows need longer transients than these sweeps ran.", ""]
+    high = [f"{'×'.join(map(str, s['shape']))} ({STUDIES[name][0]}: {s['xmin_seed_chi2']:.1f})"
+            for name in names for s in summary[name]["sizes"] if s.get("xmin_seed_chi2", 0) > 3]
+    head += ["", "Sizes whose `seed χ²` is above 3: " + ("; ".join(high) if high else "none") + ". With the quenched",
+             "random kernel each seed draws its own kernel, so the seeds differ by their disorder realization and",
+             "a χ² above 1 is expected; elsewhere the seeds have not reached the same state (in 3D <x_min> drifts for",
+             "tens of units of strain, docs/physics.md, section 1, and thin boxes stay in long-lived states) and those",
+             "rows need longer transients than these sweeps ran.", ""]
     at = doc.index("## " + STUDIES[names[0]][0]) if names else len(doc)
     doc[at:at] = head
     res = OUT / "figures" / "results.json"
