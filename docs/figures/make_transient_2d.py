@@ -99,7 +99,7 @@ def table(results: list[dict]) -> str:
         cells = []
         for m in marks:
             at = [row for row in rows if row["strain"] >= m]
-            cells.append(f"{100 * at[0]['never_yielded']:.1f}%" if at and at[0]["strain"] < m + r["every"] else "—")
+            cells.append(f"{100 * at[0]['never_yielded']:.2f}%" if at and at[0]["strain"] < m + r["every"] else "—")
         zero = next((row["strain"] for row in rows if row["never_yielded"] == 0.0), None)
         last = rows[-1]["strain"] if rows else 0.0
         cells.append(f"{zero:.1f}" if zero is not None else f"> {last:.0f}")
@@ -132,7 +132,7 @@ def main() -> None:
         out.write_text(json.dumps(results, indent=1))
     fill_doc(results)
     plot(results, ROOT / "docs" / "figures" / "transient_2d.png")
-    print(f"wrote {out}")
+    print(f"{'read' if a.render else 'wrote'} {out}; wrote docs/figures/transient_2d.png and the table in docs/paper_results.md")
 
 
 if __name__ == "__main__":
