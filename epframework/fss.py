@@ -15,7 +15,7 @@ Definitions (per run, from the stored histogram and series):
   per size ``xmin_drift_max`` and ``xmin_seed_chi2``, the reduced χ² of the seeds' ``<x_min>`` about
   their mean: values ≫ 1 say the seeds disagree beyond their error bars (transient not over);
 - ``theta_w`` (with ``theta_w_err``, ``theta_w_window``, ``theta_w_x_c``, ``theta_w_chi2`` and the whole
-  table ``theta_w_windows``): θ of the seeds' pooled ``P(x)`` from the widest window above the plateau
+  table ``theta_w_windows``): θ of the seeds' pooled ``P(x)`` (errors ``P_err``) from the widest window above the plateau
   crossover that a straight line fits (:func:`epframework.analysis.theta_windows`); the error of each
   bin is the larger of the spread between the seeds' densities (std/√n, at least 2 seeds) and the
   pooled Poisson error (alone with one seed, which is too small for correlated snapshots);
@@ -356,8 +356,9 @@ def _theta_by_window(x, p, counts, samples, edges, rs, p0) -> dict[str, Any]:
     from .analysis import theta_windows
 
     per_seed = [np.asarray(r["P"], float) for r in rs if len(r["P"]) == p.size]
-    w = theta_windows(x, p, density_errors(p, counts, samples, edges, per_seed), p0)
-    return {"theta_w": w["theta"], "theta_w_err": w["theta_err"], "theta_w_window": w["window"],
+    err = density_errors(p, counts, samples, edges, per_seed)
+    w = theta_windows(x, p, err, p0)
+    return {"P_err": err.tolist(), "theta_w": w["theta"], "theta_w_err": w["theta_err"], "theta_w_window": w["window"],
             "theta_w_x_c": w["x_c"], "theta_w_chi2": w["chi2_red"], "theta_w_windows": w["windows"]}
 
 

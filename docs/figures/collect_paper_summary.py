@@ -6,7 +6,7 @@
 The summary is the campaign's ``ep fss`` table (``epframework.fss.sweep_table``: per size the means with
 errors, the stationarity checks, P(x) and θ by window; the fits in N; τ, d_f) with the campaign's wall
 time and the machine, keyed by the sweep's name. The θ-by-window table is kept for the largest size only.
-``docs/figures/make_paper_table.py`` and ``docs/figures/make_paper_figures.py`` read it.
+``docs/figures/make_paper_table.py`` reads it (tables and one figure per campaign).
 """
 from __future__ import annotations
 
@@ -46,7 +46,11 @@ def main() -> None:
         sweep_file = Path(a.sweep).resolve()
         directory, key, source = Path(plan(sweep_file)[0].output_dir), sweep_file.stem, str(sweep_file.relative_to(ROOT))
     else:
-        directory, key, source = Path(a.dir), a.key, a.dir
+        directory, key = Path(a.dir), a.key
+        try:  # a machine's absolute path says nothing to a reader: keep it relative to the repository
+            source = str(directory.resolve().relative_to(ROOT))
+        except ValueError:
+            source = f"runs/{directory.name}"
     table = compact(sweep_table(directory))
     walls = []  # run time of each run, all its sessions (the final checkpoint's wall_s)
     import h5py

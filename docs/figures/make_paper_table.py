@@ -18,6 +18,8 @@ import json
 import math
 from pathlib import Path
 
+from epframework.figures import fss_figure
+
 HERE = Path(__file__).resolve().parent
 DOC = HERE.parent / "paper_results.md"
 BEGIN, END = "<!-- table:begin -->", "<!-- table:end -->"
@@ -157,6 +159,19 @@ def cost_table() -> str:
     return "\n".join(lines)
 
 
+def local_exponents(sizes: list[dict], key: str) -> list[str]:
+    """``d ln y / d ln N`` between successive sizes, as 'N1→N2: a ± e' strings."""
+    out = []
+    for a, b in zip(sizes[:-1], sizes[1:]):
+        ya, yb, ea, eb = a[key], b[key], a[key + "_err"], b[key + "_err"]
+        if not finite(ya, yb, ea, eb) or ya <= 0 or yb <= 0:
+            continue
+        dn = math.log(b["N"] / a["N"])
+        out.append(f"{'×'.join(map(str, a['shape']))}→{'×'.join(map(str, b['shape']))}: "
+                   f"{fmt(math.log(yb / ya) / dn, math.hypot(ea / ya, eb / yb) / dn)}")
+    return out
+
+
 def campaign_tables() -> str:
     """Per campaign in ``paper_results.json``: its runs and cost, then one row per size with the
     stationarity checks, the fits in N and the avalanche exponents."""
@@ -182,6 +197,14 @@ def campaign_tables() -> str:
                        f"{'—' if not finite(ny) else f'{100 * ny:.1f}%'} |")
         f = s.get("fits", {})
         out += ["", "Fits in N: " + ", ".join(f"`{k}` {v['exponent']:.3f} ± {v['err']:.3f}" for k, v in f.items()) + "."]
+        loc = local_exponents(s["sizes"], "xmin")
+        if loc:
+            out += ["", "Corrections to scaling: the local exponent of <x_min> between successive sizes, "
+                    "d ln<x_min> / d ln N with its error: " + ", ".join(loc) + ". A drift of these beyond their "
+                    "errors is a correction to scaling that the single power law above averages over."]
+        png = HERE / f"{key}.png"
+        fss_figure(s, png, title=f"{key} (from docs/figures/paper_results.json)")
+        out += ["", f"![{key}](figures/{png.name})"]
         a = s.get("avalanches") or {}
         if finite(a.get("tau"), a.get("d_f")):
             out += ["", f"τ = {fmt(a['tau'], a['tau_err'])} (maximum likelihood at the largest size, S in "
