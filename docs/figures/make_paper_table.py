@@ -6,7 +6,7 @@ keyed by the ``*_paper`` sweep name; absent until the campaigns have run) and
 ``docs/figures/mechanical_noise.json``. A row's agreement is ``yes`` when the paper-scale value is within
 two error bars (or ``tol``, for the paper's approximate values) of the paper's, ``no`` otherwise, and
 ``open`` while only the small sweeps have been measured or while a size of the campaign is not in its
-steady state (sites that never yielded, or a seed χ² above 3). The table, and the campaigns' estimated cost
+steady state (sites that never yielded, or seeds whose <x_min> disagree with a χ² p-value below 10⁻³). The table, and the campaigns' estimated cost
 from ``docs/figures/paper_cost.json`` (``docs/figures/time_paper_points.py``), are written between the
 markers in ``docs/paper_results.md``.
 
@@ -39,6 +39,15 @@ def aval(key: str, err: str):
     return lambda s: (s["avalanches"][key], s["avalanches"][err])
 
 
+def last_local(key: str):
+    """The local exponent d ln y / d ln N between the two largest sizes (corrections to scaling die out there)."""
+    def get(s):
+        a, b = s["sizes"][-2], s["sizes"][-1]
+        dn = math.log(b["N"] / a["N"])
+        return (math.log(b[key] / a[key]) / dn, math.hypot(a[key + "_err"] / a[key], b[key + "_err"] / b[key]) / dn)
+    return get
+
+
 def relation(s):
     a = s["avalanches"]
     return a["d_alpha"] - a["d_minus_df_2_minus_tau"], math.hypot(a["relation_err"], a["d"] * a["alpha_from_S_err"])
@@ -47,6 +56,7 @@ def relation(s):
 # (result, paper's value, tolerance on the paper's value, sweep family, getter, paper-scale sizes)
 ROWS = [
     ("2D Picard: <x_min> ~ N^a", -2 / 3, 0.01, "picard2d", fits("xmin"), "L = 16…512 (1024)"),
+    ("2D Picard: <x_min> ~ N^a, two largest sizes", -2 / 3, 0.01, "picard2d", last_local("xmin"), "L = 256, 512"),
     ("2D Picard: P(<x_min>) ~ N^a", -1 / 3, 0.02, "picard2d", fits("P_xmin"), "L = 16…512"),
     ("2D Picard: <x_min> P(<x_min>) ~ N^a", -1.0, 0.02, "picard2d", fits("xmin_P_xmin"), "L = 16…512"),
     ("2D Picard: P0 ~ N^a (slow approach)", -1 / 3, 0.05, "picard2d", fits("P0"), "L = 16…512"),
@@ -96,16 +106,23 @@ def sizes_of(s: dict) -> str:
     return f"{'×'.join(map(str, shapes[0]))} … {'×'.join(map(str, shapes[-1]))}" if shapes else "—"
 
 
+#: seeds that disagree this unlikely by chance (χ² p-value, seeds − 1 degrees of freedom) mark a size as not
+#: steady; with 3 seeds that is a reduced χ² above 6.9 (a χ² of 3 happens by chance in 5 % of the sizes)
+P_SEEDS = 1e-3
+
+
 def unsteady(s: dict) -> str:
     """Why a campaign's sizes are not all in the steady state ('' if they are): sites that never yielded
-    (``never_yielded_max`` > 0) or seeds that disagree (``xmin_seed_chi2`` > 3)."""
+    (``never_yielded_max`` > 0) or seeds whose ``<x_min>`` disagree beyond chance (p < ``P_SEEDS``)."""
+    from scipy.stats import chi2
+
     bad = []
     for row in s.get("sizes", []):
         shape = "×".join(map(str, row["shape"]))
-        ny, chi = row.get("never_yielded_max"), row.get("xmin_seed_chi2")
+        ny, chi, n = row.get("never_yielded_max"), row.get("xmin_seed_chi2"), row.get("seeds", 0)
         if finite(ny) and ny > 0:
             bad.append(f"{shape}: {100 * ny:.0f}% of sites never yielded")
-        elif finite(chi) and chi > 3:
+        elif finite(chi) and n >= 2 and chi2.sf(chi * (n - 1), n - 1) < P_SEEDS:
             bad.append(f"{shape}: seed χ² {chi:.1f}")
     return "; ".join(bad)
 
