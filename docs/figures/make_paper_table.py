@@ -111,11 +111,19 @@ def sizes_of(s: dict) -> str:
 P_SEEDS = 1e-3
 
 
-def unsteady(s: dict) -> str:
+#: families whose kernel is drawn per seed: the seeds are different systems (disorder realizations), so their
+#: <x_min> disagreeing says nothing about the steady state, and only the never-yielded check applies
+PER_SEED_DISORDER = {"quenched_random2d", "quenched_random3d"}
+
+
+def unsteady(s: dict, fam: str = "") -> str:
     """Why a campaign's sizes are not all in the steady state ('' if they are): sites that never yielded
-    (``never_yielded_max`` > 0) or seeds whose ``<x_min>`` disagree beyond chance (p < ``P_SEEDS``)."""
+    (``never_yielded_max`` > 0) or seeds whose ``<x_min>`` disagree beyond chance (p < ``P_SEEDS``; not for
+    the families of :data:`PER_SEED_DISORDER`)."""
     from scipy.stats import chi2
 
+    if fam in PER_SEED_DISORDER:
+        s = {"sizes": [{**r, "xmin_seed_chi2": float("nan")} for r in s.get("sizes", [])]}
     bad = []
     for row in s.get("sizes", []):
         shape = "×".join(map(str, row["shape"]))
@@ -147,7 +155,7 @@ def table() -> str:
             cell_paper = f"{fmt(v, e)} ({sizes_of(s)})"
             if finite(v, e):
                 agree = "yes" if abs(v - pv) <= 2 * e + tol else "no"
-                why = unsteady(s)
+                why = unsteady(s, fam)
                 if why:  # a value from sizes that have not reached the steady state is not a result yet
                     agree = f"open: would be {agree}, but not in steady state ({why})"
         lines.append(f"| {name} | {pv:.3g} | {cell_small} | {cell_paper} | {agree} |")
