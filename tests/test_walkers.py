@@ -493,6 +493,58 @@ def test_lin_wyart_flowing_state_is_stationary(tmp_path):
     assert abs(a.mean() - b.mean()) < 4 * math.hypot(block_sem(a), block_sem(b)), (a.mean(), b.mean())
 
 
+def test_lin_wyart_quench_relaxes_to_an_arrested_state_at_the_same_stress(tmp_path):
+    """The quench of ``docs/figures/make_lin_wyart_theta.py``: x uniform in (initial_min, initial_max) with
+    initial_min < 0 starts with unstable sites (here about a fifth); with ``window: null`` the first event
+    yields every one of them (and those they destabilise) until no x ≤ 0 is left, and Σ x is the same
+    before and after to round-off (N = 500, Σ ≈ 0.3)."""
+    sc = load_scene("configs/lin_wyart.yaml", [f"output.path={tmp_path / 'q.h5'}"],
+                    values={"lattice.shape": [500], "rule.initial_min": -0.5, "rule.initial_max": 1.9,
+                            "rule.window": None, "driver.transient": 0, "driver.avalanches": 1, "observables": []})
+    sim = Simulation(sc)
+    sim.build()
+    x0 = sim.state["x"].copy()
+    sim = Simulation(sc)
+    sim.run(force=True)
+    x = sim.state["x"]
+    assert 60 < np.sum(x0 <= 0) < 140
+    assert np.all(x > 0)
+    assert sim.state.counters["steps"] >= np.sum(x0 <= 0)  # every initially unstable site yielded at least once
+    assert abs(math.fsum(x) - math.fsum(x0)) < 1e-9 * x.size
+
+
+def test_lin_wyart_initial_min_is_refused_above_zero():
+    """``initial_min`` > 0 (or not a number) is refused in one line that names the field."""
+    for bad in ("0.1", "nan"):
+        with pytest.raises(Exception, match="initial_min"):
+            load_scene("configs/lin_wyart.yaml", [f"rule.initial_min={bad}"])
+
+
+def test_lin_wyart_forced_yields_end_arrested_and_open_the_gap_one_minus_two_sigma():
+    """The forced-yield ensemble (``window: null``, extremal without shift: the weakest site is forced to
+    yield when none is unstable) ends every event with no x ≤ 0 (the next event's x_min > 0) at a constant
+    Σ. With vanishing kicks (A = 1e-9) it is solvable: each forced yield resets the weakest site to 1 and
+    lowers the others by (1 − x_min)/(N − 1), so the stationary state is N equally spaced sites on
+    [x_c, 1], with mean (1 + x_c)/2 = 1 − Σ: a gap x_c = 1 − 2Σ (the reason this protocol never shows a
+    pseudogap below Σ = 1/2). N = 200, Σ ≈ 0.3: after 2000 transient events x_min = 1 − 2Σ to 1e-6."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        sc = load_scene("configs/lin_wyart.yaml", values={
+            "lattice.shape": [200], "kernel.A": 1e-9, "rule.initial_max": 1.4, "rule.window": None,
+            "driver.transient": 2000, "driver.avalanches": 400, "output.path": f"{tmp}/f.h5",
+            "observables": [{"name": "xmin"}, {"name": "stress"}, {"name": "avalanches"}]})
+        sim = Simulation(sc)
+        sim.run(force=True)
+        with h5py.File(sc.output.path) as f:
+            xm = f["observables/xmin/x_min"][()]
+            stress = f["observables/stress/stress"][()]
+            size = f["observables/avalanches/size"][()]
+    assert np.all(xm > 0) and np.all(size == 1)
+    assert np.ptp(stress) < 1e-12
+    assert np.allclose(xm, 1 - 2 * stress[-1], atol=1e-6), (xm.min(), xm.max(), 1 - 2 * stress[-1])
+
+
 WALKER_CACHE_PROBE = """
 import json, os, sys
 os.environ['EPFRAMEWORK_DISABLE_PLUGIN_AUTOLOAD'] = '1'

@@ -14,8 +14,11 @@ class LinWyartConfig(PluginConfig):
     """Scene section of the ``reset_lin_wyart`` rule."""
     name: Literal["reset_lin_wyart"] = "reset_lin_wyart"
     x_reset: PositiveFloat = Field(1.0, description="a yielding site is set to x_j = x_reset")
-    initial_max: PositiveFloat = Field(1.0, description="initial x_i uniform in (0, initial_max): fixes <x>, "
-                                       "which the dynamics conserves on average (the stress of the ensemble)")
+    initial_max: PositiveFloat = Field(1.0, description="initial x_i uniform in (initial_min, initial_max): fixes "
+                                       "<x>, which the dynamics conserves (the stress of the ensemble)")
+    initial_min: float = Field(0.0, le=0.0, allow_inf_nan=False, description="lower end of the initial x_i; below 0 a fraction "
+                               "−initial_min/(initial_max − initial_min) starts unstable (a quench from a flowing, "
+                               "'hot' state; Σ = 1 − (initial_min + initial_max)/2)")
     max_yields: PositiveInt = Field(10_000_000, description="an avalanche with more yields than this stops the run "
                                     "(when window is null)")
     zero_sum: bool = Field(True, description="re-centre the kicks of each yield to zero sum over the N − 1 other "
@@ -34,7 +37,9 @@ class LinWyart(WalkerRule):
 
     Eq. 8 is a fixed-stress dynamics. With ``zero_sum`` (default) the kicks of each yield are
     re-centred to zero sum over the N − 1 others, so ``Σ x`` (the stress ``Σ = 1 − <x>``) is conserved
-    exactly; ``initial_max`` sets it (x uniform in (0, initial_max) at the start). Below the yield
+    exactly; ``initial_min`` and ``initial_max`` set it (x uniform in (initial_min, initial_max) at the
+    start, ``initial_min`` = 0 by default; below 0 the first event is the relaxation of a quench from a
+    partly unstable state to an arrested one, when ``window`` is null). Below the yield
     stress the dynamics stops; above it, it flows: with ``window`` set, an event is at most ``window``
     yields and the flow goes on in the next event (the stationary flowing state, docs/meanfield.md).
     Use the ``extremal`` driver with ``shift: false`` (it then only picks the most unstable site; if
@@ -49,6 +54,7 @@ class LinWyart(WalkerRule):
     def setup(self, ctx, op):
         """Allocate the walkers' positions and the kick sampler."""
         self.initial_hi = self.config.initial_max
+        self.initial_lo = self.config.initial_min
         super().setup(ctx, op)
         if self.n < 2:
             raise RunError("rule.reset_lin_wyart needs at least 2 sites (lattice.shape: [N], N ≥ 2)")

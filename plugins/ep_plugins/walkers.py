@@ -279,6 +279,7 @@ class WalkerRule(ActivationRule):
     requires = KickSampler
     provides = ("x",)
     initial_hi: float = 1.0
+    initial_lo: float = 0.0
 
     def _check(self, ctx, op) -> None:
         if not isinstance(op, KickSampler):
@@ -288,13 +289,13 @@ class WalkerRule(ActivationRule):
             raise RunError(f"rule.{self.plugin_name()}: walkers need lattice.shape: [N], got {list(ctx.shape)}")
 
     def setup(self, ctx, op):
-        """Check the kernel and the lattice shape, draw the initial ``x`` uniform in (0, initial_hi) and add the
-        ``x_min`` counters."""
+        """Check the kernel and the lattice shape, draw the initial ``x`` uniform in (initial_lo, initial_hi) and add
+        the ``x_min`` counters."""
         self._check(ctx, op)
         self.fn = compiled()
         self.rng = ctx.streams.compiled("rule")
         x = np.empty(ctx.n_sites, dtype=np.float64)
-        self.fn["fill_uniform"](x, 0.0, self.initial_hi, ctx.streams.compiled("initial"))
+        self.fn["fill_uniform"](x, self.initial_lo, self.initial_hi, ctx.streams.compiled("initial"))
         ctx.state.add("x", x)
         ctx.state.counters.setdefault("xmin_sum", 0.0)
         ctx.state.counters.setdefault("xmin_events", 0)
