@@ -85,8 +85,33 @@ ROWS = [
 OPEN = [
     ("Mechanical noise: Hurst exponent H (2D)", "≈ 2/3", "docs/mechanical_noise.md", "L ≤ 256, lags over 2 decades"),
     ("Walkers with drift: θ = μ/2", "μ/2", "docs/walkers.md", "N up to 10⁷, A = 0.1, 0.75"),
-    ("Lin–Wyart: θ(Σ) over the flowing range", "curve", "docs/meanfield.md", "N ≥ 1000, several Σ"),
 ]
+
+
+def lin_wyart_row() -> str:
+    """The Lin–Wyart θ(Σ) row from ``docs/figures/lin_wyart_theta.json`` (``make_lin_wyart_theta.py``). The paper's
+    claim is qualitative (θ depends continuously on Σ, non-monotonically): **yes** when θ(Σ) of the arrested states
+    rejects a constant (p < 0.01) and shows both a significant rise and a significant drop (> 3 combined errors
+    each), **open** when it only varies, **no** when it is constant within its errors."""
+    name, cell_small = "Lin–Wyart: θ(Σ) over the flowing range", "see docs/meanfield.md"
+    path = HERE / "lin_wyart_theta.json"
+    if not path.exists():
+        return f"| {name} | curve | {cell_small} | not run (N ≥ 1000, several Σ) | open |"
+    s = json.loads(path.read_text())["summary"]
+    ar, fl, ys = s["arrested"], s["flowing"], s["yield_stress"]
+    sy = (f"Σ_Y = {ys['half']:.3f} ± {ys['half_err']:.3f}" if finite(ys.get("half"), ys.get("half_err"))
+          else f"Σ_Y in [{ys['arrested_max']:.4f}, {ys['flowed_min']:.4f}] (quench)")
+    cell = (f"θ {ar['theta'][0]:.2f} … {ar['theta'][1]:.2f} (± ~0.01) over Σ = {ar['Sigma'][0]:.2f} … {ar['Sigma'][1]:.2f} "
+            f"(arrested), \\|θ\\| ≤ {fl['theta_abs_max']:.2f} (flowing, Σ = {fl['Sigma'][0]:.2f} … {fl['Sigma'][1]:.2f}); "
+            f"{sy}; N = {s['N']}")
+    if not ar["varies"]:
+        agree = f"no: θ constant in Σ within errors (p = {ar['p_degree0']:.2g})"
+    elif ar["non_monotonic"]:
+        agree = "yes"
+    else:
+        agree = (f"open: θ varies with Σ (constant rejected, p = {ar['p_degree0']:.1g}); non-monotonic not resolved "
+                 f"(largest rise {ar['max_rise_sigma']:.1f}σ, largest drop {ar['max_drop_sigma']:.1f}σ)")
+    return f"| {name} | curve | {cell_small} | {cell} | {agree} |"
 
 
 def finite(*v) -> bool:
@@ -161,6 +186,7 @@ def table() -> str:
         lines.append(f"| {name} | {pv:.3g} | {cell_small} | {cell_paper} | {agree} |")
     for name, pv, where, target in OPEN:  # noqa: B007
         lines.append(f"| {name} | {pv} | see {where} | not run ({target}) | open |")
+    lines.append(lin_wyart_row())
     return "\n".join(lines)
 
 
