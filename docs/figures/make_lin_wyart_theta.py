@@ -23,7 +23,7 @@ means of x_min in the two halves of each measured run, with block errors. Runs a
 ``runs/lin_wyart_theta/`` (one small ``.npz`` per run: an interrupted script resumes). Writes
 ``docs/figures/lin_wyart_theta.png`` and ``docs/figures/lin_wyart_theta.json``.
 
-    NUMBA_NUM_THREADS=1 python docs/figures/make_lin_wyart_theta.py            # ~20 min on one core
+    NUMBA_NUM_THREADS=1 python docs/figures/make_lin_wyart_theta.py            # ~25 min on one core
     NUMBA_NUM_THREADS=1 python docs/figures/make_lin_wyart_theta.py --quick    # a smoke test, ~1 min
 """
 from __future__ import annotations
@@ -285,8 +285,9 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="a smoke test: N = 1000 and 2000, few seeds and events; "
                     "writes into runs/lin_wyart_theta/")
     ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 10000])
-    ap.add_argument("--arrested", type=float, nargs="+", default=[0.1, 0.2, 0.3, 0.35, 0.4, 0.44, 0.47, 0.49])
-    ap.add_argument("--yield-scan", type=float, nargs="+", default=[0.495, 0.5, 0.505],
+    ap.add_argument("--arrested", type=float, nargs="+",
+                    default=[0.1, 0.2, 0.3, 0.35, 0.4, 0.44, 0.47, 0.49, 0.495, 0.497])
+    ap.add_argument("--yield-scan", type=float, nargs="+", default=[0.5, 0.505],
                     help="Σ near Σ_Y for the bracket (fewer seeds: most of them flow, which costs cap·N yields)")
     ap.add_argument("--yield-scan-small", type=float, nargs="+", default=[0.46, 0.48, 0.5, 0.52, 0.54, 0.56],
                     help="the same at the smallest N, where the transition is wider")

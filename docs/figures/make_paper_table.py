@@ -99,9 +99,9 @@ def lin_wyart_row() -> str:
         return f"| {name} | curve | {cell_small} | not run (N ≥ 1000, several Σ) | open |"
     s = json.loads(path.read_text())["summary"]
     ar, fl, ys = s["arrested"], s["flowing"], s["yield_stress"]
-    sy = (f"Σ_Y = {ys['half']:.3f} ± {ys['half_err']:.3f}" if finite(ys.get("half"), ys.get("half_err"))
+    sy = (f"Σ_Y = {ys['half']:.4f} ± {ys['half_err']:.4f}" if finite(ys.get("half"), ys.get("half_err"))
           else f"Σ_Y in [{ys['arrested_max']:.4f}, {ys['flowed_min']:.4f}] (quench)")
-    cell = (f"θ {ar['theta'][0]:.2f} … {ar['theta'][1]:.2f} (± ~0.01) over Σ = {ar['Sigma'][0]:.2f} … {ar['Sigma'][1]:.2f} "
+    cell = (f"θ {ar['theta'][0]:.2f} … {ar['theta'][1]:.2f} (errors ≤ 0.01) over Σ = {ar['Sigma'][0]:.3f} … {ar['Sigma'][1]:.3f} "
             f"(arrested), \\|θ\\| ≤ {fl['theta_abs_max']:.2f} (flowing, Σ = {fl['Sigma'][0]:.2f} … {fl['Sigma'][1]:.2f}); "
             f"{sy}; N = {s['N']}")
     if not ar["varies"]:
