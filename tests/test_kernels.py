@@ -13,7 +13,7 @@ from epframework.registry import get_registry
 
 REG = get_registry()
 FOURIER_KERNELS = {n: c for n, c in REG.plugins("kernel").items() if hasattr(c, "fourier")}
-DIMS = {"eshelby": (2, 3), "eshelby_symmetrized": (3,), "quenched_random": (1, 2, 3), "eshelby_normalized": (2, 3)}
+DIMS = {"eshelby": (2, 3), "eshelby_symmetrized": (3,), "eshelby_cubic": (3,), "quenched_random": (1, 2, 3), "eshelby_normalized": (2, 3)}
 
 
 def shapes(d):
@@ -89,6 +89,29 @@ def test_symmetrized_is_permutation_symmetric(shape):
     g3 = FOURIER_KERNELS["eshelby"](kappa=1.0).fourier(cube, None)
     avg = (g3 + np.transpose(g3, (2, 1, 0)) + np.transpose(g3, (0, 2, 1))) / 3.0
     assert np.allclose(g.reshape(-1)[1:], avg.reshape(-1)[1:])
+
+
+@settings(max_examples=20, deadline=None)
+@given(shapes(3))
+def test_cubic_kernel_symmetric_with_soft_axes(shape):
+    """The second symmetrization: permutation symmetric, zero exactly on the three axes of q-space (a
+    superset of the 3D Eshelby kernel's soft lines), −1 on the diagonals, 3/4 of the 2D kernel at qz = 0."""
+    n = min(shape)
+    cube = (n, n, n)
+    g = FOURIER_KERNELS["eshelby_cubic"](kappa=0.5).fourier(cube, None)
+    for perm in itertools.permutations(range(3)):
+        assert np.allclose(g, np.transpose(g, perm))
+    gq = FOURIER_KERNELS["eshelby_cubic"](kappa=0.5).fourier(shape, None)
+    qx2, qy2, qz2 = np.broadcast_arrays(*lattice_q2(shape))
+    nonzero = (qx2 > 0).astype(int) + (qy2 > 0) + (qz2 > 0)
+    assert np.all(gq[nonzero == 1] == 0.0)
+    assert np.all(gq[nonzero >= 2] < 0.0) and np.all(gq >= -1.0 - 1e-12)
+    g3 = FOURIER_KERNELS["eshelby"](kappa=1.0).fourier(shape, None)
+    assert np.all(gq[(g3 == 0.0) & (nonzero > 0)] == 0.0), "every soft mode of the 3D kernel stays soft"
+    d = np.arange(1, n)
+    assert np.allclose(g[d, d, d], -1.0)
+    g2 = FOURIER_KERNELS["eshelby"](kappa=1.0).fourier(shape[:2], None)
+    assert np.allclose(gq[:, :, 0].reshape(-1)[1:], 0.75 * g2.reshape(-1)[1:])
 
 
 def test_quenched_random_is_uniform_and_seeded():

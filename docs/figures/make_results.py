@@ -30,6 +30,8 @@ STUDIES = {
     "fss_quenched_random2d_small": ("Quenched random kernel, 2D", "θ = 1, P0 ~ <x_min> ~ N^-1/2", None),
     "fss_quenched_random3d_small": ("Quenched random kernel, 3D (same N as 2D)", "θ = 1, P0 ~ <x_min> ~ N^-1/2, same as 2D at equal N", None),
     "fss_symmetrized3d_small": ("Symmetrized 3D kernel (synthetic)", "open prediction: <x_min> ~ N^-2/3", None),
+    "fss_cubic3d_small": ("Cubic-symmetric 3D kernel with soft axes (synthetic, second symmetrization)",
+                          "open prediction for a symmetrized kernel: <x_min> ~ N^-2/3", None),
 }
 
 

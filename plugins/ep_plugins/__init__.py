@@ -13,11 +13,11 @@ __version__ = "0.1.0"
 def ep_register_plugins():
     """Register the built-in plugins (the entry point of this package)."""
     from .drivers import Quasistatic
-    from .kernels import Eshelby, QuenchedRandom, SymmetrizedEshelby3D
+    from .kernels import CubicEshelby3D, Eshelby, QuenchedRandom, SymmetrizedEshelby3D
     from .observables import Avalanches, DistanceHistogram, Stress, XMin
     from .rules import Picard
 
-    plugins = [Eshelby, SymmetrizedEshelby3D, QuenchedRandom, Picard, Quasistatic, XMin, DistanceHistogram, Avalanches, Stress]
+    plugins = [Eshelby, SymmetrizedEshelby3D, CubicEshelby3D, QuenchedRandom, Picard, Quasistatic, XMin, DistanceHistogram, Avalanches, Stress]
 
     # random-walk and mean-field systems (paper sections II-III, docs/walkers.md)
     from .meanfield import LinWyart

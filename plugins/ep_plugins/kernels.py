@@ -74,6 +74,36 @@ class SymmetrizedEshelby3D(FourierKernel):
         return g
 
 
+class CubicConfig(PluginConfig):
+    """Scene section of the ``eshelby_cubic`` kernel."""
+    name: Literal["eshelby_cubic"] = "eshelby_cubic"
+    kappa: float = _kappa()
+
+
+class CubicEshelby3D(FourierKernel):
+    """SYNTHETIC kernel, not a physical propagator: a second symmetrization of the 3D Eshelby kernel
+    that keeps its soft lines. The 3D kernel ``−(4 qx² qy² + qz² q²)/q⁴`` vanishes on two of the three
+    coordinate axes of q-space (the x and y axes); averaging over the special axis
+    (``eshelby_symmetrized``) removes every zero mode. This one is symmetric under permutations of
+    ``qx, qy, qz`` and vanishes on all three axes:
+    ``G_q = −3 (qx²qy² + qy²qz² + qz²qx²)/q⁴`` (between −1, on the diagonals, and 0, on the axes),
+    ``G_0 = −κ``. In the plane ``qz = 0`` it is 3/4 of the 2D Eshelby kernel."""
+
+    Config = CubicConfig
+
+    def fourier(self, shape, rng):
+        """``G_q`` on a 3D lattice."""
+        if len(shape) != 3:
+            raise SceneError(f"kernel.eshelby_cubic: needs a 3D lattice, got {len(shape)} dimension(s)")
+        qx2, qy2, qz2 = lattice_q2(shape)
+        q2 = qx2 + qy2 + qz2
+        pairs = qx2 * qy2 + qy2 * qz2 + qz2 * qx2
+        with np.errstate(invalid="ignore", divide="ignore"):
+            g = -3.0 * pairs / (q2 * q2)
+        g.flat[0] = -self.config.kappa
+        return g
+
+
 class QuenchedRandomConfig(PluginConfig):
     """Scene section of the ``quenched_random`` kernel."""
     name: Literal["quenched_random"] = "quenched_random"
