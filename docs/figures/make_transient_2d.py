@@ -1,12 +1,18 @@
-"""How long the 2D Picard transient is: the fraction of sites that never yielded, the spread of the plastic
-strain and the mean stress against the loaded strain, from a cold start, for several L.
+"""How long a lattice scene's transient is: the fraction of sites that never yielded, the spread of the
+plastic strain and the mean stress against the loaded strain, from a cold start, for several L.
 
     NUMBA_NUM_THREADS=1 python docs/figures/make_transient_2d.py [--sizes 64 128 256] [--strain 60 60 30]
+    NUMBA_NUM_THREADS=1 python docs/figures/make_transient_2d.py --scene configs/cubic3d.yaml --dim 3 \
+        --tag cubic3d --sizes 12 16 --strain 400 400 --every 5
 
-Each size runs `configs/picard2d.yaml` (seed 1, the default exact scheme) with no transient and records,
-every `--every` units of loaded strain, the fraction of sites whose plastic strain is still exactly 0 (they
-never yielded), the coefficient of variation of the plastic strain over sites and the mean stress. Writes
-docs/figures/transient_2d.json, docs/figures/transient_2d.png and the table in docs/paper_results.md
+Each size runs the scene (default `configs/picard2d.yaml`; an L^dim box, seed 1, the default exact scheme)
+with no transient and records, every `--every` units of loaded strain, the fraction of sites whose plastic
+strain is still exactly 0 (they never yielded), the coefficient of variation of the plastic strain over
+sites, the mean stress and ``plane_share``: the largest, over the axes, share of the variance of the
+plastic strain carried by its means over the planes (lines in 2D) perpendicular to that axis (1 when the
+plastic strain is a band of whole planes, about 1/L^(dim−1) for independent sites). Writes
+docs/figures/transient_TAG.json, docs/figures/transient_TAG.png and the table between the markers
+``<!-- transient:begin/end -->`` (tag 2d) or ``<!-- transient-TAG:begin/end -->`` in docs/paper_results.md
 (``--render``: only the figure and the table, from the JSON).
 """
 from __future__ import annotations
@@ -25,15 +31,25 @@ class Done(Exception):
     """Raised by the progress callback when the run has reached the strain asked for."""
 
 
-def trace(L: int, strain_max: float, every: float, seed: int = 1) -> dict:
+def plane_share(eps: np.ndarray) -> float:
+    """The largest over the axes of var(means over the planes perpendicular to the axis) / var(eps)."""
+    var = float(np.var(eps))
+    if not var > 0:
+        return float("nan")
+    others = range(eps.ndim)
+    return max(float(np.var(eps.mean(axis=tuple(b for b in others if b != a)))) / var for a in others)
+
+
+def trace(L: int, strain_max: float, every: float, seed: int = 1, scene_file: Path = ROOT / "configs" / "picard2d.yaml",
+          dim: int = 2, tag: str = "2d") -> dict:
     """One cold-start run of size L up to ``strain_max``: one row per window of ``every`` units of strain."""
     from epframework.config import load_scene
     from epframework.simulation import Simulation
 
-    out = ROOT / "runs" / "transient2d" / f"L{L}.h5"
+    out = ROOT / "runs" / f"transient{tag}" / f"L{L}.h5"
     out.parent.mkdir(parents=True, exist_ok=True)
-    scene = load_scene(ROOT / "configs" / "picard2d.yaml",
-                       [f"lattice.shape=[{L}, {L}]", "driver.transient_strain=0", "driver.avalanches=100000000",
+    scene = load_scene(scene_file,
+                       [f"lattice.shape={[L] * dim}", "driver.transient_strain=0", "driver.avalanches=100000000",
                         f"seed={seed}", f"output.path={out}", "observables=[]"])
     rows: list[dict] = []
     acc = {"next": every, "t0": time.perf_counter()}
@@ -46,11 +62,13 @@ def trace(L: int, strain_max: float, every: float, seed: int = 1) -> dict:
             eps = st["eps"]
             rows.append({"strain": gamma, "avalanches": int(c["avalanches"]),
                          "never_yielded": float(np.mean(eps == 0.0)),
+                         "plane_share": plane_share(np.asarray(eps, dtype=np.float64).reshape([L] * dim)),
                          "eps_cv": float(np.std(eps) / max(np.mean(eps), 1e-300)),
                          "stress": float(np.mean(st["sigma"], dtype=np.float64)),
                          "wall_s": time.perf_counter() - acc["t0"]})
             acc["next"] += every
             print(f"L={L} strain {gamma:.2f}: never yielded {rows[-1]['never_yielded']:.4f}, "
+                  f"plane share {rows[-1]['plane_share']:.3f}, "
                   f"eps cv {rows[-1]['eps_cv']:.3f}, stress {rows[-1]['stress']:.4f}, {rows[-1]['wall_s']:.0f} s",
                   flush=True)
             if gamma >= strain_max:
@@ -64,7 +82,7 @@ def trace(L: int, strain_max: float, every: float, seed: int = 1) -> dict:
     return {"L": L, "seed": seed, "every": every, "rows": rows}
 
 
-def plot(results: list[dict], path: Path) -> None:
+def plot(results: list[dict], path: Path, title: str) -> None:
     """Never-yielded fraction and the spread of the plastic strain against loaded strain, one line per L."""
     import matplotlib
 
@@ -84,16 +102,17 @@ def plot(results: list[dict], path: Path) -> None:
         a.legend()
         a.set_xscale("log")
     ax[1].set_yscale("log")
-    fig.suptitle("2D Picard, cold start (compatible initial stress, std 0.1), seed 1")
+    fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
 
 
 def table(results: list[dict]) -> str:
     """Markdown: per L, the fraction never yielded at a few strains and the first strain at which it is 0."""
-    marks = [3.0, 10.0, 20.0, 30.0, 60.0]
-    lines = ["| L | " + " | ".join(f"never yielded at strain {m:g}" for m in marks) + " | strain when every site has yielded |",
-             "|---|" + "---|" * (len(marks) + 1)]
+    top = max((row["strain"] for r in results for row in r["rows"]), default=0.0)
+    marks = [m for m in (3.0, 10.0, 20.0, 30.0, 60.0, 100.0, 200.0, 400.0, 800.0) if m <= max(top, 60.0) + 1e-9]
+    lines = ["| L | " + " | ".join(f"never yielded at strain {m:g}" for m in marks) + " | strain when every site has "
+             "yielded | plane share at the end |", "|---|" + "---|" * (len(marks) + 2)]
     for r in results:
         rows = r["rows"]
         cells = []
@@ -103,15 +122,18 @@ def table(results: list[dict]) -> str:
         zero = next((row["strain"] for row in rows if row["never_yielded"] == 0.0), None)
         last = rows[-1]["strain"] if rows else 0.0
         cells.append(f"{zero:.1f}" if zero is not None else f"> {last:.0f}")
+        share = rows[-1].get("plane_share") if rows else None
+        cells.append("—" if share is None else f"{share:.3f}")
         lines.append(f"| {r['L']} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
-def fill_doc(results: list[dict]) -> None:
+def fill_doc(results: list[dict], tag: str) -> None:
     """Write the table between the transient markers of docs/paper_results.md."""
     doc = ROOT / "docs" / "paper_results.md"
     text = doc.read_text()
-    begin, end = "<!-- transient:begin -->", "<!-- transient:end -->"
+    mark = "transient" if tag == "2d" else f"transient-{tag}"
+    begin, end = f"<!-- {mark}:begin -->", f"<!-- {mark}:end -->"
     head, rest = text.split(begin, 1)
     _, tail = rest.split(end, 1)
     doc.write_text(head + begin + "\n" + table(results) + "\n" + end + tail)
@@ -122,17 +144,25 @@ def main() -> None:
     ap.add_argument("--sizes", type=int, nargs="*", default=[64, 128, 256])
     ap.add_argument("--strain", type=float, nargs="*", default=[60.0, 60.0, 30.0])
     ap.add_argument("--every", type=float, default=0.5)
+    ap.add_argument("--scene", type=Path, default=ROOT / "configs" / "picard2d.yaml")
+    ap.add_argument("--dim", type=int, default=2, choices=(2, 3))
+    ap.add_argument("--tag", default="2d", help="names the JSON, the PNG and the table's markers")
     ap.add_argument("--render", action="store_true", help="only redo the figure and the table from the JSON")
     a = ap.parse_args()
-    out = ROOT / "docs" / "figures" / "transient_2d.json"
+    out = ROOT / "docs" / "figures" / f"transient_{a.tag}.json"
     if a.render:
         results = json.loads(out.read_text())
     else:
-        results = [trace(L, s, a.every) for L, s in zip(a.sizes, a.strain)]
+        results = [trace(L, s, a.every, scene_file=a.scene.resolve(), dim=a.dim, tag=a.tag)
+                   for L, s in zip(a.sizes, a.strain)]
         out.write_text(json.dumps(results, indent=1))
-    fill_doc(results)
-    plot(results, ROOT / "docs" / "figures" / "transient_2d.png")
-    print(f"{'read' if a.render else 'wrote'} {out}; wrote docs/figures/transient_2d.png and the table in docs/paper_results.md")
+    fill_doc(results, a.tag)
+    from epframework.config import load_scene
+
+    title = f"{load_scene(a.scene).description}, cold start, seed 1"
+    png = ROOT / "docs" / "figures" / f"transient_{a.tag}.png"
+    plot(results, png, title)
+    print(f"{'read' if a.render else 'wrote'} {out}; wrote {png} and the table in docs/paper_results.md")
 
 
 if __name__ == "__main__":
