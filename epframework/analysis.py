@@ -45,6 +45,23 @@ def mean_sem(x: np.ndarray) -> dict[str, float]:
     return {"mean": float(x.mean()) if x.size else float("nan"), "sem": block_sem(x), "count": int(x.size)}
 
 
+def plane_share(field: np.ndarray) -> float:
+    """The largest share, over the lattice axes, of a field's variance carried by its plane means.
+
+    For each axis ``a`` the field is averaged over the planes perpendicular to ``a`` (lines in 2D), and
+    ``var(plane means) / var(field)`` is that axis's share. It is 1 when the field is constant on those
+    planes (plastic strain in a band of whole planes, the uniform slip that a kernel's soft modes along
+    the axis allow for free) and about ``1/L^(d−1)`` for independent sites. NaN for a constant field or a
+    1D one.
+    """
+    f = np.asarray(field, dtype=np.float64)
+    var = float(np.var(f))
+    if f.ndim < 2 or not var > 0:
+        return float("nan")
+    axes = range(f.ndim)
+    return max(float(np.var(f.mean(axis=tuple(b for b in axes if b != a)))) / var for a in axes)
+
+
 def density(counts: np.ndarray, edges: np.ndarray, total: float) -> np.ndarray:
     """Counts → probability density: ``counts / (total × bin width)``; ``total`` counts every value
     histogrammed (also those outside the bins) so that the density is that of all ``x_i``."""

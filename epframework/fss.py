@@ -11,6 +11,10 @@ Definitions (per run, from the stored histogram and series):
 - ``never_yielded``: the fraction of sites whose plastic strain is exactly 0 at the end of the run (they
   never yielded: that part of the lattice still holds its initial stress); per size the largest over
   seeds, ``never_yielded_max``; a steady state needs it to be 0;
+- ``plane_share``: the largest share over the axes of the final plastic strain's variance carried by its
+  means over planes (:func:`epframework.analysis.plane_share`): near 1 when the plastic strain sits in
+  bands of whole planes (or lines in 2D), the slip that a kernel's soft modes allow; per size
+  ``plane_share_max``;
 - ``xmin_drift``: (mean of the last 3 − mean of the first 3 of 10 blocks of ``x_min``) / ``<x_min>``;
   per size ``xmin_drift_max`` and ``xmin_seed_chi2``, the reduced χ² of the seeds' ``<x_min>`` about
   their mean: values ≫ 1 say the seeds disagree beyond their error bars (transient not over);
@@ -34,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from .analysis import block_means, block_sem, fit_power_law, fit_tau_mle
+from .analysis import block_means, block_sem, fit_power_law, fit_tau_mle, plane_share
 from .storage import read_run, read_run_checked
 
 
@@ -64,6 +68,7 @@ def run_metrics(path: str | Path, p0_window: tuple[float, float] = (0.05, 0.5),
     # forgotten its initial state there (plastic strain that stays in bands of the kernel's soft
     # directions leaves most of a large lattice untouched after a few units of strain)
     never = float(np.mean(eps == 0.0)) if eps is not None and eps.size else float("nan")
+    planes = plane_share(np.reshape(eps, shape)) if eps is not None and eps.size == int(np.prod(shape)) else float("nan")
     xm = float(x.mean())
     p0, p0e = _window(edges, counts, samples, p0_window[0] * xm, p0_window[1] * xm)
     px, pxe = _window(edges, counts, samples, xm / math.sqrt(2), xm * math.sqrt(2))
@@ -77,7 +82,7 @@ def run_metrics(path: str | Path, p0_window: tuple[float, float] = (0.05, 0.5),
     blocks = np.array(block_means(x, 10))
     drift = float((blocks[-3:].mean() - blocks[:3].mean()) / xm) if blocks.size == 10 else float("nan")
     return {"path": str(path), "shape": shape, "N": int(np.prod(shape)), "seed": scene["seed"], "xmin_drift": drift,
-            "never_yielded": never,
+            "never_yielded": never, "plane_share": planes,
             "avalanches": int(x.size), "xmin": xm, "xmin_err": block_sem(x), "P0": p0, "P0_err": p0e,
             "P_xmin": px, "P_xmin_err": pxe, "theta": theta, "theta_err": theta_err,
             "theta_range": [lo, hi], "x": centre.tolist(), "P": dens.tolist(),
@@ -300,6 +305,8 @@ def _series_table(files: list[Path], scene: dict[str, Any], **kw: Any) -> dict[s
         # disagree beyond their own error bars — transient not over, or quenched disorder)
         row["xmin_drift_max"] = float(max(abs(r["xmin_drift"]) for r in rs))
         row["never_yielded_max"] = float(max(r["never_yielded"] for r in rs))
+        row["plane_share_max"] = float(np.nanmax([r.get("plane_share", np.nan) for r in rs])) \
+            if np.any(np.isfinite([r.get("plane_share", np.nan) for r in rs])) else float("nan")
         if len(rs) >= 2:
             v = np.array([r["xmin"] for r in rs])
             e = np.array([r["xmin_err"] for r in rs])

@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import yaml
 
 from epframework.errors import SceneError
@@ -107,6 +109,51 @@ def test_never_yielded_is_the_fraction_of_sites_with_zero_plastic_strain(tmp_pat
         assert fr[name] == want
         assert sweep_table(path.parent)["sizes"][0]["never_yielded_max"] == want
     assert fr["short"] > 0.5 and fr["long"] == 0.0
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.integers(2, 9), min_size=2, max_size=3), st.integers(0, 2), st.integers(0, 2**31),
+       st.floats(1e-6, 1e6), st.floats(-1e3, 1e3))
+def test_plane_share_is_one_for_a_band_of_planes_and_scale_free(shape, axis, seed, scale, offset):
+    """A field constant on the planes perpendicular to one axis has share 1; an affine change of the field
+    leaves the share unchanged; a field with no plane structure (zero plane means) has share 0; a constant
+    field has none."""
+    from epframework.analysis import plane_share
+
+    axis %= len(shape)
+    rng = np.random.default_rng(seed)
+    prof = rng.normal(size=shape[axis])
+    if np.ptp(prof) < 1e-6:
+        return
+    band = np.broadcast_to(prof.reshape([-1 if a == axis else 1 for a in range(len(shape))]), shape)
+    assert plane_share(band) == pytest.approx(1.0, abs=1e-9)
+    f = rng.normal(size=shape)
+    assert plane_share(scale * f + offset) == pytest.approx(plane_share(f), rel=1e-6, abs=1e-9)
+    assert 0.0 <= plane_share(f) <= 1.0 + 1e-12
+    chk = np.indices(shape).sum(axis=0) % 2 * 2.0 - 1.0  # a checkerboard: every plane mean is 0 for even sides
+    if all(n % 2 == 0 for n in shape):
+        assert plane_share(chk) == pytest.approx(0.0, abs=1e-12)
+    assert np.isnan(plane_share(np.full(shape, 3.0)))
+    assert np.isnan(plane_share(np.arange(5.0)))
+
+
+def test_plane_share_of_a_run_is_that_of_its_final_plastic_strain(tmp_path):
+    """``run_metrics`` reports plane_share of the stored final plastic strain, ``sweep_table`` the largest."""
+    import h5py
+
+    from epframework.analysis import plane_share
+    from epframework.config import validate_scene
+    from epframework.simulation import Simulation
+
+    from conftest import picard_scene
+
+    path = tmp_path / "r.h5"
+    Simulation(validate_scene(picard_scene(shape=(16, 8), avalanches=300, transient=0.0, path=path))).run()
+    with h5py.File(path) as f:
+        want = plane_share(f["checkpoint/state/eps"][()].reshape(16, 8))
+    assert 0.0 < want <= 1.0
+    assert run_metrics(path)["plane_share"] == want
+    assert sweep_table(tmp_path)["sizes"][0]["plane_share_max"] == want
 
 
 def test_density_errors_are_the_seed_spread_or_poisson_whichever_is_larger():

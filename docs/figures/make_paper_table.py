@@ -209,17 +209,17 @@ def campaign_tables() -> str:
         out += [f"### `{key}`", "", f"Source `{c.get('source', '?')}`: {c.get('runs', '?')} runs, "
                 f"{c.get('cpu_s', float('nan')) / 3600:.2f} CPU-h of run time ({c.get('machine', '?')}). {c.get('note', '')}", "",
                 "| shape | seeds | measured avalanches | <x_min> | P0 | P(<x_min>) | θ [10<x_min>, 0.1] | θ (window) | "
-                "drift | seed χ² | never yielded |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+                "drift | seed χ² | never yielded | plane share |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in s["sizes"]:
             w = r.get("theta_w_window") or [None, None]
             tw = (f"{fmt(r['theta_w'], r['theta_w_err'])} on [{w[0]:.2g}, {w[1]:.2g}]"
                   if finite(r.get("theta_w"), r.get("theta_w_err")) else "no window accepted")
-            ny = r.get("never_yielded_max")
+            ny, ps = r.get("never_yielded_max"), r.get("plane_share_max")
             out.append(f"| {'×'.join(map(str, r['shape']))} | {r['seeds']} | {r['avalanches']} | "
                        f"{r['xmin']:.4g} ± {r['xmin_err']:.2g} | {r['P0']:.4g} ± {r['P0_err']:.2g} | "
                        f"{r['P_xmin']:.4g} ± {r['P_xmin_err']:.2g} | {fmt(r['theta'], r['theta_err'])} | {tw} | "
                        f"{r['xmin_drift_max']:.3f} | {r['xmin_seed_chi2']:.2f} | "
-                       f"{'—' if not finite(ny) else f'{100 * ny:.1f}%'} |")
+                       f"{'—' if not finite(ny) else f'{100 * ny:.1f}%'} | {'—' if not finite(ps) else f'{ps:.3f}'} |")
         f = s.get("fits", {})
         out += ["", "Fits in N: " + ", ".join(f"`{k}` {v['exponent']:.3f} ± {v['err']:.3f}" for k, v in f.items()) + "."]
         loc = local_exponents(s["sizes"], "xmin")

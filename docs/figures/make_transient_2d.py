@@ -8,9 +8,9 @@ plastic strain and the mean stress against the loaded strain, from a cold start,
 Each size runs the scene (default `configs/picard2d.yaml`; an L^dim box, seed 1, the default exact scheme)
 with no transient and records, every `--every` units of loaded strain, the fraction of sites whose plastic
 strain is still exactly 0 (they never yielded), the coefficient of variation of the plastic strain over
-sites, the mean stress and ``plane_share``: the largest, over the axes, share of the variance of the
-plastic strain carried by its means over the planes (lines in 2D) perpendicular to that axis (1 when the
-plastic strain is a band of whole planes, about 1/L^(dim−1) for independent sites). Writes
+sites, the mean stress and ``plane_share`` (:func:`epframework.analysis.plane_share`: the largest, over the
+axes, share of the variance of the plastic strain carried by its means over the planes — lines in 2D —
+perpendicular to that axis; 1 when the plastic strain is a band of whole planes). Writes
 docs/figures/transient_TAG.json, docs/figures/transient_TAG.png and the table between the markers
 ``<!-- transient:begin/end -->`` (tag 2d) or ``<!-- transient-TAG:begin/end -->`` in docs/paper_results.md
 (``--render``: only the figure and the table, from the JSON).
@@ -31,18 +31,10 @@ class Done(Exception):
     """Raised by the progress callback when the run has reached the strain asked for."""
 
 
-def plane_share(eps: np.ndarray) -> float:
-    """The largest over the axes of var(means over the planes perpendicular to the axis) / var(eps)."""
-    var = float(np.var(eps))
-    if not var > 0:
-        return float("nan")
-    others = range(eps.ndim)
-    return max(float(np.var(eps.mean(axis=tuple(b for b in others if b != a)))) / var for a in others)
-
-
 def trace(L: int, strain_max: float, every: float, seed: int = 1, scene_file: Path = ROOT / "configs" / "picard2d.yaml",
           dim: int = 2, tag: str = "2d") -> dict:
     """One cold-start run of size L up to ``strain_max``: one row per window of ``every`` units of strain."""
+    from epframework.analysis import plane_share
     from epframework.config import load_scene
     from epframework.simulation import Simulation
 
