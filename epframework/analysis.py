@@ -52,7 +52,9 @@ def plane_share(field: np.ndarray) -> float:
     ``var(plane means) / var(field)`` is that axis's share. It is 1 when the field is constant on those
     planes (plastic strain in a band of whole planes, the uniform slip that a kernel's soft modes along
     the axis allow for free) and about ``1/L^(d−1)`` for independent sites. NaN for a constant field or a
-    1D one.
+    1D one. For the plastic strain of a kernel with soft modes it tends to 1 in any long run (those
+    components feel no restoring stress and wander freely), so it describes where the strain went, not
+    whether the state is steady.
     """
     f = np.asarray(field, dtype=np.float64)
     var = float(np.var(f))
