@@ -110,7 +110,7 @@ def table(results: list[dict]) -> str:
         cells = []
         for m in marks:
             at = [row for row in rows if row["strain"] >= m]
-            cells.append(f"{100 * at[0]['never_yielded']:.2f}%" if at and at[0]["strain"] < m + r["every"] else "—")
+            cells.append(f"{100 * at[0]['never_yielded']:.2f}%" if at and at[0]["strain"] <= 1.1 * m else "—")
         zero = next((row["strain"] for row in rows if row["never_yielded"] == 0.0), None)
         last = rows[-1]["strain"] if rows else 0.0
         cells.append(f"{zero:.1f}" if zero is not None else f"> {last:.0f}")
