@@ -37,7 +37,8 @@ def main() -> None:
     ap.add_argument("sweep", nargs="?", help="the campaign's sweep file (its output_dir, keyed by its name)")
     ap.add_argument("--dir", help="summarize this run directory instead (e.g. a campaign's earlier version)")
     ap.add_argument("--key", help="the key to store it under (with --dir)")
-    ap.add_argument("--note", default="", help="how and where the campaign ran (stored with the summary)")
+    ap.add_argument("--note", default=None, help="how and where the campaign ran (stored with the summary; "
+                    "default: the note already stored under the key, if any)")
     a = ap.parse_args()
     if (a.sweep is None) == (a.dir is None) or (a.dir is not None and not a.key):
         ap.error("give a sweep file, or --dir with --key")
@@ -58,11 +59,12 @@ def main() -> None:
     for p in sorted(directory.glob("*.h5")):
         with h5py.File(p, "r") as f:
             walls.append(float(f["checkpoint"].attrs["wall_s"]))
-    table["campaign"] = {"source": source, "runs": len(walls),
-                         "cpu_s": sum(walls), "machine": f"{platform.machine()}, {os.cpu_count()} cores",
-                         "note": a.note}
     out = HERE / "paper_results.json"
     data = json.loads(out.read_text()) if out.exists() else {}
+    note = a.note if a.note is not None else data.get(key, {}).get("campaign", {}).get("note", "")
+    table["campaign"] = {"source": source, "runs": len(walls),
+                         "cpu_s": sum(walls), "machine": f"{platform.machine()}, {os.cpu_count()} cores",
+                         "note": note}
     data[key] = strict_json(table)
     out.write_text(json.dumps(data, indent=1, allow_nan=False))
     print(f"wrote {out} [{key}]: {len(table['sizes'])} sizes, {len(walls)} runs, "

@@ -66,8 +66,10 @@ ROWS = [
     ("2D Picard: d_f", 1.0, 0.05, "picard2d", aval("d_f", "d_f_err"), "L = 16…512"),
     ("2D Picard: d α − [d − d_f(2 − τ)]", 0.0, 0.0, "picard2d", relation, "L = 16…512"),
     ("3D Picard: <x_min> ~ N^a", -7 / 9, 0.02, "picard3d", fits("xmin"), "L = 8…32"),
+    ("3D Picard: <x_min> ~ N^a, two largest sizes", -7 / 9, 0.02, "picard3d", last_local("xmin"), "24³, 32³"),
     ("3D Picard: P0 ~ N^a", -2 / 9, 0.03, "picard3d", fits("P0"), "L = 8…32"),
     ("3D Picard: θ (largest L)", 0.36, 0.03, "picard3d", largest("theta"), "32³"),
+    ("3D Picard: d α − [d − d_f(2 − τ)]", 0.0, 0.0, "picard3d", relation, "L = 8…32"),
     ("3D, Lx = Ly fixed: <x_min> ~ Lz^a", -1.0, 0.05, "aspect_lz", fits("xmin"), "32×32×4…64"),
     ("3D, Lx = Ly fixed: P0 ~ Lz^a", 0.0, 0.05, "aspect_lz", fits("P0"), "32×32×4…64"),
     ("3D, Lz fixed: <x_min> ~ N^a (L^-4/3)", -2 / 3, 0.03, "aspect_lxy", fits("xmin"), "16…128 × 4"),
@@ -80,13 +82,38 @@ ROWS = [
     ("Quenched random 3D: P0 ~ N^a", -0.5, 0.03, "quenched_random3d", fits("P0"), "N ≤ 65536"),
     ("Quenched random 3D: θ (largest N)", 1.0, 0.05, "quenched_random3d", largest("theta"), "N = 65536"),
     ("Symmetrized 3D: <x_min> ~ N^a", -2 / 3, 0.03, "symmetrized3d", fits("xmin"), "N ≤ 32³"),
+    ("Symmetrized 3D, soft axes (eshelby_cubic): <x_min> ~ N^a", -2 / 3, 0.03, "cubic3d", fits("xmin"), "N ≤ 24³"),
 ]
 # results with no summary in either source yet
 OPEN = [
     ("Mechanical noise: Hurst exponent H (2D)", "≈ 2/3", "docs/mechanical_noise.md", "L ≤ 256, lags over 2 decades"),
-    ("Walkers with drift: θ = μ/2", "μ/2", "docs/walkers.md", "N up to 10⁷, A = 0.1, 0.75"),
     ("Lin–Wyart: θ(Σ) over the flowing range", "curve", "docs/meanfield.md", "N ≥ 1000, several Σ"),
 ]
+
+
+def walkers_drift_row() -> str:
+    """The walkers-with-drift row from ``docs/figures/walkers_drift.json`` (``make_walkers_drift.py``): the local
+    exponent of the plateau ``P0`` against the kick width σ between the two largest N, per amplitude A. **yes**
+    when it is μ/2 within two errors plus 0.03 at every A; **open** while it is still moving toward μ/2 (the
+    local exponents grow with N at every A); **no** otherwise."""
+    name, pv = "Walkers with drift: θ = μ/2 (P0 ∝ σ^θ, local exponent at the two largest N)", 0.75
+    path = HERE / "walkers_drift.json"
+    if not path.exists():
+        return f"| {name} | μ/2 | see docs/walkers.md | not run (N up to 10⁷, A = 0.1, 0.75) | open |"
+    d = json.loads(path.read_text())
+    cells, ok, rising = [], True, True
+    for fam in d["families"]:
+        loc = [r for r in fam["rows"] if "P0_local_exponent" in r]
+        if not loc:
+            return f"| {name} | μ/2 | see docs/walkers.md | too few sizes in walkers_drift.json | open |"
+        last = loc[-1]
+        v, e = last["P0_local_exponent"], last["P0_local_exponent_err"]
+        n0 = fam["rows"][fam["rows"].index(last) - 1]["N"]
+        cells.append(f"A = {fam['A']:g}: {fmt(v, e)} (N = {n0:.0e}→{last['N']:.0e})")
+        ok &= abs(v - d["theta_expected"]) <= 2 * e + 0.03
+        rising &= all(b["P0_local_exponent"] > a["P0_local_exponent"] for a, b in zip(loc, loc[1:]))
+    agree = "yes" if ok else ("open: the local exponents still grow with N toward μ/2" if rising else "no")
+    return f"| {name} | {pv:.3g} | see docs/walkers.md | {'; '.join(cells)} | {agree} |"
 
 
 def finite(*v) -> bool:
@@ -161,6 +188,7 @@ def table() -> str:
         lines.append(f"| {name} | {pv:.3g} | {cell_small} | {cell_paper} | {agree} |")
     for name, pv, where, target in OPEN:  # noqa: B007
         lines.append(f"| {name} | {pv} | see {where} | not run ({target}) | open |")
+    lines.append(walkers_drift_row())
     return "\n".join(lines)
 
 
