@@ -7,8 +7,8 @@ sides of the yield stress Σ_Y.
   sites starts unstable (a quench from a flowing, "hot" state) — and one event (``rule.window: null``) relaxes it
   until no site has x ≤ 0. Each seed gives one arrested state of N sites; θ is fitted by maximum likelihood
   (``fit_tau_mle`` on the x values of all seeds inside the window, θ = −τ), its error by the jackknife over the
-  seeds (the seeds are the independent samples). An event longer than ``cap × N`` yields counts as flowing: Σ_Y is bracketed by the
-  fraction of seeds that flow.
+  seeds (the seeds are the independent samples). An event longer than ``cap × N`` yields counts as flowing; Σ_Y is the Σ at which
+  half of the quenches flow (logistic fit over every seed's Σ and outcome), with the range where both occur.
 - **forced** (the stationary ensemble of arrested states that the ``extremal`` driver without shift makes:
   when no site is unstable it forces the weakest to yield, then the avalanche runs to arrest): x uniform in
   (0, 2(1 − Σ)), ``--forced-events`` events after as many transient ones; P(x) from the ``distance_histogram``
