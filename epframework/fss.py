@@ -16,7 +16,7 @@ Definitions (per run, from the stored histogram and series):
   bands of whole planes (or lines in 2D), the slip that a kernel's soft modes allow; per size
   ``plane_share_max``. Not a test of the steady state: the plastic strain's components on the soft
   modes feel no restoring stress, so they wander freely and, in a long run of a kernel with soft modes
-  (the Eshelby kernels), come to carry most of its variance (0.92–0.98 at L = 128–256 in 2D); kernels
+  (the Eshelby kernels), come to carry most of its variance (0.95 and 0.99 at L = 128 and 256 in 2D); kernels
   without soft modes stay near the ``1/L^(d−1)`` of independent sites;
 - ``xmin_drift``: (mean of the last 3 − mean of the first 3 of 10 blocks of ``x_min``) / ``<x_min>``;
   per size ``xmin_drift_max`` and ``xmin_seed_chi2``, the reduced χ² of the seeds' ``<x_min>`` about
