@@ -78,14 +78,19 @@ def test_eshelby_3d_zero_modes_and_2d_limit(shape):
     assert np.allclose(gq[:, :, 0], g2)
 
 
+def _permutation_symmetric(name: str, n: int, kappa: float = 1.0):
+    """The kernel ``name`` on an n³ lattice, checked symmetric under every permutation of the axes."""
+    cube = (n, n, n)
+    g = FOURIER_KERNELS[name](kappa=kappa).fourier(cube, None)
+    for perm in itertools.permutations(range(3)):
+        assert np.allclose(g, np.transpose(g, perm))
+    return cube, g
+
+
 @settings(max_examples=20, deadline=None)
 @given(shapes(3))
 def test_symmetrized_is_permutation_symmetric(shape):
-    n = min(shape)
-    cube = (n, n, n)
-    g = FOURIER_KERNELS["eshelby_symmetrized"](kappa=1.0).fourier(cube, None)
-    for perm in itertools.permutations(range(3)):
-        assert np.allclose(g, np.transpose(g, perm))
+    cube, g = _permutation_symmetric("eshelby_symmetrized", min(shape))
     g3 = FOURIER_KERNELS["eshelby"](kappa=1.0).fourier(cube, None)
     avg = (g3 + np.transpose(g3, (2, 1, 0)) + np.transpose(g3, (0, 2, 1))) / 3.0
     assert np.allclose(g.reshape(-1)[1:], avg.reshape(-1)[1:])
@@ -97,10 +102,7 @@ def test_cubic_kernel_symmetric_with_soft_axes(shape):
     """The second symmetrization: permutation symmetric, zero exactly on the three axes of q-space (a
     superset of the 3D Eshelby kernel's soft lines), −1 on the diagonals, 3/4 of the 2D kernel at qz = 0."""
     n = min(shape)
-    cube = (n, n, n)
-    g = FOURIER_KERNELS["eshelby_cubic"](kappa=0.5).fourier(cube, None)
-    for perm in itertools.permutations(range(3)):
-        assert np.allclose(g, np.transpose(g, perm))
+    _, g = _permutation_symmetric("eshelby_cubic", n, kappa=0.5)
     gq = FOURIER_KERNELS["eshelby_cubic"](kappa=0.5).fourier(shape, None)
     qx2, qy2, qz2 = np.broadcast_arrays(*lattice_q2(shape))
     nonzero = (qx2 > 0).astype(int) + (qy2 > 0) + (qz2 > 0)

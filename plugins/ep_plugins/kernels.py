@@ -47,6 +47,14 @@ class Eshelby(FourierKernel):
         return g
 
 
+def _cubic_invariants(shape, name: str):
+    """``q²`` and ``qx²qy² + qy²qz² + qz²qx²`` on a 3D lattice (the invariants of the symmetrized kernels)."""
+    if len(shape) != 3:
+        raise SceneError(f"kernel.{name}: needs a 3D lattice, got {len(shape)} dimension(s)")
+    qx2, qy2, qz2 = lattice_q2(shape)
+    return qx2 + qy2 + qz2, qx2 * qy2 + qy2 * qz2 + qz2 * qx2
+
+
 class SymmetrizedConfig(PluginConfig):
     """Scene section of the ``eshelby_symmetrized`` kernel."""
     name: Literal["eshelby_symmetrized"] = "eshelby_symmetrized"
@@ -63,11 +71,7 @@ class SymmetrizedEshelby3D(FourierKernel):
 
     def fourier(self, shape, rng):
         """``G_q`` on a 3D lattice."""
-        if len(shape) != 3:
-            raise SceneError(f"kernel.eshelby_symmetrized: needs a 3D lattice, got {len(shape)} dimension(s)")
-        qx2, qy2, qz2 = lattice_q2(shape)
-        q2 = qx2 + qy2 + qz2
-        pairs = qx2 * qy2 + qy2 * qz2 + qz2 * qx2
+        q2, pairs = _cubic_invariants(shape, "eshelby_symmetrized")
         with np.errstate(invalid="ignore", divide="ignore"):
             g = -(q2 * q2 + 4.0 * pairs) / (3.0 * q2 * q2)
         g.flat[0] = -self.config.kappa
@@ -93,11 +97,7 @@ class CubicEshelby3D(FourierKernel):
 
     def fourier(self, shape, rng):
         """``G_q`` on a 3D lattice."""
-        if len(shape) != 3:
-            raise SceneError(f"kernel.eshelby_cubic: needs a 3D lattice, got {len(shape)} dimension(s)")
-        qx2, qy2, qz2 = lattice_q2(shape)
-        q2 = qx2 + qy2 + qz2
-        pairs = qx2 * qy2 + qy2 * qz2 + qz2 * qx2
+        q2, pairs = _cubic_invariants(shape, "eshelby_cubic")
         with np.errstate(invalid="ignore", divide="ignore"):
             g = -3.0 * pairs / (q2 * q2)
         g.flat[0] = -self.config.kappa
