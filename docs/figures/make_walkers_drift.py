@@ -13,7 +13,8 @@ N = 10³ … ``--n-max`` and measures, per run:
 The transient and the measured events are ``--renewals / <x_min>`` events each (one renewal of the walkers
 takes about 1/<x_min> events: each walker drifts a distance of order 1 between reinjections), with
 <x_min> extrapolated as ``c N^-2/3`` from the next smaller N, and at least ``--min-kicks / N``. Run files go to
-``runs/walkers_drift/`` (kept: a rerun reuses them); the figure and a compact JSON to ``docs/figures/``.
+``runs/walkers_drift/`` (kept: a rerun reuses them); the figure and a compact JSON to ``docs/figures/``, the
+table between the markers ``<!-- walkers-drift:begin/end -->`` of docs/walkers.md.
 
     NUMBA_NUM_THREADS=1 python docs/figures/make_walkers_drift.py [--n-max 1000000]
 """
@@ -107,6 +108,32 @@ def local_slope(x, p, c, lo, hi) -> tuple[float, float]:
     return float(b), float(1.0 / math.sqrt(np.sum(W * (X - Xm) ** 2)))
 
 
+def table(out: dict) -> str:
+    """Markdown: one row per amplitude and N, from the JSON this script writes."""
+    lines = ["| A | N | seeds | events (transient = measured) | <x_min> (first half, second half) | σ | P0 (x < 0.1σ) | "
+             "d ln P0 / d ln σ from the previous N | slope of P on [3σ, min(30σ, 0.3)] | run time, s |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for fam in out["families"]:
+        for r in fam["rows"]:
+            halves = ", ".join("/".join(f"{h:.3g}" for h in hs) for hs in r["xmin_halves"])
+            loc = (f"{r['P0_local_exponent']:.3f} ± {r['P0_local_exponent_err']:.3f}" if "P0_local_exponent" in r
+                   else "—")
+            sl = f"{r['slope_3_to_30_sigma']:.3f}" if r.get("slope_3_to_30_sigma") is not None else "—"
+            lines.append(f"| {fam['A']:g} | {r['N']:.0e} | {len(r['seeds'])} | {r['events']} | {r['xmin_mean']:.3g} ({halves}) | "
+                         f"{r['sigma']:.3g} | {r['P0']:.4g} ± {r['P0_err']:.2g} | {loc} | {sl} | {r['wall_s']:.0f} |")
+    return "\n".join(lines)
+
+
+def fill_doc(out: dict) -> None:
+    """Write the table between the markers ``<!-- walkers-drift:begin/end -->`` of docs/walkers.md."""
+    doc = ROOT / "docs" / "walkers.md"
+    text = doc.read_text()
+    begin, end = "<!-- walkers-drift:begin -->", "<!-- walkers-drift:end -->"
+    head, rest = text.split(begin, 1)
+    _, tail = rest.split(end, 1)
+    doc.write_text(head + begin + "\n" + table(out) + "\n" + end + tail)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--amplitudes", type=float, nargs="+", default=[0.1, 0.75])
@@ -144,8 +171,8 @@ def main() -> None:
                          "P0_err_poisson": pois, "P0_err_seeds": spread,
                          "slope_3_to_30_sigma": sl, "slope_err": sle, "wall_s": float(np.nansum(walls))})
             ok = c > 0
-            ax[0].loglog(m0["x"][ok], p[ok], ".-", ms=2, lw=0.5, label=f"A = {A}, N = {N:g}")
-            ax[1].loglog(m0["x"][ok] / s, p[ok] / s ** (MU / 2), ".-", ms=2, lw=0.5, label=f"A = {A}, N = {N:g}")
+            ax[0].loglog(m0["x"][ok], p[ok], ".-", ms=2, lw=0.5, label=f"A = {A}, N = {N:.0e}")
+            ax[1].loglog(m0["x"][ok] / s, p[ok] / s ** (MU / 2), ".-", ms=2, lw=0.5, label=f"A = {A}, N = {N:.0e}")
             print(json.dumps({k: v for k, v in rows[-1].items() if k not in ("xmin_halves", "xmin_halves_err")}),
                   flush=True)
         for r0, r1 in zip(rows, rows[1:]):
@@ -159,7 +186,7 @@ def main() -> None:
         out["families"].append({"A": A, "rows": rows})
     ax[0].set(xlabel="x", ylabel="P(x)", title="N walkers with drift, μ = 3/2", xlim=(1e-7, 3), ylim=(1e-3, 3))
     ax[0].legend(fontsize=6)
-    ax[1].set(xlabel="x / σ", ylabel="P(x) / σ^{μ/2}", title="rescaled by σ^0.75", xlim=(1e-4, 1e4))
+    ax[1].set(xlabel="x / σ", ylabel="P(x) / σ^0.75", title="rescaled by σ^(μ/2) = σ^0.75", xlim=(1e-4, 1e4))
     ax[2].axhline(MU / 2, color="k", ls="--", lw=0.8, label="μ/2")
     ax[2].set(xscale="log", xlabel="σ (geometric mean of the two sizes)", ylabel="d ln P0 / d ln σ",
               title="local plateau exponent")
@@ -169,6 +196,7 @@ def main() -> None:
     from epframework.fss import strict_json
 
     (HERE / "walkers_drift.json").write_text(json.dumps(strict_json(out), indent=1, allow_nan=False) + "\n")
+    fill_doc(strict_json(out))
 
 
 if __name__ == "__main__":
