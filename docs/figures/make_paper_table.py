@@ -73,6 +73,7 @@ ROWS = [
     ("3D, Lx = Ly fixed: <x_min> ~ Lz^a", -1.0, 0.05, "aspect_lz", fits("xmin"), "32×32×4…64"),
     ("3D, Lx = Ly fixed: P0 ~ Lz^a", 0.0, 0.05, "aspect_lz", fits("P0"), "32×32×4…64"),
     ("3D, Lz fixed: <x_min> ~ N^a (L^-4/3)", -2 / 3, 0.03, "aspect_lxy", fits("xmin"), "16…128 × 4"),
+    ("3D, Lz fixed: <x_min> ~ N^a, two largest sizes", -2 / 3, 0.03, "aspect_lxy", last_local("xmin"), "64, 128 × 4"),
     ("3D, Lz fixed: P0 ~ N^a", -0.3, 0.05, "aspect_lxy", fits("P0"), "16…128 × 4"),
     ("3D, Lz fixed: θ (largest)", 0.66, 0.03, "aspect_lxy", largest("theta"), "128×128×4"),
     ("Quenched random 2D: <x_min> ~ N^a", -0.5, 0.03, "quenched_random2d", fits("xmin"), "N ≤ 65536"),
