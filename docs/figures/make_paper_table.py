@@ -84,6 +84,8 @@ ROWS = [
     ("Quenched random 3D: θ (largest N)", 1.0, 0.05, "quenched_random3d", largest("theta"), "N = 65536"),
     ("Symmetrized 3D: <x_min> ~ N^a", -2 / 3, 0.03, "symmetrized3d", fits("xmin"), "N ≤ 32³"),
     ("Symmetrized 3D, soft axes (eshelby_cubic): <x_min> ~ N^a", -2 / 3, 0.03, "cubic3d", fits("xmin"), "N ≤ 24³"),
+    ("Symmetrized 3D, soft axes: <x_min> ~ N^a, two largest sizes", -2 / 3, 0.03, "cubic3d", last_local("xmin"),
+     "16³, 24³"),
 ]
 # results with no summary in either source yet
 OPEN = [
