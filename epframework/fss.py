@@ -308,8 +308,8 @@ def _series_table(files: list[Path], scene: dict[str, Any], **kw: Any) -> dict[s
         # disagree beyond their own error bars — transient not over, or quenched disorder)
         row["xmin_drift_max"] = float(max(abs(r["xmin_drift"]) for r in rs))
         row["never_yielded_max"] = float(max(r["never_yielded"] for r in rs))
-        row["plane_share_max"] = float(np.nanmax([r.get("plane_share", np.nan) for r in rs])) \
-            if np.any(np.isfinite([r.get("plane_share", np.nan) for r in rs])) else float("nan")
+        shares = np.array([r.get("plane_share", np.nan) for r in rs])
+        row["plane_share_max"] = float(np.nanmax(shares)) if np.isfinite(shares).any() else float("nan")
         if len(rs) >= 2:
             v = np.array([r["xmin"] for r in rs])
             e = np.array([r["xmin_err"] for r in rs])

@@ -15,6 +15,7 @@ from hypothesis import strategies as st
 from scipy import special, stats
 
 from epframework.config import load_scene, validate_scene
+from epframework.errors import SceneError
 from epframework.simulation import Simulation
 
 from ep_plugins.walkers import GAUSS, PARETO, TRUNCATED, KickSampler, _Scratch, compiled, free_kicks
@@ -514,10 +515,15 @@ def test_lin_wyart_quench_relaxes_to_an_arrested_state_at_the_same_stress(tmp_pa
 
 
 def test_lin_wyart_initial_min_is_refused_above_zero():
-    """``initial_min`` > 0 (or not a number) is refused in one line that names the field."""
-    for bad in ("0.1", "nan"):
-        with pytest.raises(Exception, match="initial_min"):
-            load_scene("configs/lin_wyart.yaml", [f"rule.initial_min={bad}"])
+    """``initial_min`` > 0, below −1000 or not a number, and ``initial_max`` above 1000, are refused in one line
+    that names the field (far out of the unit scale the initial stress overflows: a 10⁷-yield first event or an
+    infinite stress, found by trying −1e300 and 1e308)."""
+    for field, bad in (("initial_min", "0.1"), ("initial_min", "nan"), ("initial_min", "-1.0e+300"),
+                       ("initial_max", "1.0e+308")):
+        with pytest.raises(SceneError, match=field) as e:
+            load_scene("configs/lin_wyart.yaml", [f"rule.{field}={bad}"])
+        assert "\n" not in str(e.value)
+    load_scene("configs/lin_wyart.yaml", ["rule.initial_min=-1000", "rule.initial_max=1000"])
 
 
 def test_lin_wyart_forced_yields_end_arrested_and_open_the_gap_one_minus_two_sigma():

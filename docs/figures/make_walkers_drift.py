@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import sys
 from pathlib import Path
 
 import h5py
@@ -32,6 +31,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+
+from epframework.analysis import fit_power_law  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
@@ -75,7 +76,6 @@ def run(A: float, N: int, seed: int, events: int) -> tuple[Path, float]:
 
 def measure(path: Path, A: float) -> dict:
     """<x_min>, its halves, σ, P0 below 0.1σ and the histogram of one run."""
-    sys.path.insert(0, str(ROOT / "plugins"))
     from ep_plugins.walkers import TRUNCATED, KickSampler
     from epframework.analysis import block_sem
 
@@ -98,14 +98,11 @@ def measure(path: Path, A: float) -> dict:
 
 
 def local_slope(x, p, c, lo, hi) -> tuple[float, float]:
-    """Weighted least-squares slope of log P on log x over [lo, hi] (Poisson weights) and its error."""
+    """Weighted least-squares slope of log P on log x over [lo, hi] (Poisson errors) and its error."""
     sel = (x >= lo) & (x <= hi) & (c > 0)
     if sel.sum() < 3:
         return float("nan"), float("nan")
-    X, Y, W = np.log(x[sel]), np.log(p[sel]), c[sel].astype(float)
-    Xm = np.sum(W * X) / W.sum()
-    b = np.sum(W * (X - Xm) * Y) / np.sum(W * (X - Xm) ** 2)
-    return float(b), float(1.0 / math.sqrt(np.sum(W * (X - Xm) ** 2)))
+    return fit_power_law(x[sel], p[sel], p[sel] / np.sqrt(c[sel]))
 
 
 def table(out: dict) -> str:

@@ -14,9 +14,11 @@ class LinWyartConfig(PluginConfig):
     """Scene section of the ``reset_lin_wyart`` rule."""
     name: Literal["reset_lin_wyart"] = "reset_lin_wyart"
     x_reset: PositiveFloat = Field(1.0, description="a yielding site is set to x_j = x_reset")
-    initial_max: PositiveFloat = Field(1.0, description="initial x_i uniform in (initial_min, initial_max): fixes "
-                                       "<x>, which the dynamics conserves (the stress of the ensemble)")
-    initial_min: float = Field(0.0, le=0.0, allow_inf_nan=False, description="lower end of the initial x_i; below 0 a fraction "
+    initial_max: PositiveFloat = Field(1.0, le=1000.0, description="initial x_i uniform in (initial_min, initial_max): "
+                                       "fixes <x>, which the dynamics conserves (the stress of the ensemble); at most "
+                                       "1000 (x is a distance to a threshold of 1: far larger values overflow the stress)")
+    initial_min: float = Field(0.0, ge=-1000.0, le=0.0, allow_inf_nan=False, description="lower end of the initial x_i, "
+                               "in [−1000, 0]; below 0 a fraction "
                                "−initial_min/(initial_max − initial_min) starts unstable (a quench from a flowing, "
                                "'hot' state; Σ = 1 − (initial_min + initial_max)/2)")
     max_yields: PositiveInt = Field(10_000_000, description="an avalanche with more yields than this stops the run "
