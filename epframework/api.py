@@ -15,5 +15,5 @@ from .interfaces import (  # noqa: F401
     Plugin,
     PluginConfig,
 )
-from .lattice import lattice_q2  # noqa: F401
+from .lattice import lattice_q2, pinned_sites, spread_sites  # noqa: F401
 from .state import Context, State, Streams  # noqa: F401

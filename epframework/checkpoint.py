@@ -140,11 +140,18 @@ def stored_fft_threshold(path: Any) -> int | None:
 
 
 def check_finite(state: Any) -> None:
-    """Raise if a floating state array holds NaN or ±inf (such a state is never checkpointed)."""
+    """Raise if a floating state array holds NaN or ±inf (such a state is never checkpointed), except
+    +inf where ``state.infinite_ok`` allows it (the thresholds of pinned sites)."""
+    allowed = getattr(state, "infinite_ok", {})
     for name, a in state.arrays.items():
         if a.dtype.kind in "fc" and not np.isfinite(a).all():
-            bad = int(np.flatnonzero(~np.isfinite(a))[0])
-            raise RunError(f"non-finite stress: state array {name!r} holds {a.flat[bad].item()!r} at site {bad}")
+            bad = ~np.isfinite(a).reshape(-1)
+            ok = allowed.get(name)
+            if ok is not None and ok.size:
+                bad[ok] &= ~np.isposinf(a.reshape(-1)[ok])
+            if bad.any():
+                i = int(np.flatnonzero(bad)[0])
+                raise RunError(f"non-finite stress: state array {name!r} holds {a.flat[i].item()!r} at site {i}")
 
 
 def writer_for(sim: Any, reason: str):

@@ -55,6 +55,11 @@ class LatticeConfig(CoreConfig):
         0.1, description="standard deviation of the initial stress, at most 1000 (thresholds are of order 1: far "
         "larger stresses lose them in rounding and avalanches need not end)")
 
+    pinned: Union[NonNegativeInt, list[NonNegativeInt]] = Field(
+        0, description="sites kept from yielding (threshold +∞: their stress follows the kicks of the others "
+        "only, the test sites of a mechanical-noise probe): a count spread over the lattice, or a list of "
+        "distinct flat site indices; 0: none. Lattice rules only; at least one site must stay free")
+
     @property
     def n_sites(self) -> int:
         """Number of sites (the product of ``shape``)."""
@@ -70,6 +75,23 @@ class LatticeConfig(CoreConfig):
         if n > MAX_SITES:
             raise ValueError(f"{shape} has {n} sites, more than a run can hold ({MAX_SITES})")
         return shape
+
+    @model_validator(mode="after")
+    def _pinned_fit(self) -> "LatticeConfig":
+        p, n = self.pinned, self.n_sites
+        if isinstance(p, list):
+            if not p:
+                raise ValueError("pinned: an empty list; write 0 for no pinned sites")
+            if len(set(p)) != len(p):
+                raise ValueError("pinned: the site indices must be distinct")
+            if max(p) >= n:
+                raise ValueError(f"pinned: site {max(p)} is outside the lattice of {n} sites (flat indices 0…{n - 1})")
+            count = len(p)
+        else:
+            count = p
+        if count >= n and count:
+            raise ValueError(f"pinned: {count} pinned sites on a lattice of {n}: at least one site must be free to yield")
+        return self
 
 
 class NumericsConfig(CoreConfig):
@@ -302,6 +324,10 @@ def check_plugins_fit(scene: BaseModel, fam: dict[str, dict[str, type]]) -> None
     (``Driver.required_counters``) must be one the rule keeps (``ActivationRule.counters``)."""
     rule_cls = fam["rule"][scene.rule.name]
     driver_cls = fam["driver"][scene.driver.name]
+    if scene.lattice.pinned and not getattr(rule_cls, "pins_sites", False):
+        able = sorted(n for n, c in fam["rule"].items() if getattr(c, "pins_sites", False))
+        raise ValueError(f"lattice.pinned: rule {scene.rule.name!r} cannot keep sites from yielding; "
+                         f"rules that can: {', '.join(able) or 'none installed'}")
     needs = getattr(driver_cls, "required_counters", None)
     needs = needs(scene.driver) if needs is not None else {}
     have = set(getattr(rule_cls, "counters", ()))

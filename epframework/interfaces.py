@@ -156,6 +156,9 @@ class ActivationRule(Plugin, ABC):
     #: the values of ``numerics.scheme`` the rule accepts (a scene asking for another is refused;
     #: ``auto`` is always accepted and resolved by :meth:`auto_scheme`)
     schemes: ClassVar[tuple[str, ...]] = ("euler",)
+    #: True if the rule keeps the sites of ``lattice.pinned`` from ever yielding (a scene that pins sites
+    #: under a rule that does not is refused at validation)
+    pins_sites: ClassVar[bool] = False
 
     def auto_scheme(self, ctx: Context) -> str:
         """The scheme that ``numerics.scheme: auto`` runs with this rule under a quasistatic driver

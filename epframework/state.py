@@ -31,6 +31,9 @@ class State:
             "steps": 0,  # integration steps in all
             "strain": 0.0,  # loaded strain Σ Δγ
         }
+        # name -> flat indices where the array may hold +inf (the thresholds of pinned sites); any other
+        # non-finite value stops the run before it is checkpointed
+        self.infinite_ok: dict[str, np.ndarray] = {}
 
     def add(self, name: str, array: np.ndarray, units: str | None = None, description: str | None = None) -> np.ndarray:
         """Register the state array ``name`` (checkpointed; ``units`` and ``description`` label it in the

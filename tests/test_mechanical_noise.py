@@ -170,3 +170,101 @@ def test_resume_is_bit_identical(tmp_path):
     resume_run(p)
     assert_identical(p, ref)
     assert any(k.startswith("observables/mechanical_noise/noise_") for k in datasets(p))
+
+
+# --------------------------------------------------------------------------- pinned test sites (lattice.pinned)
+PINNED = [3, 100, 201]
+
+
+@pytest.mark.parametrize("scheme,dtype", [("exact", "float64"), ("euler", "float64"), ("euler", "float32")])
+def test_pinned_sites_never_yield_and_feel_only_the_kicks(tmp_path, scheme, dtype):
+    """A pinned site keeps ε = 0 and threshold +∞; its stress is Σ(0) + γ + Σ_{j≠i} G_ij ε_j exactly, and
+    the recorded noise is that sum; the others yield as usual."""
+    p = tmp_path / "r.h5"
+    scene = picard_scene(avalanches=400, path=p, scheme=scheme, dtype=dtype,
+                         observables=[{"name": "mechanical_noise", "sites": "pinned"}, {"name": "avalanches"},
+                                      {"name": "distance_histogram"}, {"name": "xmin"}])
+    scene["lattice"]["pinned"] = PINNED
+    sim = run(scene)
+    st, op = sim.state, sim.op
+    eps = st["eps"]
+    assert np.all(eps[PINNED] == 0.0) and np.all(np.isposinf(st["threshold"][PINNED]))
+    assert np.count_nonzero(eps) > 200  # the free sites yielded
+    kicks = op.convolve_exact(eps)  # ε_i = 0: the convolution at i is the sum over j ≠ i
+    expect = st["sigma0"][PINNED].astype(float) + st.counters["strain"] + kicks[PINNED]
+    tol = 1e-10 if dtype == "float64" else 1e-4
+    assert np.max(np.abs(st["sigma"][PINNED] - expect)) < tol
+    assert np.abs(kicks[PINNED]).max() > 1e-2  # they did feel kicks
+    with h5py.File(p) as f:
+        g = f["observables/mechanical_noise"]
+        assert g["sites"][()].tolist() == PINNED and bool(g.attrs["pinned"])
+        last = np.array([g[f"noise_{k:03d}"][-1] for k in range(3)])
+        assert np.max(np.abs(last - kicks[PINNED])) < tol
+        # P(x): the pinned sites (x = +∞) are neither in a bin nor counted as samples
+        assert int(f["observables/distance_histogram/samples"][0]) == 400 * (256 - 3)
+        assert np.all(np.isfinite(f["observables/xmin/x_min"][()]))
+
+
+def test_pinned_count_pins_the_spread_sites(tmp_path):
+    p = tmp_path / "r.h5"
+    scene = picard_scene(avalanches=50, path=p, observables=[{"name": "mechanical_noise", "sites": "pinned"}])
+    scene["lattice"]["pinned"] = 5
+    sim = run(scene)
+    sites = np.sort(spread_sites((16, 16), 5))
+    assert np.all(np.isposinf(sim.state["threshold"][sites]))
+    assert np.isfinite(sim.state["threshold"]).sum() == 256 - 5
+    with h5py.File(p) as f:
+        assert f["observables/mechanical_noise/sites"][()].tolist() == sites.tolist()
+
+
+def test_pinned_run_resumes_bit_identically(tmp_path):
+    obs = [{"name": "xmin"}, {"name": "mechanical_noise", "sites": "pinned"}, {"name": "distance_histogram"}]
+    ref = tmp_path / "ref.h5"
+    sc = small_scene(ref, observables=obs)
+    sc["lattice"]["pinned"] = 4
+    run(sc)
+    p = tmp_path / "r.h5"
+    sc = small_scene(p, observables=obs)
+    sc["lattice"]["pinned"] = 4
+
+    def progress(sim):
+        if sim.state.counters["avalanches"] == 137:
+            raise Stop
+
+    with pytest.raises(Stop):
+        Simulation(validate_scene(sc)).run(progress=progress)
+    resume_run(p)
+    assert_identical(p, ref)
+
+
+@pytest.mark.parametrize("value,message", [
+    (True, "pinned"), ([True, 3], "pinned"), (-1, "pinned"), ([3, 3], "distinct"), ([256], "outside the lattice"),
+    ([], "empty list"), (256, "at least one site must be free"), (2**70, "pinned"), (1.5, "pinned"),
+    ("all", "pinned"), ([-1], "pinned"), (list(range(256)), "at least one site must be free")])
+def test_pinned_edges_are_refused_in_one_line(tmp_path, value, message):
+    scene = picard_scene(avalanches=5, path=tmp_path / "r.h5")
+    scene["lattice"]["pinned"] = value
+    with pytest.raises(SceneError, match=message) as e:
+        validate_scene(scene)
+    assert "\n" not in str(e.value)
+
+
+def test_pinned_from_a_yaml_file_refuses_a_boolean(tmp_path):
+    f = tmp_path / "s.yaml"
+    f.write_text("lattice: {shape: [16, 16], pinned: true}\nkernel: {name: eshelby}\nrule: {name: picard}\n"
+                 "driver: {name: quasistatic, avalanches: 5}\n")
+    with pytest.raises(SceneError, match="lattice.pinned"):
+        load_scene(f)
+
+
+def test_pinned_needs_a_rule_that_pins(tmp_path):
+    scene = load_scene(ROOT / "configs" / "fig3_gaussian_walk.yaml").model_dump(mode="json")
+    scene["lattice"]["pinned"] = 2
+    scene["output"] = {"path": str(tmp_path / "w.h5")}
+    with pytest.raises(SceneError, match="lattice.pinned: rule .* cannot keep sites from yielding; rules that can: .*picard"):
+        validate_scene(scene)
+
+
+def test_noise_on_pinned_sites_needs_pinned_sites(tmp_path):
+    with pytest.raises(RunError, match="'pinned' needs pinned sites"):
+        run(picard_scene(avalanches=5, path=tmp_path / "r.h5", observables=[{"name": "mechanical_noise", "sites": "pinned"}]))

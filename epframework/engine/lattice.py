@@ -26,6 +26,7 @@ import numpy as np
 
 from ..errors import RunError, SceneError
 from ..interfaces import ActivationRule, Event, Load
+from ..lattice import pinned_sites
 from .codegen import specialize, template_slots
 from .laws import Piece
 from .propagator import Propagator, distances_uniform, initial_stress, is_uniform
@@ -325,6 +326,7 @@ class LatticeRule(ActivationRule):
     family: ClassVar[str] = "time_stepped"
     Scheme: ClassVar[type[Scheme]] = PicardScheme
     ENGINE_ARRAYS: ClassVar[tuple[str, ...]] = ("sigma", "sigma0", "threshold", "eps")
+    pins_sites: ClassVar[bool] = True  # lattice.pinned: threshold +∞ on those sites
     provides: ClassVar[tuple[str, ...]] = ENGINE_ARRAYS + PicardScheme.arrays
 
     def __init_subclass__(cls, **kw):
@@ -398,6 +400,10 @@ class LatticeRule(ActivationRule):
             self.loop.initial_thresholds(self.params["initial"], ctx.streams.compiled("thresholds"), s0, thr)
         else:
             thr = np.ascontiguousarray(thr, dtype=dtype).reshape(n)
+        pinned = pinned_sites(ctx.shape, lat.pinned)
+        if pinned.size:  # kept from yielding: no load, kick or activation takes them past +∞
+            thr[pinned] = np.inf
+            st.infinite_ok["threshold"] = pinned
         st.add("threshold", thr)
         # plastic strain in float64 whatever the stress dtype: Σ is recomputed exactly from it (resync)
         st.add("eps", np.zeros(n, dtype=np.float64))

@@ -20,31 +20,20 @@ from typing import Literal, Union
 import numpy as np
 from pydantic import Field, NonNegativeInt, PositiveInt, field_validator
 
-from epframework.api import Observable, PluginConfig, RunError
+from epframework.api import Observable, PluginConfig, RunError, pinned_sites
+from epframework.api import spread_sites as _spread_sites
 
 DATASET = "noise_{:03d}"  # one 1-d resizable dataset per test site, in the order of ``sites``
 
 
 # --------------------------------------------------------------------------- test sites
 def spread_sites(shape: tuple[int, ...], count: int) -> np.ndarray:
-    """``count`` distinct flat site indices spread over the lattice: a rank-1 (Korobov) lattice rule,
-    coordinate ``a`` of point k is ``floor(L_a · frac(k g_a / count))`` with ``g = (1, g_1, ...)``
-    and ``g_1`` the integer closest to ``count / φ`` that is coprime with ``count``."""
-    n = int(np.prod(shape))
-    if count > n:
-        raise RunError(f"observables.mechanical_noise.sites: {count} test sites asked, the lattice has {n}")
-    k = np.arange(count, dtype=np.int64)
-    gens = [1]
-    for a in range(1, len(shape)):
-        g = max(1, int(round(count / ((1 + 5 ** 0.5) / 2) ** a)))
-        while math.gcd(g, count) != 1 and g < count:
-            g += 1
-        gens.append(g)
-    coords = [np.floor(shape[a] * ((k * gens[a]) % count) / count).astype(np.int64) for a in range(len(shape))]
-    flat = np.ravel_multi_index(coords, shape)
-    if np.unique(flat).size != count:  # coarse lattices: fall back to evenly spaced flat indices
-        flat = (k * n) // count
-    return flat
+    """``count`` distinct flat site indices spread over the lattice (the core's rank-1 lattice rule,
+    :func:`epframework.api.spread_sites`, the same set ``lattice.pinned: count`` pins)."""
+    try:
+        return _spread_sites(shape, count)
+    except ValueError as e:
+        raise RunError(f"observables.mechanical_noise.sites: {e}") from None
 
 
 # --------------------------------------------------------------------------- analysis (plain numpy)
@@ -181,8 +170,9 @@ def analyse(series: np.ndarray, lattice_mean: np.ndarray | None = None, lag_min:
 class MechanicalNoiseConfig(PluginConfig):
     """Scene section of the ``mechanical_noise`` observable."""
     name: Literal["mechanical_noise"] = "mechanical_noise"
-    sites: Union[PositiveInt, list[int]] = Field(
-        16, description="test sites: a count (spread over the lattice) or an explicit list of flat site indices")
+    sites: Union[PositiveInt, list[int], Literal["pinned"]] = Field(
+        16, description="test sites: a count (spread over the lattice), an explicit list of flat site indices, or "
+        "'pinned': the sites of lattice.pinned, kept from yielding (their stress follows the kicks only)")
 
     lag_min: PositiveInt = Field(1, description="analysis: smallest lag (avalanches) of the Hurst fit")
     lag_max: NonNegativeInt = Field(
@@ -225,7 +215,12 @@ class MechanicalNoise(Observable):
         self.kappa = float(getattr(ctx.op, "kappa", 0.0))
         n = ctx.n_sites
         s = self.config.sites
-        sites = spread_sites(ctx.shape, s) if isinstance(s, int) else np.asarray(s, dtype=np.int64)
+        if s == "pinned":
+            sites = pinned_sites(ctx.shape, ctx.lattice.pinned)
+            if not sites.size:
+                raise RunError("observables.mechanical_noise.sites: 'pinned' needs pinned sites (lattice.pinned)")
+        else:
+            sites = spread_sites(ctx.shape, s) if isinstance(s, int) else np.asarray(s, dtype=np.int64)
         if sites.max() >= n:
             raise RunError(f"observables.mechanical_noise.sites: site {int(sites.max())} outside the lattice of {n} sites")
         self.sites = sites
@@ -238,6 +233,7 @@ class MechanicalNoise(Observable):
         rec.write("sites", sites)
         rec.group.attrs["g0"] = self.g0
         rec.group.attrs["kappa"] = self.kappa
+        rec.group.attrs["pinned"] = bool(np.isin(sites, pinned_sites(ctx.shape, ctx.lattice.pinned)).all())
 
     def values(self, state) -> np.ndarray:
         """The current noise on the test sites (float64; reads the state only)."""

@@ -7,7 +7,7 @@ from typing import Literal
 import numpy as np
 from pydantic import Field, PositiveFloat, PositiveInt, model_validator
 
-from epframework.api import Observable, PluginConfig, analysis
+from epframework.api import Observable, PluginConfig, analysis, pinned_sites
 
 
 def _series(group, name, mask=None):
@@ -70,7 +70,8 @@ class DistanceHistogram(Observable):
     """Histogram of all ``x_i`` after each measured avalanche, on log-spaced and on linear bins.
 
     Datasets: ``log_edges``, ``log_counts``, ``lin_edges``, ``lin_counts`` and ``samples`` (the number
-    of values histogrammed, those outside the bins included). Densities are
+    of values histogrammed, those outside the bins included; sites of ``lattice.pinned``, at x = +∞, are
+    not). Densities are
     ``counts / (samples × width)``; realizations merge by adding counts and samples.
     """
 
@@ -81,6 +82,8 @@ class DistanceHistogram(Observable):
         super().start(ctx, rec)
         c = self.config
         self.distances = ctx.rule.distances
+        # sites kept from yielding (lattice.pinned) have x = +∞: in no bin, and not counted as samples
+        self.n_pinned = int(pinned_sites(ctx.shape, ctx.lattice.pinned).size) if ctx.lattice is not None else 0
         for kind in ("log", "lin"):
             rec.describe(f"{kind}_edges", "mu", f"edges of the {kind}arithmically spaced bins of x"
                          if kind == "log" else "edges of the linearly spaced bins of x", (f"{kind}_edges",))
@@ -106,7 +109,7 @@ class DistanceHistogram(Observable):
         if (self.seen - 1) % self.config.every:
             return
         x = np.asarray(self.distances(state), dtype=np.float64)
-        self.samples[0] += x.size
+        self.samples[0] += x.size - self.n_pinned
         with np.errstate(divide="ignore", invalid="ignore"):
             li = np.floor((np.log10(x) - self.lo) * self.per)
         ok = (li >= 0) & (li < self.nlog)
