@@ -73,6 +73,19 @@ def density(counts: np.ndarray, edges: np.ndarray, total: float) -> np.ndarray:
     return np.asarray(counts, dtype=np.float64) / (total * widths)
 
 
+def density_below(edges: np.ndarray, counts: np.ndarray, total: float, below: float) -> tuple[float, float]:
+    """Density of all ``x_i`` over [0, w], w the largest upper bin edge ≤ ``below`` (log bins: the values
+    under the lowest edge are not counted, a negligible fraction when it is far below ``below``), and its
+    Poisson error; ``(nan, nan)`` when no bin lies below ``below``."""
+    up = np.asarray(edges, dtype=np.float64)[1:]
+    sel = up <= below * (1 + 1e-9)
+    if not sel.any() or total <= 0:
+        return float("nan"), float("nan")
+    w = float(up[sel].max())
+    c = float(np.asarray(counts)[sel].sum())
+    return c / (total * w), math.sqrt(max(c, 1.0)) / (total * w)
+
+
 def fit_power_law(x: np.ndarray, y: np.ndarray, yerr: np.ndarray | None = None) -> tuple[float, float]:
     """Least-squares slope of log y against log x, with its standard error (two points: the exact
     slope, its error propagated from ``yerr``, NaN without errors)."""

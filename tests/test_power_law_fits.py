@@ -116,3 +116,20 @@ def test_theta_windows_without_a_plateau_crossover_return_nan():
     p = np.ones_like(x)
     r = theta_windows(x, p, 0.01 * p, p0=1.0)
     assert math.isnan(r["theta"]) and math.isnan(r["x_c"])
+
+
+def test_density_below_is_the_density_of_a_uniform_sample():
+    """Uniform x on [0, 1]: the density over [0, w] is 1 for any w the log bins reach, within its Poisson
+    error; the window ends at the largest upper edge ≤ the bound; no bin below the bound gives nan."""
+    from epframework.analysis import density_below
+
+    rng = np.random.default_rng(3)
+    x = rng.uniform(0.0, 1.0, 400_000)
+    edges = np.logspace(-6, 1, 141)
+    counts, _ = np.histogram(x, edges)
+    for below in (0.003, 0.1, 0.5):
+        d, e = density_below(edges, counts, x.size, below)
+        assert 0 < e < 0.05 and abs(d - 1.0) < 4 * e
+    w = edges[1:][edges[1:] <= 0.1 * (1 + 1e-9)].max()
+    assert w <= 0.1 and density_below(edges, counts, x.size, 0.1)[0] == counts[edges[1:] <= w].sum() / (x.size * w)
+    assert all(np.isnan(density_below(edges, counts, x.size, 1e-7)))

@@ -52,11 +52,9 @@ def run(scene, tag, overrides):
 def p0_of(r, below):
     """Density of all x in the log bins whose upper edge is ≤ ``below`` (window [0, that edge];
     values under the lowest edge, 1e-6, are a negligible fraction) and its Poisson error."""
-    up = r["le"][1:]
-    sel = up <= below * (1 + 1e-9)
-    w = up[sel].max()
-    c = r["lc"][sel].sum()
-    return c / (r["samples"] * w), math.sqrt(max(c, 1)) / (r["samples"] * w)
+    from epframework.analysis import density_below
+
+    return density_below(r["le"], r["lc"], r["samples"], below)
 
 
 def fig3(quick, numbers):

@@ -77,7 +77,7 @@ def run(A: float, N: int, seed: int, events: int) -> tuple[Path, float]:
 def measure(path: Path, A: float) -> dict:
     """<x_min>, its halves, σ, P0 below 0.1σ and the histogram of one run."""
     from ep_plugins.walkers import TRUNCATED, KickSampler
-    from epframework.analysis import block_sem
+    from epframework.analysis import block_sem, density_below
 
     with h5py.File(path) as f:
         g = f["observables/distance_histogram"]
@@ -85,15 +85,12 @@ def measure(path: Path, A: float) -> dict:
         xm = f["observables/xmin/x_min"][()]
     halves = [h for h in np.array_split(xm, 2)]
     s = KickSampler(TRUNCATED, "power_law_kicks", m_n="xmin", mu=MU, A=A).width(1.0 / float(xm.mean()))
-    up = le[1:]
-    sel = up <= 0.1 * s * (1 + 1e-9)
-    w = up[sel].max()
-    c0 = lc[sel].sum()
+    p0, p0_err = density_below(le, lc, n, 0.1 * s)
     x = np.sqrt(le[1:] * le[:-1])
     p = lc / (n * np.diff(le))
     return {"xmin_mean": float(xm.mean()), "xmin_halves": [float(h.mean()) for h in halves],
             "xmin_halves_err": [float(block_sem(h)) for h in halves], "sigma": s,
-            "P0": c0 / (n * w), "P0_err": math.sqrt(max(c0, 1)) / (n * w), "samples": n,
+            "P0": p0, "P0_err": p0_err, "samples": n,
             "x": x, "p": p, "c": lc}
 
 
