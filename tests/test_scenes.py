@@ -93,3 +93,20 @@ def test_config_reference_is_current():
     r = subprocess.run([sys.executable, str(root / "tools" / "gen_config_reference.py"), "--check"],
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
+
+
+@pytest.mark.parametrize("sigma_th", [1e-300, 1e-30, 1e-5])
+def test_a_transient_of_absurdly_many_thresholds_is_refused_in_one_line(tmp_path, sigma_th):
+    """transient_strain is in the scene's stress units: 1 against thresholds of 1e-300 would need ~1e300 loads
+    (the run went on for ever); refused before any file is written. A thousand thresholds still runs."""
+    from epframework.simulation import Simulation
+
+    d = picard_scene(shape=(8, 8), avalanches=20, transient=1.0, path=tmp_path / "r.h5")
+    d["rule"]["sigma_th"] = sigma_th
+    with pytest.raises(SceneError, match="transient_strain: 1 is .* times the mean threshold") as e:
+        Simulation(validate_scene(d)).run()
+    assert "\n" not in str(e.value) and not (tmp_path / "r.h5").exists()
+    d["rule"]["sigma_th"] = 1e-3
+    d["driver"]["transient_strain"] = 1e-3 * 1000
+    Simulation(validate_scene(d)).run()
+    assert (tmp_path / "r.h5").exists()

@@ -8,13 +8,18 @@ from pydantic import Field, PositiveInt
 
 from epframework.api import Driver, Load, PluginConfig, SceneError
 
+#: the largest transient strain a quasistatic scene may ask for, in units of its mean threshold (each load
+#: adds at most about one threshold, usually far less; the paper-scale campaigns use 300 at most)
+MAX_TRANSIENT_THRESHOLDS = 1e4
+
 
 class QuasistaticConfig(PluginConfig):
     """Scene options of the ``quasistatic`` driver."""
     name: Literal["quasistatic"] = "quasistatic"
     avalanches: PositiveInt = Field(10_000, description="number of measured (steady-state) avalanches")
     transient_strain: float = Field(
-        3.0, ge=0.0, description="avalanches are discarded until the loaded strain Σ Δγ reaches this"
+        3.0, ge=0.0, description="avalanches are discarded until the loaded strain Σ Δγ reaches this (in the "
+        "scene's stress units: at most 10⁴ times the mean threshold, checked when the run is built)"
     )
     transient_failures_per_site: float = Field(
         0.0, ge=0.0, description="and until the counter `failures` (kept by rules that count failures, e.g. "
@@ -43,6 +48,18 @@ class Quasistatic(Driver):
             raise SceneError(f"rule.{rule.plugin_name()}: a thermal law cannot run under driver.quasistatic (avalanches "
                              "have no clock); it runs under the kinetic Monte Carlo scheme of driver: stress")
         self.n_sites = ctx.n_sites
+        # the transient strain is in the stress units of the scene: against thresholds far smaller than it,
+        # the transient would take about transient_strain / threshold loads, beyond any run
+        if "threshold" in ctx.state and self.config.transient_strain > 0:
+            t = np.abs(np.asarray(ctx.state["threshold"], dtype=np.float64))
+            t = t[np.isfinite(t)]
+            scale = float(t.mean()) if t.size else 0.0
+            if 0.0 < scale and self.config.transient_strain > MAX_TRANSIENT_THRESHOLDS * scale:
+                raise SceneError(
+                    f"driver.quasistatic.transient_strain: {self.config.transient_strain:g} is "
+                    f"{self.config.transient_strain / scale:.3g} times the mean threshold ({scale:.3g}); the transient "
+                    f"would take at least that many loads: give the strain in the thresholds' units "
+                    f"(at most {MAX_TRANSIENT_THRESHOLDS:g} thresholds)")
 
     def steady(self, state) -> bool:
         """Whether the transient is over: ``strain`` ≥ ``transient_strain`` and, if set, ``failures`` ≥
