@@ -3,6 +3,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from epframework.config import load_scene, validate_scene
@@ -110,3 +111,42 @@ def test_a_transient_of_absurdly_many_thresholds_is_refused_in_one_line(tmp_path
     d["driver"]["transient_strain"] = 1e-3 * 1000
     Simulation(validate_scene(d)).run()
     assert (tmp_path / "r.h5").exists()
+
+
+@pytest.mark.parametrize("pinned", [0, 3])
+def test_transient_all_yielded_measures_only_once_every_free_site_has_yielded(tmp_path, pinned):
+    """With transient_all_yielded (and no transient strain) the first measured load comes right after the
+    first stable state in which every free site has a non-zero plastic strain; a resumed decision is the
+    same because it is read from the state."""
+    from epframework.simulation import Simulation
+
+    d = picard_scene(shape=(12, 12), avalanches=30, transient=0.0, path=tmp_path / "r.h5")
+    d["driver"]["transient_all_yielded"] = True
+    d["lattice"]["pinned"] = pinned
+    rec = []
+
+    def progress(sim):
+        eps = sim.state["eps"]
+        rec.append((int(sim.state.counters["measured"]), eps.size - int(np.count_nonzero(eps))))
+
+    Simulation(validate_scene(d)).run(progress=progress)
+    first = next(k for k, (m, _) in enumerate(rec) if m > 0)
+    assert first > 10  # a cold start: many loads before the plastic strain covers the lattice
+    assert rec[first - 1][1] <= pinned and all(z > pinned for _, z in rec[: first - 1])
+    assert rec[-1][0] == 30
+
+
+def test_transient_all_yielded_needs_a_plastic_strain():
+    """Every rule shipped keeps ``eps``; a rule that does not (an external one) is refused when the driver is set up."""
+    from types import SimpleNamespace
+
+    from epframework.state import State
+    from ep_plugins.drivers import Quasistatic, QuasistaticConfig
+
+    st = State()
+    st.add("sigma", np.zeros(16))
+    ctx = SimpleNamespace(state=st, n_sites=16, shape=(4, 4), lattice=None)
+    rule = SimpleNamespace(plugin_name=lambda: "no_eps", needs_clock=False)
+    drv = Quasistatic(QuasistaticConfig(transient_all_yielded=True))
+    with pytest.raises(SceneError, match="transient_all_yielded: needs the plastic strain .* rule.no_eps"):
+        drv.setup(ctx, rule, None)
