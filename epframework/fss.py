@@ -292,6 +292,22 @@ def sweep_table(directory: str | Path, by: tuple[str, ...] = (), skipped: list[s
     return {"directory": str(directory), **{k: v for k, v in tables[0].items() if k != "values"}, "skipped": skipped}
 
 
+def fits_in_n(sizes: list[dict[str, Any]]) -> dict[str, dict[str, float]]:
+    """Power-law fits in N of the per-size means (``xmin``, ``P0``, ``P_xmin``, ``xmin_P_xmin``, weighted by
+    their errors) of a table's ``sizes`` rows; also for rows joined from summaries of different parts of a
+    campaign (``docs/figures/collect_paper_summary.py --extend``)."""
+    fits: dict[str, dict[str, float]] = {}
+    if len(sizes) >= 2:
+        n = np.array([s["N"] for s in sizes], float)
+        for k in ("xmin", "P0", "P_xmin", "xmin_P_xmin"):
+            y = np.array([s[k] for s in sizes], dtype=float)
+            e = np.array([s[k + "_err"] for s in sizes], dtype=float)
+            if np.all(np.isfinite(y)) and np.all(y > 0):
+                slope, err = fit_power_law(n, y, e)
+                fits[k] = {"exponent": slope, "err": err}
+    return fits
+
+
 def _series_table(files: list[Path], scene: dict[str, Any], **kw: Any) -> dict[str, Any]:
     runs = [run_metrics(p, **kw) for p in files]
     groups: dict[tuple, list[dict]] = {}
@@ -332,15 +348,7 @@ def _series_table(files: list[Path], scene: dict[str, Any], **kw: Any) -> dict[s
         row.update(_theta_by_window(np.asarray(row["x"]), np.asarray(row["P"]), counts, samples, edges, rs, row["P0"]))
         row["_sizes"] = np.asarray(pooled["avalanches"]["size"], float) if "avalanches" in pooled else np.zeros(0)
         sizes.append(row)
-    fits = {}
-    if len(sizes) >= 2:
-        n = np.array([s["N"] for s in sizes], float)
-        for k in ("xmin", "P0", "P_xmin", "xmin_P_xmin"):
-            y = np.array([s[k] for s in sizes])
-            e = np.array([s[k + "_err"] for s in sizes])
-            if np.all(np.isfinite(y)) and np.all(y > 0):
-                slope, err = fit_power_law(n, y, e)
-                fits[k] = {"exponent": slope, "err": err}
+    fits = fits_in_n(sizes)
     aval = avalanche_exponents([(s["N"], len(s["shape"]), s["_sizes"]) for s in sizes])
     for s in sizes:
         if s["_sizes"].size:

@@ -318,3 +318,34 @@ def test_fss_pools_seeds_through_observable_merge(kappa_dir):
             samples += int(g["samples"][0])
             edges = g["log_edges"][()]
     assert np.allclose(row["P"], counts / (samples * np.diff(edges)), rtol=1e-14, atol=0)
+
+
+def test_a_campaign_summary_extended_by_a_later_part_fits_as_one_table(tmp_path):
+    """collect_paper_summary.py --extend: joining the stored summary of the smaller sizes with that of a later
+    part gives the per-size rows and the fits in N of the table made from all the runs at once."""
+    import importlib.util
+    import shutil
+
+    spec = importlib.util.spec_from_file_location("collect", ROOT / "docs" / "figures" / "collect_paper_summary.py")
+    collect = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(collect)
+    p = write_sweep(tmp_path, {"lattice.shape": [[6, 6], [8, 8], [12, 12]], "seed": [1]},
+                    set={"driver.avalanches": 200, "driver.transient_strain": 0.5})
+    runs = run_sweep(p, jobs=1, echo=lambda m: None)
+    parts = {"a": tmp_path / "a", "b": tmp_path / "b"}
+    for d in parts.values():
+        d.mkdir()
+    for r in runs:
+        shutil.copy(r["path"], parts["b" if "12x12" in r["path"] else "a"])
+    whole = sweep_table(tmp_path / "out")
+    old = {**collect.compact(sweep_table(parts["a"])), "campaign": {"source": "a", "runs": 2, "cpu_s": 1.0}}
+    joined = collect.extended(old, collect.compact(sweep_table(parts["b"])), "b", [2.5], None)
+    assert [r["shape"] for r in joined["sizes"]] == [[6, 6], [8, 8], [12, 12]]
+    for k in ("xmin", "P0", "P_xmin", "xmin_P_xmin"):
+        assert joined["fits"][k]["exponent"] == pytest.approx(whole["fits"][k]["exponent"], rel=1e-12)
+        assert joined["fits"][k]["err"] == pytest.approx(whole["fits"][k]["err"], rel=1e-12)
+    assert [r["xmin"] for r in joined["sizes"]] == [r["xmin"] for r in whole["sizes"]]
+    assert "theta_w_windows" in joined["sizes"][-1] and "theta_w_windows" not in joined["sizes"][0]
+    assert joined["avalanches"]["sizes_used"] == [[6, 6], [8, 8]]
+    assert joined["campaign"]["runs"] == 3 and joined["campaign"]["cpu_s"] == 3.5
+    assert [q["source"] for q in joined["campaign"]["parts"]] == ["a", "b"]

@@ -2,6 +2,13 @@
 
     python docs/figures/collect_paper_summary.py configs/sweeps/fss_picard2d_paper.yaml [--note TEXT]
     python docs/figures/collect_paper_summary.py --dir runs/OLD --key NAME [--note TEXT]   # an earlier version
+    python docs/figures/collect_paper_summary.py configs/sweeps/X_32_paper.yaml --extend X_paper  # a later part
+
+``--extend KEY`` adds the sweep's sizes to the stored summary ``KEY`` (a campaign run in parts, whose earlier
+``.h5`` files are gone): per-size rows are joined (a size in both is taken from the new runs), the fits in N
+are redone from the joined rows (``epframework.fss.fits_in_n``), the avalanche-size exponents (τ, d_f), which
+need every run's avalanche sizes, are kept from the stored summary with the sizes they came from
+(``avalanches.sizes_used``), and the campaign's runs and CPU time add up.
 
 The summary is the campaign's ``ep fss`` table (``epframework.fss.sweep_table``: per size the means with
 errors, the stationarity checks, P(x) and θ by window; the fits in N; τ, d_f) with the campaign's wall
@@ -29,6 +36,29 @@ def compact(table: dict) -> dict:
             "skipped": table.get("skipped", [])}
 
 
+def extended(old: dict, new: dict, source: str, walls: list[float], note: str | None) -> dict:
+    """The stored summary ``old`` with the sizes of ``new`` (a later part of the campaign) joined in."""
+    from epframework.fss import fits_in_n
+
+    rows = {tuple(r["shape"]): r for r in old["sizes"]}
+    for r in old["sizes"][:-1]:
+        r.pop("theta_w_windows", None)
+    rows.update({tuple(r["shape"]): r for r in new["sizes"]})
+    sizes = sorted(rows.values(), key=lambda r: r["N"])
+    for r in sizes[:-1]:  # θ windows: the largest size only, as compact() keeps them
+        r.pop("theta_w_windows", None)
+    aval = dict(old.get("avalanches") or {})
+    aval.setdefault("sizes_used", [r["shape"] for r in old["sizes"]])
+    camp = dict(old.get("campaign", {}))
+    parts = camp.get("parts") or [{k: camp.get(k) for k in ("source", "runs", "cpu_s")}]
+    parts.append({"source": source, "runs": len(walls), "cpu_s": sum(walls)})
+    camp.update(parts=parts, runs=sum(p["runs"] for p in parts), cpu_s=sum(p["cpu_s"] for p in parts))
+    if note:
+        camp["note"] = note
+    return {"sizes": sizes, "fits": fits_in_n(sizes), "avalanches": aval,
+            "skipped": list(old.get("skipped", [])) + list(new.get("skipped", [])), "campaign": camp}
+
+
 def main() -> None:
     from epframework.fss import strict_json, sweep_table
     from epframework.sweep import plan
@@ -37,6 +67,7 @@ def main() -> None:
     ap.add_argument("sweep", nargs="?", help="the campaign's sweep file (its output_dir, keyed by its name)")
     ap.add_argument("--dir", help="summarize this run directory instead (e.g. a campaign's earlier version)")
     ap.add_argument("--key", help="the key to store it under (with --dir)")
+    ap.add_argument("--extend", metavar="KEY", help="add this sweep's sizes to the stored summary KEY (see above)")
     ap.add_argument("--note", default=None, help="how and where the campaign ran (stored with the summary; "
                     "default: the note already stored under the key, if any)")
     a = ap.parse_args()
@@ -61,10 +92,15 @@ def main() -> None:
             walls.append(float(f["checkpoint"].attrs["wall_s"]))
     out = HERE / "paper_results.json"
     data = json.loads(out.read_text()) if out.exists() else {}
-    note = a.note if a.note is not None else data.get(key, {}).get("campaign", {}).get("note", "")
-    table["campaign"] = {"source": source, "runs": len(walls),
-                         "cpu_s": sum(walls), "machine": f"{platform.machine()}, {os.cpu_count()} cores",
-                         "note": note}
+    if a.extend:
+        if a.extend not in data:
+            ap.error(f"--extend {a.extend}: no such summary in {out.name}")
+        table, key = extended(data[a.extend], table, source, walls, a.note), a.extend
+    else:
+        note = a.note if a.note is not None else data.get(key, {}).get("campaign", {}).get("note", "")
+        table["campaign"] = {"source": source, "runs": len(walls),
+                             "cpu_s": sum(walls), "machine": f"{platform.machine()}, {os.cpu_count()} cores",
+                             "note": note}
     data[key] = strict_json(table)
     out.write_text(json.dumps(data, indent=1, allow_nan=False))
     print(f"wrote {out} [{key}]: {len(table['sizes'])} sizes, {len(walls)} runs, "
