@@ -3,7 +3,7 @@
 Sources (compact JSON, no ``.h5``): ``docs/figures/results.json`` (the small sweeps, written by
 ``docs/figures/make_results.py``), ``docs/figures/paper_results.json`` (the paper-scale sweeps, same format,
 keyed by the ``*_paper`` sweep name; absent until the campaigns have run) and
-``docs/figures/mechanical_noise.json``. A row's agreement is ``yes`` when the paper-scale value is within
+``docs/figures/mechanical_noise_pinned.json``. A row's agreement is ``yes`` when the paper-scale value is within
 two error bars (or ``tol``, for the paper's approximate values) of the paper's, ``no`` otherwise, and
 ``open`` while only the small sweeps have been measured or while a size of the campaign is not in its
 steady state (sites that never yielded, or seeds whose <x_min> disagree with a χ² p-value below 10⁻³). The table, and the campaigns' estimated cost
@@ -88,9 +88,9 @@ ROWS = [
      "16³, 24³"),
 ]
 # results with no summary in either source yet
-OPEN = [
-    ("Mechanical noise: Hurst exponent H (2D)", "≈ 2/3", "docs/mechanical_noise.md", "L ≤ 256, lags over 2 decades"),
-]
+OPEN: list[tuple[str, str, str, str]] = []
+#: the fit window (lags, avalanches) of the mechanical-noise row: two decades, past the short-lag regime
+NOISE_WINDOW = "10 … 1000"
 
 
 def walkers_drift_row() -> str:
@@ -116,6 +116,41 @@ def walkers_drift_row() -> str:
         rising &= all(b["P0_local_exponent"] > a["P0_local_exponent"] for a, b in zip(loc, loc[1:]))
     agree = "yes" if ok else ("open: the local exponents still grow with N toward μ/2" if rising else "no")
     return f"| {name} | {pv:.3g} | see docs/walkers.md | {'; '.join(cells)} | {agree} |"
+
+
+def mechanical_noise_row() -> str:
+    """The mechanical-noise row from ``docs/figures/mechanical_noise_pinned.json`` (``make_mechanical_noise_pinned.py``):
+    the Hurst exponent of the noise on pinned test sites (median |Δ| estimator, window :data:`NOISE_WINDOW`) at
+    the largest L, error the larger of the seed sem and the mean block error. **yes** when it is 2/3 within two
+    errors plus 0.03 (the paper's "≈"), the two largest L agree within two combined errors, and the walk is one
+    power law over the window (the fits over its two decades, 10 … 100 and 100 … 1000, agree within two combined
+    errors plus 0.03); **open** when it is near 2/3 but one of the other two fails; **no** otherwise."""
+    name, pv = "Mechanical noise: Hurst exponent H (2D, pinned test sites)", 2 / 3
+    path = HERE / "mechanical_noise_pinned.json"
+    if not path.exists():
+        return f"| {name} | ≈ 2/3 | see docs/mechanical_noise.md | not run (L ≤ 256, lags over 2 decades) | open |"
+    d = json.loads(path.read_text())
+    rows = [(int(L), e) for L, e in sorted(d["sizes"].items(), key=lambda kv: int(kv[0])) if e["seeds"] >= 2]
+    if len(rows) < 2:
+        return f"| {name} | ≈ 2/3 | see docs/mechanical_noise.md | fewer than two sizes with 2 seeds | open |"
+
+    def value(e, w=NOISE_WINDOW):
+        v = e[w]
+        return v["hurst"], max(x for x in (v["hurst_seed_sem"], v["hurst_block_err_mean"]) if finite(x))
+
+    (l0, e0), (l1, e1) = rows[-2], rows[-1]
+    (v0, s0), (v1, s1) = value(e0), value(e1)
+    (d1, t1), (d2, t2) = value(e1, "10 … 100"), value(e1, "100 … 1000")
+    near = abs(v1 - pv) <= 2 * s1 + 0.03
+    settled = abs(v1 - v0) <= 2 * math.hypot(s0, s1)
+    one_law = abs(d1 - d2) <= 2 * math.hypot(t1, t2) + 0.03
+    why = [] if settled else [f"still moving with L ({v0:.3f} at L = {l0})"]
+    if not one_law:
+        why.append(f"not one power law over the window: {d1:.2f} ± {t1:.2f} on lags 10 … 100, {d2:.2f} ± {t2:.2f} on 100 … 1000")
+    agree = ("yes" if not why else "open: near 2/3, but " + "; ".join(why)) if near else f"no (L = {l0}: {v0:.3f})"
+    cell = (f"{fmt(v1, s1)} (L = {rows[0][0]} … {l1}, {e1['seeds']} seeds × {e1['avalanches_per_seed']} avalanches, "
+            f"lags {NOISE_WINDOW}; window and size dependence: docs/mechanical_noise.md)")
+    return f"| {name} | ≈ 2/3 | see docs/mechanical_noise.md | {cell} | {agree} |"
 
 
 def lin_wyart_row() -> str:
@@ -216,6 +251,7 @@ def table() -> str:
         lines.append(f"| {name} | {pv:.3g} | {cell_small} | {cell_paper} | {agree} |")
     for name, pv, where, target in OPEN:  # noqa: B007
         lines.append(f"| {name} | {pv} | see {where} | not run ({target}) | open |")
+    lines.append(mechanical_noise_row())
     lines.append(walkers_drift_row())
     lines.append(lin_wyart_row())
     return "\n".join(lines)
