@@ -268,3 +268,16 @@ def test_pinned_needs_a_rule_that_pins(tmp_path):
 def test_noise_on_pinned_sites_needs_pinned_sites(tmp_path):
     with pytest.raises(RunError, match="'pinned' needs pinned sites"):
         run(picard_scene(avalanches=5, path=tmp_path / "r.h5", observables=[{"name": "mechanical_noise", "sites": "pinned"}]))
+
+
+def test_pinned_sites_never_fail_under_the_event_driven_rule(tmp_path):
+    """The event-driven family redraws a threshold at each failure; a pinned site never fails, so its
+    threshold stays +∞ and its plastic strain 0."""
+    p = tmp_path / "e.h5"
+    scene = load_scene(ROOT / "configs" / "event_driven2d.yaml",
+                       ["lattice.shape=[16, 16]", "lattice.pinned=[5, 77]", "driver.avalanches=300", f"output.path={p}"])
+    sim = Simulation(scene)
+    sim.run()
+    st = sim.state
+    assert np.all(st["eps"][[5, 77]] == 0.0) and np.all(np.isposinf(st["threshold"][[5, 77]]))
+    assert st.counters["failures"] > 2 * 256 and np.count_nonzero(st["eps"]) > 200

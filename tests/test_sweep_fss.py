@@ -349,3 +349,6 @@ def test_a_campaign_summary_extended_by_a_later_part_fits_as_one_table(tmp_path)
     assert joined["avalanches"]["sizes_used"] == [[6, 6], [8, 8]]
     assert joined["campaign"]["runs"] == 3 and joined["campaign"]["cpu_s"] == 3.5
     assert [q["source"] for q in joined["campaign"]["parts"]] == ["a", "b"]
+    again = collect.extended(joined, collect.compact(sweep_table(parts["b"])), "b", [2.5], None)  # a part collected twice
+    assert again["campaign"]["runs"] == 3 and again["campaign"]["cpu_s"] == 3.5 and len(again["sizes"]) == 3
+    assert again["fits"] == joined["fits"]

@@ -51,6 +51,7 @@ def extended(old: dict, new: dict, source: str, walls: list[float], note: str | 
     aval.setdefault("sizes_used", [r["shape"] for r in old["sizes"]])
     camp = dict(old.get("campaign", {}))
     parts = camp.get("parts") or [{k: camp.get(k) for k in ("source", "runs", "cpu_s")}]
+    parts = [q for q in parts if q["source"] != source]  # collecting a part again replaces it
     parts.append({"source": source, "runs": len(walls), "cpu_s": sum(walls)})
     camp.update(parts=parts, runs=sum(p["runs"] for p in parts), cpu_s=sum(p["cpu_s"] for p in parts))
     if note:
