@@ -325,7 +325,10 @@ def campaign_tables() -> str:
         out += ["", f"![{key}](figures/{png.name})"]
         a = s.get("avalanches") or {}
         if finite(a.get("tau"), a.get("d_f")):
-            out += ["", f"τ = {fmt(a['tau'], a['tau_err'])} (maximum likelihood at the largest size, S in "
+            used = a.get("sizes_used")  # a campaign joined from parts: the exponents of its first part's sizes
+            where = (f"the largest of {'×'.join(map(str, used[0]))} … {'×'.join(map(str, used[-1]))}, the sizes whose "
+                     "avalanche sizes were at hand" if used else "the largest size")
+            out += ["", f"τ = {fmt(a['tau'], a['tau_err'])} (maximum likelihood at {where}, S in "
                     f"[{a['tau_range'][0]:.3g}, {a['tau_range'][1]:.3g}], n = {a.get('tau_n', '?')}), d_f = "
                     f"{fmt(a['d_f'], a['d_f_err'])}; d α = {a['d_alpha']:.3f} against d − d_f(2 − τ) = "
                     f"{fmt(a['d_minus_df_2_minus_tau'], a['relation_err'])}."]
