@@ -267,22 +267,33 @@ def sweep(ctx: click.Context, sweep_path: str, jobs: int | None, scheduler: str 
 @click.option("--theta-range", nargs=2, type=float, default=None, help="x range of the θ fit")
 @click.option("--by", "by", multiple=True, metavar="KEY", help="tabulate runs that differ in the scene key KEY "
               "(e.g. kernel.kappa) as separate series; repeatable")
+@click.option("--save-records", "records", default=None, metavar="DIR",
+              help="also write one record per complete run file (NAME.run.json: what this table needs of it, "
+              "a few hundred kB) to DIR; a directory of records tabulates like the run files")
 @click.pass_context
-def fss(ctx: click.Context, directory: str, as_json: bool, plot: str | None, theta_range, by: tuple[str, ...]) -> None:
+def fss(ctx: click.Context, directory: str, as_json: bool, plot: str | None, theta_range, by: tuple[str, ...],
+        records: str | None) -> None:
     """Finite-size-scaling table of a sweep directory: <x_min>, P0, P(<x_min>), θ vs N, with fits.
 
     Runs are pooled only when their stored scenes agree in every value but the seed; runs that differ
     are refused in one line naming the keys (use --by KEY). Incomplete run files are skipped with a message.
+    The directory may hold run records (*.run.json, written by --save-records) instead of, or besides,
+    run files: a campaign run over several sessions keeps those and drops the .h5 files.
     """
     debug = ctx.obj["debug"]
     try:
         from pathlib import Path
 
-        from .fss import plot_sweep, strict_json, sweep_table
+        from .fss import plot_sweep, save_records, strict_json, sweep_table
 
         if plot and not Path(plot).resolve().parent.is_dir():
             raise EPError(f"--plot {plot}: the directory {Path(plot).parent} does not exist")
         skipped: list[str] = []
+        if records:
+            if Path(records).resolve() == Path(directory).resolve():
+                raise EPError(f"--save-records {records}: give another directory than the runs' own")
+            for w in save_records(directory, records, skipped=[]):
+                click.echo(f"[ep fss] wrote {w}", err=True)
         table = sweep_table(directory, by=by, skipped=skipped,
                             theta_range=tuple(theta_range) if theta_range else None)
         for line in skipped:

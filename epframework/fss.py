@@ -56,23 +56,112 @@ def _window(edges: np.ndarray, counts: np.ndarray, samples: float, lo: float, hi
     return c / (samples * w), math.sqrt(max(c, 1.0)) / (samples * w)
 
 
-def run_metrics(path: str | Path, p0_window: tuple[float, float] = (0.05, 0.5),
-                theta_range: tuple[float, float] | None = None) -> dict[str, Any]:
-    """The metrics of one run file (definitions in the module docstring)."""
+RECORD_FORMAT = "epframework-run-record-1"
+RECORD_SUFFIX = ".run.json"
+_POOLED = ("distance_histogram", "avalanches")  # the observables whose runs the table pools
+
+
+def run_record(path: str | Path) -> dict[str, Any]:
+    """What the table needs of one complete run file, small enough to keep in a repository: the scene, the
+    ``x_min`` mean, block sem and drift, the never-yielded fraction and plane share of the final plastic
+    strain, the run time, and the datasets of the two pooled observables (the histogram and the avalanche
+    sizes). A campaign run over several sessions or machines keeps these (:func:`save_records`, one
+    ``*.run.json`` per run) instead of the ``.h5`` files; :func:`sweep_table` reads either, and gives the
+    same table from the records as from the run files."""
     with read_run_checked(path) as f:
-        scene = json.loads(f.attrs["scene"])
-        shape = scene["lattice"]["shape"]
-        x = f["observables/xmin/x_min"][()]
+        scene = str(f.attrs["scene"])
+        x = np.asarray(f["observables/xmin/x_min"][()], dtype=np.float64)
         h = f["observables/distance_histogram"]
-        edges, counts, samples = h["log_edges"][()], h["log_counts"][()], float(h["samples"][0])
-        sizes = f["observables/avalanches/size"][()] if "observables/avalanches/size" in f else np.zeros(0)
+        hist = {k: np.asarray(h[k][()]) for k in h.keys()}
+        obs = {"distance_histogram": hist}
+        if "observables/avalanches/size" in f:
+            obs["avalanches"] = {"size": np.asarray(f["observables/avalanches/size"][()])}
         eps = f["checkpoint/state/eps"][()] if "checkpoint/state/eps" in f else None
+        wall = float(f["checkpoint"].attrs.get("wall_s", np.nan)) if "checkpoint" in f else float("nan")
+    shape = json.loads(scene)["lattice"]["shape"]
     # sites whose plastic strain is still exactly zero at the end: they never yielded, so the run has not
     # forgotten its initial state there (plastic strain that stays in bands of the kernel's soft
     # directions leaves most of a large lattice untouched after a few units of strain)
     never = float(np.mean(eps == 0.0)) if eps is not None and eps.size else float("nan")
     planes = plane_share(np.reshape(eps, shape)) if eps is not None and eps.size == int(np.prod(shape)) else float("nan")
-    xm = float(x.mean())
+    blocks = np.array(block_means(x, 10))
+    drift = float((blocks[-3:].mean() - blocks[:3].mean()) / x.mean()) if blocks.size == 10 else float("nan")
+    return {"format": RECORD_FORMAT, "source": Path(path).name, "scene": scene, "wall_s": wall,
+            "avalanches": int(x.size), "xmin": float(x.mean()), "xmin_err": block_sem(x), "xmin_drift": drift,
+            "never_yielded": never, "plane_share": planes, "observables": obs}
+
+
+def write_record(record: dict[str, Any], path: str | Path) -> None:
+    """Write a run record as strict JSON (``null`` for a missing number), atomically."""
+    import os
+
+    from .errors import RunError
+    from .storage import describe_oserror
+
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        tmp.write_text(json.dumps(strict_json(record), allow_nan=False))
+        os.replace(tmp, path)
+    except OSError as e:
+        try:
+            tmp.unlink(missing_ok=True)
+        except OSError:
+            pass
+        raise RunError(f"{path}: cannot write the run record: {describe_oserror(e)}") from None
+
+
+def read_record(path: str | Path) -> dict[str, Any]:
+    """A run record written by :func:`write_record`, or one ``RunError`` saying what is wrong with it."""
+    from .errors import RunError
+
+    try:
+        r = json.loads(Path(path).read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        raise RunError(f"{path}: not a readable run record ({' '.join(str(e).split())})") from None
+    if not isinstance(r, dict) or r.get("format") != RECORD_FORMAT:
+        raise RunError(f"{path}: not an epframework run record (format is not {RECORD_FORMAT})")
+    try:
+        obs = {name: {k: np.asarray(v, dtype=np.float64 if name == "avalanches" else None) for k, v in g.items()}
+               for name, g in r["observables"].items()}
+        for k in ("log_edges", "log_counts", "samples"):
+            if obs["distance_histogram"][k].dtype == object or obs["distance_histogram"][k].ndim != 1:
+                raise ValueError(f"distance_histogram {k} is not a list of numbers")
+        out = {**r, "observables": obs, "scene": str(r["scene"]), "avalanches": int(r["avalanches"])}
+        for k in ("wall_s", "xmin", "xmin_err", "xmin_drift", "never_yielded", "plane_share"):
+            out[k] = float("nan") if r[k] is None else float(r[k])
+        json.loads(out["scene"])["lattice"]["shape"]
+    except Exception as e:  # noqa: BLE001 - any missing or mistyped field: one line
+        raise RunError(f"{path}: malformed run record ({type(e).__name__}: {' '.join(str(e).split())})") from None
+    return out
+
+
+def save_records(directory: str | Path, out: str | Path, skipped: list[str] | None = None) -> list[Path]:
+    """Write the record of every complete run file of ``directory`` to ``out`` (``NAME.run.json`` for
+    ``NAME.h5``), replacing an older record of the same run; returns the paths written."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for r in collect_runs(directory, [] if skipped is None else skipped):
+        if r["record"] is None:
+            dest = out / (Path(r["path"]).stem + RECORD_SUFFIX)
+            write_record(run_record(r["path"]), dest)
+            written.append(dest)
+    return written
+
+
+def run_metrics(run: str | Path | dict[str, Any], p0_window: tuple[float, float] = (0.05, 0.5),
+                theta_range: tuple[float, float] | None = None) -> dict[str, Any]:
+    """The metrics of one run (definitions in the module docstring): a run file, or its record
+    (:func:`run_record`)."""
+    rec = run if isinstance(run, dict) else run_record(run)
+    scene = json.loads(rec["scene"])
+    shape = scene["lattice"]["shape"]
+    h = rec["observables"]["distance_histogram"]
+    edges, counts, samples = np.asarray(h["log_edges"], float), np.asarray(h["log_counts"]), float(np.asarray(h["samples"])[0])
+    a = rec["observables"].get("avalanches")
+    sizes = np.asarray(a["size"], float) if a is not None else np.zeros(0)
+    xm = rec["xmin"]
     p0, p0e = _window(edges, counts, samples, p0_window[0] * xm, p0_window[1] * xm)
     px, pxe = _window(edges, counts, samples, xm / math.sqrt(2), xm * math.sqrt(2))
     lo, hi = theta_range or (10 * xm, 0.1)
@@ -82,16 +171,16 @@ def run_metrics(path: str | Path, p0_window: tuple[float, float] = (0.05, 0.5),
     theta = theta_err = float("nan")
     if sel.sum() >= 3:
         theta, theta_err = fit_power_law(centre[sel], dens[sel], np.sqrt(counts[sel]) / (samples * np.diff(edges)[sel]))
-    blocks = np.array(block_means(x, 10))
-    drift = float((blocks[-3:].mean() - blocks[:3].mean()) / xm) if blocks.size == 10 else float("nan")
-    return {"path": str(path), "shape": shape, "N": int(np.prod(shape)), "seed": scene["seed"], "xmin_drift": drift,
-            "never_yielded": never, "plane_share": planes,
-            "avalanches": int(x.size), "xmin": xm, "xmin_err": block_sem(x), "P0": p0, "P0_err": p0e,
+    return {"path": str(run) if not isinstance(run, dict) else rec["source"], "shape": shape,
+            "N": int(np.prod(shape)), "seed": scene["seed"], "xmin_drift": rec["xmin_drift"],
+            "never_yielded": rec["never_yielded"], "plane_share": rec["plane_share"],
+            "avalanches": rec["avalanches"], "xmin": xm, "xmin_err": rec["xmin_err"], "P0": p0, "P0_err": p0e,
             "P_xmin": px, "P_xmin_err": pxe, "theta": theta, "theta_err": theta_err,
             "theta_range": [lo, hi], "x": centre.tolist(), "P": dens.tolist(),
             "S_mean": float(sizes.mean()) if sizes.size else float("nan"),
             "S_mean_err": block_sem(sizes) if sizes.size else float("nan"),
-            "S_c": float((sizes**2).mean() / sizes.mean()) if sizes.size else float("nan"), "_sizes": sizes}
+            "S_c": float((sizes**2).mean() / sizes.mean()) if sizes.size else float("nan"), "_sizes": sizes,
+            "_record": rec}
 
 
 def size_distribution(sizes: np.ndarray, per_decade: int = 8) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -189,9 +278,10 @@ def _normalized_scene(text: str) -> dict[str, Any]:
 
 
 def collect_runs(directory: str | Path, skipped: list[str]) -> list[dict[str, Any]]:
-    """The complete run files of a directory with their flattened scenes; every other ``*.h5`` (an
-    interrupted run, a file that is not a run, one without the observables the analysis needs) is
-    left out with one line in ``skipped``."""
+    """The complete run files (``*.h5``) and run records (``*.run.json``, :func:`run_record`) of a directory
+    with their flattened scenes; every other ``*.h5`` (an interrupted run, a file that is not a run, one
+    without the observables the analysis needs), a record that cannot be read, and a record whose run
+    file is in the directory too (it would count twice) is left out with one line in ``skipped``."""
     from .errors import RunError
 
     directory = Path(directory)
@@ -217,7 +307,19 @@ def collect_runs(directory: str | Path, skipped: list[str]) -> list[dict[str, An
             skipped.append(f"{p}: unreadable ({' '.join(str(e).split()) or type(e).__name__}), skipped")
             continue
         flat = {k: v for k, v in flatten(scene).items() if _parameter(k)}
-        out.append({"path": p, "scene": scene, "flat": flat})
+        out.append({"path": p, "scene": scene, "flat": flat, "record": None})
+    for p in sorted(directory.glob("*" + RECORD_SUFFIX)):
+        if (directory / (p.name[: -len(RECORD_SUFFIX)] + ".h5")).exists():
+            skipped.append(f"{p}: a record of {p.name[: -len(RECORD_SUFFIX)]}.h5, which is here too, skipped")
+            continue
+        try:
+            rec = read_record(p)
+            scene = _normalized_scene(rec["scene"])
+        except Exception as e:  # noqa: BLE001 - as above
+            skipped.append(f"{' '.join(str(e).split()) or type(e).__name__}, skipped")
+            continue
+        flat = {k: v for k, v in flatten(scene).items() if _parameter(k)}
+        out.append({"path": p, "scene": scene, "flat": flat, "record": rec})
     if not out:
         why = f" ({len(skipped)} skipped: {skipped[0]}{' ...' if len(skipped) > 1 else ''})" if skipped else ""
         raise RunError(f"{directory}: no complete run files{why}")
@@ -255,21 +357,16 @@ def split_series(runs: list[dict[str, Any]], by: tuple[str, ...] = ()) -> list[t
     return out
 
 
-def _pooled(paths: list[Path], scene: dict[str, Any]) -> dict[str, dict[str, np.ndarray]]:
-    """Each observable of the runs combined by its plugin's ``Observable.merge`` (series
-    concatenated, histogram counts added)."""
-    from contextlib import ExitStack
-
+def _pooled(records: list[dict[str, Any]]) -> dict[str, dict[str, np.ndarray]]:
+    """The pooled observables (histogram, avalanches) of the runs' records combined by their plugin's
+    ``Observable.merge`` (histogram counts added, series concatenated)."""
     from .registry import get_registry
 
     plugins = get_registry().plugins("observable")
     out: dict[str, dict[str, np.ndarray]] = {}
-    with ExitStack() as stack:
-        files = [stack.enter_context(read_run(p)) for p in paths]
-        for cfg in scene.get("observables", []):
-            name = cfg["name"]
-            if name in plugins and all(f"observables/{name}" in f for f in files):
-                out[name] = plugins[name].merge([f[f"observables/{name}"] for f in files])
+    for name in _POOLED:
+        if name in plugins and all(name in r["observables"] for r in records):
+            out[name] = plugins[name].merge([r["observables"][name] for r in records])
     return out
 
 
@@ -285,7 +382,7 @@ def sweep_table(directory: str | Path, by: tuple[str, ...] = (), skipped: list[s
     series = split_series(runs, tuple(by))
     tables = []
     for values, rs in series:
-        t = _series_table([r["path"] for r in rs], rs[0]["scene"], **kw)
+        t = _series_table([r["record"] or r["path"] for r in rs], **kw)
         tables.append({"values": values, **t})
     if by:
         return {"directory": str(directory), "by": list(by), "series": tables, "skipped": skipped}
@@ -308,8 +405,8 @@ def fits_in_n(sizes: list[dict[str, Any]]) -> dict[str, dict[str, float]]:
     return fits
 
 
-def _series_table(files: list[Path], scene: dict[str, Any], **kw: Any) -> dict[str, Any]:
-    runs = [run_metrics(p, **kw) for p in files]
+def _series_table(runs_in: list[Path | dict[str, Any]], **kw: Any) -> dict[str, Any]:
+    runs = [run_metrics(p, **kw) for p in runs_in]
     groups: dict[tuple, list[dict]] = {}
     for r in runs:
         groups.setdefault(tuple(r["shape"]), []).append(r)
@@ -339,7 +436,7 @@ def _series_table(files: list[Path], scene: dict[str, Any], **kw: Any) -> dict[s
                                                                  row["P_xmin_err"] / row["P_xmin"])
         # the seeds pooled by the observables' own merge: histogram counts added (the pooled P(x) of the
         # figures), avalanche sizes concatenated
-        pooled = _pooled([Path(r["path"]) for r in rs], scene)
+        pooled = _pooled([r["_record"] for r in rs])
         h = pooled["distance_histogram"]
         edges = np.asarray(h["log_edges"], float)
         row["x"] = np.sqrt(edges[:-1] * edges[1:]).tolist()

@@ -352,3 +352,167 @@ def test_a_campaign_summary_extended_by_a_later_part_fits_as_one_table(tmp_path)
     again = collect.extended(joined, collect.compact(sweep_table(parts["b"])), "b", [2.5], None)  # a part collected twice
     assert again["campaign"]["runs"] == 3 and again["campaign"]["cpu_s"] == 3.5 and len(again["sizes"]) == 3
     assert again["fits"] == joined["fits"]
+
+
+def _numbers(table):
+    """The table's numbers as strict JSON, without the entries that name files."""
+    from epframework.fss import strict_json
+
+    return json.dumps(strict_json({k: v for k, v in table.items() if k not in ("directory", "skipped")}),
+                      sort_keys=True, allow_nan=False)
+
+
+def test_run_records_give_the_table_of_the_run_files(tmp_path):
+    """A campaign kept as run records (``*.run.json``) tabulates exactly as its ``.h5`` files: every number of
+    the table equal, also with some seeds as records and the others as run files; a record next to its own
+    run file is left out with one line (it would count twice)."""
+    import shutil
+
+    from epframework.fss import RECORD_SUFFIX, read_record, save_records
+
+    p = write_sweep(tmp_path, {"lattice.shape": [[6, 6], [8, 8]], "seed": [1, 2]},
+                    set={"driver.avalanches": 200, "driver.transient_strain": 0.5})
+    runs = run_sweep(p, jobs=1, echo=lambda m: None)
+    whole = sweep_table(tmp_path / "out")
+    written = save_records(tmp_path / "out", tmp_path / "rec")
+    assert sorted(w.name for w in written) == sorted(Path(r["path"]).stem + RECORD_SUFFIX for r in runs)
+    assert _numbers(sweep_table(tmp_path / "rec")) == _numbers(whole)
+    assert sweep_table(tmp_path / "rec", theta_range=(0.01, 0.2))["sizes"][0]["theta"] == \
+        sweep_table(tmp_path / "out", theta_range=(0.01, 0.2))["sizes"][0]["theta"]
+    mixed = tmp_path / "mixed"
+    mixed.mkdir()
+    for r in runs:
+        src = Path(r["path"])
+        if "seed1" in src.name:
+            shutil.copy(src, mixed)
+        else:
+            shutil.copy(tmp_path / "rec" / (src.stem + RECORD_SUFFIX), mixed)
+    assert _numbers(sweep_table(mixed)) == _numbers(whole)
+    shutil.copy(tmp_path / "rec" / (Path(runs[0]["path"]).stem + RECORD_SUFFIX), mixed)
+    skipped = []
+    assert _numbers(sweep_table(mixed, skipped=skipped)) == _numbers(whole)
+    assert len(skipped) == 1 and "which is here too" in skipped[0]
+    rec = read_record(written[0])
+    assert rec["avalanches"] == 200 and rec["wall_s"] > 0 and np.isfinite(rec["xmin_err"])
+
+
+@pytest.mark.parametrize("text,why", [
+    ("", "not a readable run record"),
+    ('{"format": "epframework-run-record-1", "scene": ', "not a readable run record"),
+    ("[1, 2]", "not an epframework run record"),
+    ('{"format": "other"}', "not an epframework run record"),
+    ('{"format": "epframework-run-record-1"}', "malformed run record"),
+    ("\udcff", "not a readable run record"),
+])
+def test_a_damaged_run_record_is_skipped_in_one_line(tmp_path, text, why):
+    """A truncated, foreign or incomplete record is left out with one line naming it; the other runs still
+    count; a directory of damaged records only is refused in one line."""
+    from epframework.errors import RunError
+    from epframework.fss import save_records
+
+    p = write_sweep(tmp_path, {"lattice.shape": [[6, 6]], "seed": [1]},
+                    set={"driver.avalanches": 100, "driver.transient_strain": 0.5})
+    run_sweep(p, jobs=1, echo=lambda m: None)
+    save_records(tmp_path / "out", tmp_path / "rec")
+    bad = tmp_path / "rec" / "bad.run.json"
+    bad.write_bytes(text.encode("utf-8", "surrogateescape"))
+    skipped = []
+    t = sweep_table(tmp_path / "rec", skipped=skipped)
+    assert t["sizes"][0]["seeds"] == 1 and len(skipped) == 1
+    assert skipped[0].startswith(str(bad)) and why in skipped[0] and "\n" not in skipped[0]
+    (tmp_path / "only").mkdir()
+    bad.rename(tmp_path / "only" / bad.name)
+    with pytest.raises(RunError, match="no complete run files"):
+        sweep_table(tmp_path / "only")
+
+
+def test_a_run_record_with_mistyped_fields_is_skipped(tmp_path):
+    """Fields of the wrong type (text for a number, a nested list for the counts, no lattice in the scene)
+    are each one line, not a traceback."""
+    from epframework.fss import read_record, save_records
+    from epframework.errors import RunError
+
+    p = write_sweep(tmp_path, {"lattice.shape": [[6, 6]], "seed": [1]},
+                    set={"driver.avalanches": 100, "driver.transient_strain": 0.5})
+    run_sweep(p, jobs=1, echo=lambda m: None)
+    good = save_records(tmp_path / "out", tmp_path / "rec")[0]
+    base = json.loads(good.read_text())
+    edits = [lambda r: r.update(xmin="a lot"), lambda r: r.update(avalanches=None),
+             lambda r: r["observables"]["distance_histogram"].update(log_counts=[[1, 2], [3]]),
+             lambda r: r["observables"]["distance_histogram"].update(log_counts="many"),
+             lambda r: r.update(scene="{}"), lambda r: r.update(observables=[])]
+    for i, edit in enumerate(edits):
+        r = json.loads(json.dumps(base))
+        edit(r)
+        f = tmp_path / f"e{i}.run.json"
+        f.write_text(json.dumps(r))
+        with pytest.raises(RunError, match="malformed run record") as e:
+            read_record(f)
+        assert "\n" not in str(e.value)
+
+
+def test_ep_fss_saves_records_and_tabulates_them(tmp_path):
+    """``ep fss DIR --save-records OUT`` writes one record per complete run, and ``ep fss OUT`` prints the same
+    table; the runs' own directory is refused as OUT in one line."""
+    p = write_sweep(tmp_path, {"lattice.shape": [[6, 6], [8, 8]], "seed": [1]},
+                    set={"driver.avalanches": 150, "driver.transient_strain": 0.5})
+    run_sweep(p, jobs=1, echo=lambda m: None)
+
+    def ep(*args):
+        return subprocess.run([sys.executable, "-m", "epframework.cli", *args], capture_output=True, text=True)
+
+    a = ep("fss", str(tmp_path / "out"), "--json", "--save-records", str(tmp_path / "rec"))
+    assert a.returncode == 0, a.stderr
+    assert a.stderr.count("wrote") == 2 and len(list((tmp_path / "rec").glob("*.run.json"))) == 2
+    b = ep("fss", str(tmp_path / "rec"), "--json")
+    assert b.returncode == 0, b.stderr
+    assert _numbers(json.loads(b.stdout)) == _numbers(json.loads(a.stdout))
+    c = ep("fss", str(tmp_path / "out"), "--save-records", str(tmp_path / "out"))
+    assert c.returncode == 2 and c.stderr.count("\n") == 1 and "another directory" in c.stderr
+
+
+def test_a_campaign_kept_as_records_is_summarized_across_sessions(tmp_path, monkeypatch):
+    """collect_paper_summary.py --records: seeds run in different sessions (each session starts without the
+    earlier ``.h5`` files) are summarized together from their committed records, as one table of all the run
+    files, with the runs and CPU time of both sessions."""
+    import importlib.util
+    import shutil
+
+    spec = importlib.util.spec_from_file_location("collect", ROOT / "docs" / "figures" / "collect_paper_summary.py")
+    collect = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(collect)
+    root = tmp_path / "repo"
+    (root / "configs" / "sweeps").mkdir(parents=True)
+    (root / "figs").mkdir()
+    sweep = root / "configs" / "sweeps" / "camp.yaml"
+    sweep.write_text(yaml.safe_dump({"scene": str(ROOT / "configs" / "picard2d.yaml"),
+                                     "set": {"driver.avalanches": 150, "driver.transient_strain": 0.5},
+                                     "grid": {"lattice.shape": [[6, 6], [8, 8]], "seed": [1, 2]},
+                                     "output_dir": "runs/camp"}))
+    monkeypatch.chdir(root)
+    runs = run_sweep(sweep, jobs=1, echo=lambda m: None)
+    whole = sweep_table(root / "runs" / "camp")
+    shutil.move(root / "runs" / "camp", root / "all")
+    monkeypatch.setattr(collect, "ROOT", root)
+    monkeypatch.setattr(collect, "HERE", root / "figs")
+    for seed in (1, 2):  # one session per seed: only that seed's run files are on the machine
+        (root / "runs" / "camp").mkdir(parents=True)
+        for r in runs:
+            if f"seed{seed}" in Path(r["path"]).name:
+                shutil.copy(root / "all" / Path(r["path"]).name, root / "runs" / "camp")
+        monkeypatch.setattr(sys, "argv", ["collect", str(sweep), "--records"])
+        collect.main()
+        shutil.rmtree(root / "runs" / "camp")
+    assert len(list((root / "figs" / "runs" / "camp").glob("*.run.json"))) == 4
+    got = json.loads((root / "figs" / "paper_results.json").read_text())["camp"]
+    want = json.loads(_numbers(collect.compact(whole)))
+    assert json.loads(_numbers({k: got[k] for k in ("sizes", "fits", "avalanches")})) == \
+        {k: want[k] for k in ("sizes", "fits", "avalanches")}
+    assert got["campaign"]["runs"] == 4 and got["sizes"][0]["seeds"] == 2
+    import h5py
+
+    walls = []
+    for p in sorted((root / "all").glob("*.h5")):
+        with h5py.File(p) as f:
+            walls.append(float(f["checkpoint"].attrs["wall_s"]))
+    assert got["campaign"]["cpu_s"] == pytest.approx(sum(walls), rel=1e-12)

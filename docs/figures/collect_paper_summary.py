@@ -3,6 +3,12 @@
     python docs/figures/collect_paper_summary.py configs/sweeps/fss_picard2d_paper.yaml [--note TEXT]
     python docs/figures/collect_paper_summary.py --dir runs/OLD --key NAME [--note TEXT]   # an earlier version
     python docs/figures/collect_paper_summary.py configs/sweeps/X_32_paper.yaml --extend X_paper  # a later part
+    python docs/figures/collect_paper_summary.py configs/sweeps/X_paper.yaml --records  # seeds over sessions
+
+``--records`` keeps the campaign as run records: the record of each complete run of the sweep (what the
+table needs of it, ``epframework.fss.run_record``) is written to ``docs/figures/runs/<sweep name>/`` and the
+summary is made from every record there, this session's and the earlier ones'. A campaign whose runs take
+longer than a session is then run a few seeds at a time; commit the records with the summary.
 
 ``--extend KEY`` adds the sweep's sizes to the stored summary ``KEY`` (a campaign run in parts, whose earlier
 ``.h5`` files are gone): per-size rows are joined (a size in both is taken from the new runs), the fits in N
@@ -61,7 +67,7 @@ def extended(old: dict, new: dict, source: str, walls: list[float], note: str | 
 
 
 def main() -> None:
-    from epframework.fss import strict_json, sweep_table
+    from epframework.fss import collect_runs, run_record, save_records, strict_json, sweep_table
     from epframework.sweep import plan
 
     ap = argparse.ArgumentParser()
@@ -69,6 +75,8 @@ def main() -> None:
     ap.add_argument("--dir", help="summarize this run directory instead (e.g. a campaign's earlier version)")
     ap.add_argument("--key", help="the key to store it under (with --dir)")
     ap.add_argument("--extend", metavar="KEY", help="add this sweep's sizes to the stored summary KEY (see above)")
+    ap.add_argument("--records", action="store_true", help="write the sweep's run records to docs/figures/runs/"
+                    "<sweep name>/ and summarize every record there (see above)")
     ap.add_argument("--note", default=None, help="how and where the campaign ran (stored with the summary; "
                     "default: the note already stored under the key, if any)")
     a = ap.parse_args()
@@ -84,13 +92,17 @@ def main() -> None:
             source = str(directory.resolve().relative_to(ROOT))
         except ValueError:
             source = f"runs/{directory.name}"
+    if a.records:
+        if not a.sweep:
+            ap.error("--records needs a sweep file")
+        kept = HERE / "runs" / key
+        if directory.is_dir() and any(directory.glob("*.h5")):
+            for w in save_records(directory, kept):
+                print(f"wrote {w.relative_to(ROOT)}")
+        directory = kept
     table = compact(sweep_table(directory))
-    walls = []  # run time of each run, all its sessions (the final checkpoint's wall_s)
-    import h5py
-
-    for p in sorted(directory.glob("*.h5")):
-        with h5py.File(p, "r") as f:
-            walls.append(float(f["checkpoint"].attrs["wall_s"]))
+    # run time of each run, all its sessions (the final checkpoint's wall_s, kept in the run's record)
+    walls = [r["wall_s"] for r in (q["record"] or run_record(q["path"]) for q in collect_runs(directory, []))]
     out = HERE / "paper_results.json"
     data = json.loads(out.read_text()) if out.exists() else {}
     if a.extend:
