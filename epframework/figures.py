@@ -57,12 +57,13 @@ def sweep_title(directory: str | Path, head: str | None = None) -> str:
 
 
 def seed_spread(directory: str | Path, **kw: Any) -> dict[tuple[int, ...], dict[str, np.ndarray]]:
-    """Per lattice shape, the standard error between seeds of P(x) and of P(S) (NaN with one seed)."""
-    from .fss import run_metrics, size_distribution
+    """Per lattice shape, the standard error between seeds of P(x) and of P(S) (NaN with one seed), over
+    the complete runs of the directory: run files and run records (:func:`epframework.fss.collect_runs`)."""
+    from .fss import collect_runs, run_metrics, size_distribution
 
     by: dict[tuple[int, ...], list[dict]] = {}
-    for p in sorted(Path(directory).glob("*.h5")):
-        m = run_metrics(p, **kw)
+    for r in collect_runs(directory, []):
+        m = run_metrics(r["record"] or r["path"], **kw)
         by.setdefault(tuple(m["shape"]), []).append(m)
     out = {}
     for shape, ms in by.items():

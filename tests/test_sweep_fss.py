@@ -377,6 +377,11 @@ def test_run_records_give_the_table_of_the_run_files(tmp_path):
     written = save_records(tmp_path / "out", tmp_path / "rec")
     assert sorted(w.name for w in written) == sorted(Path(r["path"]).stem + RECORD_SUFFIX for r in runs)
     assert _numbers(sweep_table(tmp_path / "rec")) == _numbers(whole)
+    from epframework.figures import seed_spread  # the figure's error bars too
+
+    a, b = seed_spread(tmp_path / "rec"), seed_spread(tmp_path / "out")
+    assert a.keys() == b.keys() and all(np.array_equal(a[k]["P_err"], b[k]["P_err"], equal_nan=True)
+                                        and np.array_equal(a[k]["P_S_err"], b[k]["P_S_err"], equal_nan=True) for k in a)
     assert sweep_table(tmp_path / "rec", theta_range=(0.01, 0.2))["sizes"][0]["theta"] == \
         sweep_table(tmp_path / "out", theta_range=(0.01, 0.2))["sizes"][0]["theta"]
     mixed = tmp_path / "mixed"
@@ -464,8 +469,9 @@ def test_ep_fss_saves_records_and_tabulates_them(tmp_path):
     a = ep("fss", str(tmp_path / "out"), "--json", "--save-records", str(tmp_path / "rec"))
     assert a.returncode == 0, a.stderr
     assert a.stderr.count("wrote") == 2 and len(list((tmp_path / "rec").glob("*.run.json"))) == 2
-    b = ep("fss", str(tmp_path / "rec"), "--json")
+    b = ep("fss", str(tmp_path / "rec"), "--json", "--plot", str(tmp_path / "rec.png"))
     assert b.returncode == 0, b.stderr
+    assert (tmp_path / "rec.png").stat().st_size > 10000
     assert _numbers(json.loads(b.stdout)) == _numbers(json.loads(a.stdout))
     c = ep("fss", str(tmp_path / "out"), "--save-records", str(tmp_path / "out"))
     assert c.returncode == 2 and c.stderr.count("\n") == 1 and "another directory" in c.stderr
