@@ -104,3 +104,18 @@ def test_every_docs_page_is_in_the_site_navigation():
     present = {p.name for p in (ROOT / "docs").glob("*.md")}
     assert present <= listed, f"docs pages missing from mkdocs.yml's nav: {sorted(present - listed)}"
     assert {p for p in listed if not (ROOT / "docs" / p).exists()} == set()
+
+
+def test_the_committed_run_records_are_not_ignored_by_git():
+    """``collect_paper_summary.py --records`` writes the run records that are committed with a campaign's
+    summary; a ``.gitignore`` pattern (``runs/``, ``*.json``) that matched their directory would drop them."""
+    import shutil
+    import subprocess
+
+    import pytest
+
+    if shutil.which("git") is None or not (ROOT / ".git").exists():
+        pytest.skip("not a git checkout")
+    probe = "docs/figures/records/some_campaign_paper/shape8x8_seed1.run.json"
+    r = subprocess.run(["git", "check-ignore", "-q", "--no-index", probe], cwd=ROOT)
+    assert r.returncode == 1, f"{probe} is ignored by git"

@@ -509,7 +509,7 @@ def test_a_campaign_kept_as_records_is_summarized_across_sessions(tmp_path, monk
         monkeypatch.setattr(sys, "argv", ["collect", str(sweep), "--records"])
         collect.main()
         shutil.rmtree(root / "runs" / "camp")
-    assert len(list((root / "figs" / "runs" / "camp").glob("*.run.json"))) == 4
+    assert len(list((root / "figs" / "records" / "camp").glob("*.run.json"))) == 4
     got = json.loads((root / "figs" / "paper_results.json").read_text())["camp"]
     want = json.loads(_numbers(collect.compact(whole)))
     assert json.loads(_numbers({k: got[k] for k in ("sizes", "fits", "avalanches")})) == \

@@ -6,7 +6,7 @@
     python docs/figures/collect_paper_summary.py configs/sweeps/X_paper.yaml --records  # seeds over sessions
 
 ``--records`` keeps the campaign as run records: the record of each complete run of the sweep (what the
-table needs of it, ``epframework.fss.run_record``) is written to ``docs/figures/runs/<sweep name>/`` and the
+table needs of it, ``epframework.fss.run_record``) is written to ``docs/figures/records/<sweep name>/`` and the
 summary is made from every record there, this session's and the earlier ones'. A campaign whose runs take
 longer than a session is then run a few seeds at a time; commit the records with the summary.
 
@@ -75,7 +75,7 @@ def main() -> None:
     ap.add_argument("--dir", help="summarize this run directory instead (e.g. a campaign's earlier version)")
     ap.add_argument("--key", help="the key to store it under (with --dir)")
     ap.add_argument("--extend", metavar="KEY", help="add this sweep's sizes to the stored summary KEY (see above)")
-    ap.add_argument("--records", action="store_true", help="write the sweep's run records to docs/figures/runs/"
+    ap.add_argument("--records", action="store_true", help="write the sweep's run records to docs/figures/records/"
                     "<sweep name>/ and summarize every record there (see above)")
     ap.add_argument("--note", default=None, help="how and where the campaign ran (stored with the summary; "
                     "default: the note already stored under the key, if any)")
@@ -95,7 +95,7 @@ def main() -> None:
     if a.records:
         if not a.sweep:
             ap.error("--records needs a sweep file")
-        kept = HERE / "runs" / key
+        kept = HERE / "records" / key
         if directory.is_dir() and any(directory.glob("*.h5")):
             for w in save_records(directory, kept):
                 print(f"wrote {w.relative_to(ROOT)}")
