@@ -551,3 +551,20 @@ def test_a_run_record_round_trips_its_numbers_exactly(tmp_path_factory, sizes, c
     assert back["observables"]["distance_histogram"]["log_edges"].tobytes() == edges.tobytes()
     assert (back["xmin"] == xmin) if math.isfinite(xmin) else math.isnan(back["xmin"])
     assert math.copysign(1.0, back["xmin_drift"]) == -1.0 and math.isnan(back["plane_share"])
+
+
+def test_the_committed_run_records_give_the_committed_summaries():
+    """Every committed records directory (``docs/figures/records/<sweep>/``) tabulates to the rows stored for
+    that sweep in ``docs/figures/paper_results.json``: the numbers in the docs come from the records."""
+    stored = json.loads((ROOT / "docs" / "figures" / "paper_results.json").read_text())
+    dirs = sorted(d for d in (ROOT / "docs" / "figures" / "records").glob("*") if d.is_dir())
+    for d in dirs:
+        keys = [k for k, s in stored.items()
+                if d.name in {Path(q["source"]).stem for q in [s["campaign"], *s["campaign"].get("parts", [])]}]
+        assert keys, f"{d}: no summary in paper_results.json comes from this sweep"
+        rows = {tuple(r["shape"]): r for r in stored[keys[0]]["sizes"]}
+        for r in sweep_table(d)["sizes"]:
+            want = rows[tuple(r["shape"])]
+            for k in ("seeds", "avalanches", "xmin", "xmin_err", "P0", "P_xmin", "theta", "xmin_seed_chi2",
+                      "never_yielded_max", "S_mean"):
+                assert r[k] == pytest.approx(want[k], rel=1e-12, nan_ok=True), (d.name, r["shape"], k)
