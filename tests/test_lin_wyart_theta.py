@@ -63,3 +63,43 @@ def test_yield_stress_bracket_and_logistic_midpoint(lw):
     assert out["flowed_min"] < out["arrested_max"]
     step = lw.bracket([{"per_seed": [[float(a), int(a > 0.5)] for a in s]}])
     assert step["arrested_max"] < 0.5 < step["flowed_min"] and "half" not in step
+
+
+@pytest.fixture
+def table(tmp_path, monkeypatch):
+    spec = importlib.util.spec_from_file_location("make_paper_table", SCRIPT.parent / "make_paper_table.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    monkeypatch.setattr(mod, "HERE", tmp_path)
+    return mod
+
+
+def _summaries(tmp_path, varies, rise, drop, dip_drop=None):
+    import json
+
+    arrested = {"Sigma": [0.1, 0.49], "theta": [0.03, 0.12], "points": 10, "p_degree0": 1e-40 if varies else 0.5,
+                "p_degree1": 1e-8, "max_rise_sigma": rise, "max_drop_sigma": drop, "varies": varies}
+    summary = {"N": 10000, "arrested": arrested, "flowing": {"Sigma": [0.55, 0.8], "theta_abs_max": 0.008},
+               "yield_stress": {"half": 0.5, "half_err": 0.0004, "arrested_max": 0.503, "flowed_min": 0.499}}
+    (tmp_path / "lin_wyart_theta.json").write_text(json.dumps({"summary": summary}))
+    if dip_drop is not None:
+        shape = {"Sigma": [0.1, 0.4], "theta": [0.03, 0.06], "max_rise_sigma": 5.0, "max_drop_sigma": dip_drop}
+        (tmp_path / "lin_wyart_dip.json").write_text(json.dumps({"seeds": 320, "window": "theta_0.001_0.1",
+                                                                 "shape": {"theta_0.001_0.1": shape}}))
+
+
+@pytest.mark.parametrize("varies,rise,drop,dip_drop,verdict", [
+    (False, 1.0, 1.0, None, "| no: θ constant"),
+    (True, 8.9, 3.5, None, "| yes |"),
+    (True, 8.9, 1.2, 3.4, "| yes |"),          # the many-seed scan resolves a dip
+    (True, 8.9, 1.2, 0.6, "| no: θ varies continuously"),   # ... or finds none: monotonic
+    (True, 8.9, 1.2, 2.5, "| open:"),          # in between: still open
+    (True, 8.9, 1.2, None, "| open:"),         # no scan
+    (True, 2.0, 1.2, 0.5, "| open:"),          # no significant rise: monotonic is not shown either
+])
+def test_the_lin_wyart_row_verdict(table, tmp_path, varies, rise, drop, dip_drop, verdict):
+    """The table's Lin–Wyart row: yes only with a significant rise and drop, no when constant or when the
+    many-seed scan finds no drop beside a significant rise, open otherwise."""
+    _summaries(tmp_path, varies, rise, drop, dip_drop)
+    row = table.lin_wyart_row()
+    assert verdict in row and row.count("\n") == 0

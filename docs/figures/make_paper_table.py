@@ -154,10 +154,12 @@ def mechanical_noise_row() -> str:
 
 
 def lin_wyart_row() -> str:
-    """The Lin–Wyart θ(Σ) row from ``docs/figures/lin_wyart_theta.json`` (``make_lin_wyart_theta.py``). The paper's
-    claim is qualitative (θ depends continuously on Σ, non-monotonically): **yes** when θ(Σ) of the arrested states
-    rejects a constant (p < 0.01) and shows both a significant rise and a significant drop (> 3 combined errors
-    each), **open** when it only varies, **no** when it is constant within its errors."""
+    """The Lin–Wyart θ(Σ) row from ``docs/figures/lin_wyart_theta.json`` (``make_lin_wyart_theta.py``) and, for the
+    low-Σ part, ``docs/figures/lin_wyart_dip.json`` (``make_lin_wyart_dip.py``: the same quenches with many more
+    seeds). The paper's claim is qualitative (θ depends continuously on Σ, non-monotonically): **yes** when θ(Σ) of
+    the arrested states rejects a constant (p < 0.01) and shows both a significant rise and a significant drop
+    (> 3 combined errors each); **no** when it is constant within its errors, or when it rises significantly and the
+    many-seed low-Σ scan finds no drop beyond 2 combined errors (monotonic); **open** otherwise."""
     name, cell_small = "Lin–Wyart: θ(Σ) over the flowing range", "see docs/meanfield.md"
     path = HERE / "lin_wyart_theta.json"
     if not path.exists():
@@ -169,13 +171,28 @@ def lin_wyart_row() -> str:
     cell = (f"θ {ar['theta'][0]:.2f} … {ar['theta'][1]:.2f} (errors ≤ 0.01) over Σ = {ar['Sigma'][0]:.3f} … {ar['Sigma'][1]:.3f} "
             f"(arrested), \\|θ\\| ≤ {fl['theta_abs_max']:.2f} (flowing, Σ = {fl['Sigma'][0]:.2f} … {fl['Sigma'][1]:.2f}); "
             f"{sy}; N = {s['N']}")
+    dip_path = HERE / "lin_wyart_dip.json"
+    dip = json.loads(dip_path.read_text()) if dip_path.exists() else None
+    d = dip["shape"].get(dip["window"]) if dip else None
+    rise = ar["max_rise_sigma"]
+    drop = max(ar["max_drop_sigma"], d["max_drop_sigma"]) if d else ar["max_drop_sigma"]
+    if d:
+        cell += (f"; Σ = {d['Sigma'][0]:.2f} … {d['Sigma'][1]:.2f} with {dip['seeds']} seeds: θ {d['theta'][0]:.3f} … "
+                 f"{d['theta'][1]:.3f}, largest rise {d['max_rise_sigma']:.1f}σ, largest drop "
+                 f"{d['max_drop_sigma']:.1f}σ")
     if not ar["varies"]:
         agree = f"no: θ constant in Σ within errors (p = {ar['p_degree0']:.2g})"
-    elif ar["non_monotonic"]:
+    elif rise > 3 and drop > 3:
         agree = "yes"
+    elif d and rise > 3 and d["max_drop_sigma"] < 2:
+        agree = (f"no: θ varies continuously with Σ (constant rejected, p = {ar['p_degree0']:.1g}) but monotonically: "
+                 f"it rises by {rise:.1f}σ toward Σ_Y and the {dip['seeds']}-seed scan (quench from w = {dip['w']:g}) "
+                 f"of Σ = {d['Sigma'][0]:.2f} … "
+                 f"{d['Sigma'][1]:.2f} finds " + ("no decrease at all" if d["max_drop_sigma"] <= 0 else
+                                                 f"no drop beyond {d['max_drop_sigma']:.1f}σ"))
     else:
         agree = (f"open: θ varies with Σ (constant rejected, p = {ar['p_degree0']:.1g}); non-monotonic not resolved "
-                 f"(largest rise {ar['max_rise_sigma']:.1f}σ, largest drop {ar['max_drop_sigma']:.1f}σ)")
+                 f"(largest rise {rise:.1f}σ, largest drop {drop:.1f}σ)")
     return f"| {name} | curve | {cell_small} | {cell} | {agree} |"
 
 
