@@ -84,7 +84,7 @@ def _summaries(tmp_path, varies, rise, drop, dip_drop=None):
     (tmp_path / "lin_wyart_theta.json").write_text(json.dumps({"summary": summary}))
     if dip_drop is not None:
         shape = {"Sigma": [0.1, 0.4], "theta": [0.03, 0.06], "max_rise_sigma": 5.0, "max_drop_sigma": dip_drop}
-        (tmp_path / "lin_wyart_dip.json").write_text(json.dumps({"seeds": 320, "window": "theta_0.001_0.1",
+        (tmp_path / "lin_wyart_dip.json").write_text(json.dumps({"seeds": 320, "w": 0.5, "window": "theta_0.001_0.1",
                                                                  "shape": {"theta_0.001_0.1": shape}}))
 
 

@@ -567,4 +567,5 @@ def test_the_committed_run_records_give_the_committed_summaries():
             want = rows[tuple(r["shape"])]
             for k in ("seeds", "avalanches", "xmin", "xmin_err", "P0", "P_xmin", "theta", "xmin_seed_chi2",
                       "never_yielded_max", "S_mean"):
-                assert r[k] == pytest.approx(want[k], rel=1e-12, nan_ok=True), (d.name, r["shape"], k)
+                w = float("nan") if want[k] is None else want[k]  # strict JSON: null for NaN (one seed's χ²)
+                assert r[k] == pytest.approx(w, rel=1e-12, nan_ok=True), (d.name, r["shape"], k)

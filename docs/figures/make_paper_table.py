@@ -201,6 +201,11 @@ def finite(*v) -> bool:
     return all(isinstance(x, (int, float)) and math.isfinite(x) for x in v)
 
 
+def num(v, spec: str) -> str:
+    """``v`` formatted by ``spec``, or a dash when it is missing (``null`` in the JSON: one seed has no seed χ²)."""
+    return format(v, spec) if finite(v) else "—"
+
+
 def fmt(v: float, e: float) -> str:
     if not finite(v, e):
         return "—"
@@ -316,7 +321,7 @@ def campaign_tables() -> str:
     out = []
     for key, s in json.loads(path.read_text()).items():
         c = s.get("campaign", {})
-        out += [f"### `{key}`", "", f"Source `{c.get('source', '?')}`: {c.get('runs', '?')} runs, "
+        out += [f"### `{key}`", "", f"Source `{c.get('source', '?')}`: {c.get('runs', '?')} run{'' if c.get('runs') == 1 else 's'}, "
                 f"{c.get('cpu_s', float('nan')) / 3600:.2f} CPU-h of run time ({c.get('machine', '?')}). {c.get('note', '')}", "",
                 "| shape | seeds | measured avalanches | <x_min> | P0 | P(<x_min>) | θ [10<x_min>, 0.1] | θ (window) | "
                 "drift | seed χ² | never yielded | plane share |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -328,10 +333,11 @@ def campaign_tables() -> str:
             out.append(f"| {'×'.join(map(str, r['shape']))} | {r['seeds']} | {r['avalanches']} | "
                        f"{r['xmin']:.4g} ± {r['xmin_err']:.2g} | {r['P0']:.4g} ± {r['P0_err']:.2g} | "
                        f"{r['P_xmin']:.4g} ± {r['P_xmin_err']:.2g} | {fmt(r['theta'], r['theta_err'])} | {tw} | "
-                       f"{r['xmin_drift_max']:.3f} | {r['xmin_seed_chi2']:.2f} | "
+                       f"{num(r['xmin_drift_max'], '.3f')} | {num(r['xmin_seed_chi2'], '.2f')} | "
                        f"{'—' if not finite(ny) else f'{100 * ny:.1f}%'} | {'—' if not finite(ps) else f'{ps:.3f}'} |")
         f = s.get("fits", {})
-        out += ["", "Fits in N: " + ", ".join(f"`{k}` {v['exponent']:.3f} ± {v['err']:.3f}" for k, v in f.items()) + "."]
+        out += ["", ("Fits in N: " + ", ".join(f"`{k}` {v['exponent']:.3f} ± {v['err']:.3f}" for k, v in f.items()) + "."
+                     if f else "No fit in N: one size.")]
         loc = local_exponents(s["sizes"], "xmin")
         if loc:
             out += ["", "Corrections to scaling: the local exponent of <x_min> between successive sizes, "
