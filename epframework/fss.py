@@ -130,7 +130,10 @@ def read_record(path: str | Path) -> dict[str, Any]:
         out = {**r, "observables": obs, "scene": str(r["scene"]), "avalanches": int(r["avalanches"])}
         for k in ("wall_s", "xmin", "xmin_err", "xmin_drift", "never_yielded", "plane_share"):
             out[k] = float("nan") if r[k] is None else float(r[k])
-        json.loads(out["scene"])["lattice"]["shape"]
+        scene = json.loads(out["scene"])
+        shape, _ = scene["lattice"]["shape"], scene["seed"]
+        if not (isinstance(shape, list) and shape and all(type(n) is int and n > 0 for n in shape)):
+            raise ValueError(f"lattice.shape {shape!r} is not a list of positive integers")
     except Exception as e:  # noqa: BLE001 - any missing or mistyped field: one line
         raise RunError(f"{path}: malformed run record ({type(e).__name__}: {' '.join(str(e).split())})") from None
     return out

@@ -432,8 +432,8 @@ def test_a_damaged_run_record_is_skipped_in_one_line(tmp_path, text, why):
 
 
 def test_a_run_record_with_mistyped_fields_is_skipped(tmp_path):
-    """Fields of the wrong type (text for a number, a nested list for the counts, no lattice in the scene)
-    are each one line, not a traceback."""
+    """Fields of the wrong type (text for a number, a nested list for the counts, no lattice or no seed in the
+    scene, a shape that is not a list of positive integers) are each one line, not a traceback."""
     from epframework.fss import read_record, save_records
     from epframework.errors import RunError
 
@@ -445,7 +445,10 @@ def test_a_run_record_with_mistyped_fields_is_skipped(tmp_path):
     edits = [lambda r: r.update(xmin="a lot"), lambda r: r.update(avalanches=None),
              lambda r: r["observables"]["distance_histogram"].update(log_counts=[[1, 2], [3]]),
              lambda r: r["observables"]["distance_histogram"].update(log_counts="many"),
-             lambda r: r.update(scene="{}"), lambda r: r.update(observables=[])]
+             lambda r: r.update(scene="{}"), lambda r: r.update(observables=[]),
+             lambda r: r.update(scene=json.dumps({k: v for k, v in json.loads(r["scene"]).items() if k != "seed"})),
+             lambda r: r.update(scene=json.dumps({**json.loads(r["scene"]), "lattice": {"shape": [6, True]}})),
+             lambda r: r.update(scene=json.dumps({**json.loads(r["scene"]), "lattice": {"shape": "6x6"}}))]
     for i, edit in enumerate(edits):
         r = json.loads(json.dumps(base))
         edit(r)
