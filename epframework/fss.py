@@ -124,9 +124,15 @@ def read_record(path: str | Path) -> dict[str, Any]:
     try:
         obs = {name: {k: np.asarray(v, dtype=np.float64 if name == "avalanches" else None) for k, v in g.items()}
                for name, g in r["observables"].items()}
-        for k in ("log_edges", "log_counts", "samples"):
-            if obs["distance_histogram"][k].dtype == object or obs["distance_histogram"][k].ndim != 1:
-                raise ValueError(f"distance_histogram {k} is not a list of numbers")
+        h = obs["distance_histogram"]
+        arrays = {f"distance_histogram {k}": h[k] for k in ("log_edges", "log_counts", "samples")}
+        if "avalanches" in obs:
+            arrays["avalanches size"] = obs["avalanches"]["size"]
+        for k, v in arrays.items():
+            if v.dtype.kind not in "iuf" or v.ndim != 1:
+                raise ValueError(f"{k} is not a list of numbers")
+        if h["samples"].size == 0 or h["log_edges"].size != h["log_counts"].size + 1:
+            raise ValueError("distance_histogram needs samples and one more log edge than log counts")
         out = {**r, "observables": obs, "scene": str(r["scene"]), "avalanches": int(r["avalanches"])}
         for k in ("wall_s", "xmin", "xmin_err", "xmin_drift", "never_yielded", "plane_share"):
             out[k] = float("nan") if r[k] is None else float(r[k])

@@ -433,7 +433,8 @@ def test_a_damaged_run_record_is_skipped_in_one_line(tmp_path, text, why):
 
 def test_a_run_record_with_mistyped_fields_is_skipped(tmp_path):
     """Fields of the wrong type (text for a number, a nested list for the counts, no lattice or no seed in the
-    scene, a shape that is not a list of positive integers) are each one line, not a traceback."""
+    scene, a shape that is not a list of positive integers, no samples, edges that do not fit the counts,
+    booleans for counts, nested avalanche sizes) are each one line, not a traceback."""
     from epframework.fss import read_record, save_records
     from epframework.errors import RunError
 
@@ -448,7 +449,11 @@ def test_a_run_record_with_mistyped_fields_is_skipped(tmp_path):
              lambda r: r.update(scene="{}"), lambda r: r.update(observables=[]),
              lambda r: r.update(scene=json.dumps({k: v for k, v in json.loads(r["scene"]).items() if k != "seed"})),
              lambda r: r.update(scene=json.dumps({**json.loads(r["scene"]), "lattice": {"shape": [6, True]}})),
-             lambda r: r.update(scene=json.dumps({**json.loads(r["scene"]), "lattice": {"shape": "6x6"}}))]
+             lambda r: r.update(scene=json.dumps({**json.loads(r["scene"]), "lattice": {"shape": "6x6"}})),
+             lambda r: r["observables"]["distance_histogram"].update(samples=[]),
+             lambda r: r["observables"]["distance_histogram"].update(log_edges=[1e-6, 1e-5]),
+             lambda r: r["observables"]["distance_histogram"].update(log_counts=[True, False]),
+             lambda r: r["observables"]["avalanches"].update(size=[[1.0], [2.0]])]
     for i, edit in enumerate(edits):
         r = json.loads(json.dumps(base))
         edit(r)
