@@ -31,9 +31,15 @@ site leaves the list at once, so no proposal is wasted on an active site).
 Every work array is back to zero (or −1 for ``kpos``) at the end of an avalanche, so none is part of a
 checkpoint.
 
-Designed for a later driven protocol (γ̇ > 0, the inhomogeneous system ``dΣ_A/dt = G_AA Σ_A + γ̇``):
-:func:`advance` takes the forcing in the eigenbasis and uses ``φ2(z) = (e^z − 1 − z)/z²`` for its
-contribution to the strain; the loop passes zero.
+Time-driven segments (:class:`~epframework.engine.timed.TimedExact`) run the same loop for a fixed
+duration, from the current active set, with every stress driven at a rate γ̇ (finite strain rate; 0
+under imposed stress): between events ``dΣ_A/dt = G_AA Σ_A + γ̇ 1``, which :func:`advance` solves with
+the forcing in the eigenbasis and ``φ2(z) = (e^z − 1 − z)/z²`` for its strain; an inactive site's
+stress is ``σ_i + γ̇ (t − t_s) + Σ_{j∈K} G_ij P_j`` (t_s: the last sync, which adds the drift to σ).
+A sync comes at least every ``tspan`` units of time, so the drift since it is at most ``γ̇ tspan``,
+and the candidate test gets that margin: ``Σth_i − σ_i − γ̇ tspan < sqrt(q_i) B``. The strain
+budget's horizon is taken on :func:`strain_bound`, a non-decreasing bound of ``‖Δε_A(τ)‖₂`` with
+forcing. An avalanche is the case γ̇ = 0, no end time, no time span: the same operations, bit for bit.
 """
 from __future__ import annotations
 
@@ -50,9 +56,9 @@ DONE, NEED_FFT, TOO_MANY_EVENTS = 0, 1, 2
 # ints[...]
 I_M, I_NK, I_NC, I_NT, I_EVENTS, I_PROPOSALS, I_ACT, I_DEACT, I_SYNCS, I_COLUMNS, I_FFT, I_BUDGET = range(12)
 N_INTS = 12
-# flts[...]
-F_T, F_SIZE, F_PNORM = range(3)
-N_FLTS = 3
+# flts[...]: time, plastic strain, ‖P_K‖₂, time of the last sync, strain loaded by the drive (γ̇ t)
+F_T, F_SIZE, F_PNORM, F_TS, F_LOADED = range(5)
+N_FLTS = 5
 
 _SLACK = 1e-6  # relative safety margin of the candidate bound (covers round-off, float32 kernel values)
 
@@ -212,6 +218,39 @@ def budget_time(lam, c, budget, tmax):
 
 
 @njit(cache=True)
+def strain_bound(lam, c, d, tau):
+    """A bound of ``‖Δε_A(τ)‖₂`` under forcing (``d = Vᵀ b``) that does not decrease with τ:
+    ``sqrt(Σ_k (|c_k| τ φ1(λ_k τ) + |d_k| τ² φ2(λ_k τ))²)``. Each mode's strain is
+    ``c_k τ φ1 + d_k τ² φ2`` (it may fall and rise again when c_k and d_k differ in sign), and both
+    ``τ φ1(λτ)`` and ``τ² φ2(λτ)`` are non-negative and non-decreasing for λ ≤ 0 (the derivative of the
+    second is the first)."""
+    s = 0.0
+    for k in range(lam.size):
+        z = lam[k] * tau
+        f = abs(c[k]) * tau * phi1(z) + abs(d[k]) * tau * tau * phi2(z)
+        s += f * f
+    return math.sqrt(s)
+
+
+@njit(cache=True)
+def budget_time_forced(lam, c, d, budget, tmax):
+    """As :func:`budget_time` under forcing ``d``: a τ ≤ ``tmax`` with ``strain_bound(τ) ≤ budget``."""
+    if strain_bound(lam, c, d, tmax) <= budget:
+        return tmax
+    lo = 0.0
+    hi = tmax
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if strain_bound(lam, c, d, mid) <= budget:
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo <= 1e-4 * hi:
+            break
+    return lo
+
+
+@njit(cache=True)
 def exponential(rng, mean):
     """Exponential deviate of the given mean (inversion of one uniform; ``1 − u`` is in (0, 1])."""
     return -mean * math.log(1.0 - uniform(rng))
@@ -219,22 +258,29 @@ def exponential(rng, mean):
 
 # --------------------------------------------------------------------------- the O(N) pass
 @njit(cache=True)
-def sync_pass(sigma, greal3, csites, camt, ncol, q, g2_3, qsites, nq, qreset, thr, kpos, bound2, cand, cpos):
+def sync_pass(sigma, greal3, csites, camt, ncol, q, g2_3, qsites, nq, qreset, thr, kpos, bound2, cand, cpos,
+              drift=0.0, shift=0.0):
     """One sweep over the lattice, row by row along the last axis, that does three things.
 
     ``sigma += Σ_{k<ncol} camt[k] G(· − csites[k])`` (the same additions, in the same order per
-    element, as that many :func:`~epframework.engine.add_column` calls); ``q`` is zeroed first if
+    element, as that many :func:`~epframework.engine.add_column` calls), then ``sigma += drift`` (the
+    drive since the last sync; skipped when 0); ``q`` is zeroed first if
     ``qreset`` and then gets ``Σ_{k<nq} G²(· − qsites[k])`` (``g2_3``: the squared kernel with its
-    self term set to 0); and every site ``i`` with ``kpos[i] < 0`` and ``Σth_i − σ_i < sqrt(q_i · bound2)``
+    self term set to 0); and every site ``i`` with ``kpos[i] < 0`` and
+    ``Σth_i − σ_i − shift < sqrt(q_i · bound2)`` (``shift``: the drive's margin until the next sync)
     is listed in ``cand`` in increasing order (``cpos[i]``: its position). Returns the number listed."""
     L0, L1, L2 = greal3.shape
     nc = 0
+    dr = sigma.dtype.type(drift)
     for i0 in range(L0):
         for i1 in range(L1):
             base = (i0 * L1 + i1) * L2
             for k in range(ncol):
                 d0, d1, j2 = _row_offset(i0, i1, csites[k], L0, L1, L2)
                 _row_add(sigma, base, greal3[d0, d1], greal3.dtype.type(camt[k]), j2, L2)
+            if drift != 0.0:
+                for t in range(L2):
+                    sigma[np.uint64(base + t)] += dr
             if qreset:
                 for t in range(L2):
                     q[np.uint64(base + t)] = 0.0
@@ -244,14 +290,14 @@ def sync_pass(sigma, greal3, csites, camt, ncol, q, g2_3, qsites, nq, qreset, th
             cnt = 0
             for t in range(L2):
                 i = base + t
-                x = float(threshold_at(thr, i)) - float(sigma[np.uint64(i)])
+                x = float(threshold_at(thr, i)) - float(sigma[np.uint64(i)]) - shift
                 cnt += (x < 0.0) | (x * x < q[np.uint64(i)] * bound2)
             if cnt > 0:
                 for t in range(L2):
                     i = base + t
                     if kpos[i] >= 0:
                         continue
-                    x = float(threshold_at(thr, i)) - float(sigma[i])
+                    x = float(threshold_at(thr, i)) - float(sigma[i]) - shift
                     if x < 0.0 or x * x < q[i] * bound2:
                         cand[nc] = i
                         cpos[i] = nc
@@ -261,12 +307,14 @@ def sync_pass(sigma, greal3, csites, camt, ncol, q, g2_3, qsites, nq, qreset, th
 
 # --------------------------------------------------------------------------- helpers of the loop
 @njit(cache=True)
-def _stress_now(i, sigma, g64, kc, P, nk, alist, kpos, de, m):
-    """Exact stress of site ``i`` now: ``σ_i + Σ_{j∈K} G_ij (P_j + Δε_j)`` (Δε only for active j);
-    ``kc[k]``: the coordinates of the k-th site of K."""
+def _stress_now(i, sigma, g64, kc, P, nk, alist, kpos, de, m, drive=0.0):
+    """Exact stress of site ``i`` now: ``σ_i + drive + Σ_{j∈K} G_ij (P_j + Δε_j)`` (Δε only for active j;
+    ``drive``: γ̇ (t − t_s), the drive since the last sync); ``kc[k]``: the coordinates of the k-th site of K."""
     _, L1, L2 = g64.shape
     i0, i1, i2 = _coords(i, L1, L2)
     v = float(sigma[i])
+    if drive != 0.0:
+        v += drive
     for k in range(nk):
         v += _g_at(g64, i0, i1, i2, kc[k, 0], kc[k, 1], kc[k, 2]) * P[k]
     for a in range(m):
@@ -276,23 +324,26 @@ def _stress_now(i, sigma, g64, kc, P, nk, alist, kpos, de, m):
 
 
 @njit(cache=True)
-def _k_candidate(j, sigma, thr, q, g00, P, kpos, bound2):
-    """Whether the inactive K site ``j`` can be above threshold while ``‖P_K‖₂ ≤ B``: its own frozen
-    strain moves it by exactly ``G_jj P_j``, the others by at most ``sqrt(q_j) B``."""
-    x = float(threshold_at(thr, j)) - (float(sigma[j]) + g00 * P[kpos[j]])
+def _k_candidate(j, sigma, thr, q, g00, P, kpos, bound2, shift=0.0):
+    """Whether the inactive K site ``j`` can be above threshold while ``‖P_K‖₂ ≤ B`` (and the drive
+    adds at most ``shift``): its own frozen strain moves it by exactly ``G_jj P_j``, the others by at
+    most ``sqrt(q_j) B``."""
+    x = float(threshold_at(thr, j)) - (float(sigma[j]) + g00 * P[kpos[j]]) - shift
     return x < 0.0 or x * x < q[j] * bound2
 
 
 @njit(cache=True)
-def _relist(sigma, greal3, q, g2_3, qsites, nq, thr, kpos, bound2, cand, cpos, nc_old, klist, nk, active, g00, P):
+def _relist(sigma, greal3, q, g2_3, qsites, nq, thr, kpos, bound2, cand, cpos, nc_old, klist, nk, active, g00, P,
+            shift=0.0):
     """Add the ``G²`` columns of ``qsites[:nq]`` to ``q`` and rebuild the candidate list: the pass's
-    sites outside K, then the inactive sites of K that can be above threshold."""
+    sites outside K, then the inactive sites of K that can be above threshold (``shift``: the drive's
+    margin until the next sync)."""
     for k in range(nc_old):
         cpos[cand[k]] = -1
-    nc = sync_pass(sigma, greal3, qsites, q, 0, q, g2_3, qsites, nq, False, thr, kpos, bound2, cand, cpos)
+    nc = sync_pass(sigma, greal3, qsites, q, 0, q, g2_3, qsites, nq, False, thr, kpos, bound2, cand, cpos, 0.0, shift)
     for k in range(nk):
         j = klist[k]
-        if active[j] == 0 and _k_candidate(j, sigma, thr, q, g00, P, kpos, bound2):
+        if active[j] == 0 and _k_candidate(j, sigma, thr, q, g00, P, kpos, bound2, shift):
             cand[nc] = j
             cpos[j] = nc
             nc += 1
@@ -301,10 +352,17 @@ def _relist(sigma, greal3, q, g2_3, qsites, nq, thr, kpos, bound2, cand, cpos, n
 
 @njit(cache=True)
 def _finish_sync(sigma, greal3, csites, camt, ncol, q, g2_3, thr, kpos, cpos, klist, kc, P, alist, m, budget,
-                 cand, ints, flts):
+                 cand, ints, flts, rate=0.0, shift=0.0):
     """The sync's sweep: ``σ`` gets the pending strain ``camt`` of the sites ``csites[:ncol]`` (none
-    when the caller did it by FFT); K becomes the active set; ``q`` is rebuilt from it (a sum of
-    non-negative terms, no cancellation); the candidates are listed anew."""
+    when the caller did it by FFT) and the drive ``γ̇ (t − t_s)`` since the last sync (``rate`` = γ̇);
+    K becomes the active set; ``q`` is rebuilt from it (a sum of
+    non-negative terms, no cancellation); the candidates are listed anew (``shift``: the drive's margin
+    until the next sync)."""
+    drift = 0.0
+    if rate != 0.0:
+        drift = float(sigma.dtype.type(rate * (flts[F_T] - flts[F_TS])))
+        flts[F_LOADED] += drift
+    flts[F_TS] = flts[F_T]
     nk = ints[I_NK]
     for k in range(nk):
         kpos[klist[k]] = -1
@@ -319,7 +377,8 @@ def _finish_sync(sigma, greal3, csites, camt, ncol, q, g2_3, thr, kpos, cpos, kl
     ints[I_NK] = m
     flts[F_PNORM] = 0.0
     b2 = (budget * (1.0 + _SLACK)) ** 2 if m > 0 else 0.0
-    ints[I_NC] = sync_pass(sigma, greal3, csites, camt, ncol, q, g2_3, alist, m, True, thr, kpos, b2, cand, cpos)
+    ints[I_NC] = sync_pass(sigma, greal3, csites, camt, ncol, q, g2_3, alist, m, True, thr, kpos, b2, cand, cpos,
+                           drift, shift)
     ints[I_COLUMNS] += ncol + m
 
 
@@ -417,8 +476,54 @@ class ExactAvalanche:
             self.op.apply_fft(sigma, self.deps)
             self.deps[sites] = 0.0
             entry = 1
+        return (status, *self._finish())
+
+    def _finish(self):
+        """Clear the touched flags, add this call's counters to :attr:`counts`; return (size, events, time,
+        touched sites)."""
+        ints, flts = self.ints, self.flts
         nt = int(ints[I_NT])
         self.tflag[self.touched[:nt]] = 0
         for name, slot in zip(self.COUNTS, self._SLOTS):
             self.counts[name] += int(ints[slot])
-        return status, float(flts[F_SIZE]), int(ints[I_EVENTS]), float(flts[F_T]), nt
+        return float(flts[F_SIZE]), int(ints[I_EVENTS]), float(flts[F_T]), nt
+
+    def segment(self, sigma, thr, active, eps, rate: float, duration: float, tspan: float, thr_arr=None):
+        """Run the dynamics exactly for ``duration`` units of time from the current active sites, with every
+        stress driven at ``rate`` (γ̇ ≥ 0; a sync at least every ``tspan``, finite when γ̇ > 0); the sites
+        active at the end stay active. Stops early when γ̇ = 0 and no site is active or unstable (arrest).
+
+        Returns ``(status, size, events, time, n_sites, loaded)``: as :meth:`run`, with ``time`` the time
+        run (``duration`` unless it arrested) and ``loaded`` the drive added to every stress (γ̇ × time,
+        as added in the run's dtype)."""
+        if thr_arr is None:
+            thr_arr = thr if np.ndim(thr) else np.full(1, thr, dtype=sigma.dtype)
+        ints, flts = self.ints, self.flts
+        ints[:] = 0
+        flts[:] = 0.0
+        sites = np.flatnonzero(active)
+        m = sites.size
+        ints[I_M] = m
+        ints[I_NT] = m
+        self.alist[:m] = sites
+        self.sa[:m] = sigma[sites]
+        self.touched[:m] = sites
+        self.tflag[sites] = 1
+        entry = 1  # a sync with nothing pending: K = A, q and the candidates from the current state
+        while True:
+            status = self.loop.avalanche(sigma, thr, thr_arr, active, eps, self.op.greal3, self.g64, self.g2, self.q,
+                                         self.alist, self.sa, self.klist, self.kpos, self.kc, self.P, self.cand,
+                                         self.cpos, self.touched, self.tflag, self.amt, self.deps, self.tau_on,
+                                         self.tau_off, self.budget, self.p_renew, self.rng, self.fft_threshold,
+                                         self.max_events, entry, ints, flts, float(rate), float(duration),
+                                         float(tspan))
+            if status != NEED_FFT:
+                break
+            self.op.apply_fft(sigma, self.deps)
+            self.deps[self.klist[: ints[I_NK]]] = 0.0
+            entry = 1
+        # the sites still active stay in K and some sites in the candidate list: leave the lookups clean
+        self.kpos[self.klist[: ints[I_NK]]] = -1
+        self.cpos[self.cand[: ints[I_NC]]] = -1
+        loaded = float(flts[F_LOADED])
+        return (status, *self._finish(), loaded)

@@ -12,7 +12,7 @@ import numpy as np
 from numba import njit
 
 from epframework.engine.exact import (  # noqa: F401
-    _coords, _g_at, _finish_sync, _k_candidate, _relist, _stress_now, advance, block_spectrum, budget_time, exponential, DONE, NEED_FFT, TOO_MANY_EVENTS, I_M, I_NK, I_NC, I_NT, I_EVENTS, I_PROPOSALS, I_ACT, I_DEACT, I_SYNCS, I_COLUMNS, I_FFT, I_BUDGET, F_T, F_SIZE, F_PNORM, _SLACK,
+    _coords, _g_at, _finish_sync, _k_candidate, _relist, _stress_now, advance, block_spectrum, budget_time, budget_time_forced, exponential, DONE, NEED_FFT, TOO_MANY_EVENTS, I_M, I_NK, I_NC, I_NT, I_EVENTS, I_PROPOSALS, I_ACT, I_DEACT, I_SYNCS, I_COLUMNS, I_FFT, I_BUDGET, F_T, F_SIZE, F_PNORM, F_TS, _SLACK,
 )
 from epframework.engine.propagator import threshold_at
 from epframework.engine.rng import uniform
@@ -33,9 +33,15 @@ def initial_thresholds(p, rng, sigma, thr):
 @njit(cache=True)
 def avalanche(sigma, thr, thr_arr, active, eps, greal3, g64, g2_3, q, alist, sa, klist, kpos, kc, P, cand,
               cpos, touched, tflag, amt, deps, tau_on, tau_off, budget, p_renew, rng, fft_threshold, max_events,
-              entry, ints, flts):
+              entry, ints, flts, rate=0.0, t_end=math.inf, tspan=math.inf):
     """Run (entry 0: start at the trigger site ``alist[0]``, already active; entry 1: continue after
-    the caller added ``G ∗ deps`` to ``sigma`` for a sync) the avalanche to its end, exactly.
+    the caller added ``G ∗ deps`` to ``sigma`` for a sync, or start a segment from the active sites
+    ``alist[:ints[I_M]]`` with their stresses in ``sa``) the avalanche to its end, exactly.
+
+    Time-driven segments: every stress is driven at ``rate`` (γ̇ ≥ 0), the run stops at time ``t_end``
+    (after a sync; the active sites stay active), and a sync comes at least every ``tspan`` (finite
+    when γ̇ > 0). It also stops, before ``t_end``, when no site is active or can become so (γ̇ = 0:
+    arrested). The defaults (γ̇ = 0, no end, no span) are the quasistatic avalanche.
 
     ``sigma``: stress (run dtype); ``thr``: per-site thresholds (array) or a uniform scalar; ``eps``:
     plastic strain (float64); ``greal3``: real-space kernel (run dtype, padded to 3-d); ``g64``: the same
@@ -47,6 +53,8 @@ def avalanche(sigma, thr, thr_arr, active, eps, greal3, g64, g2_3, q, alist, sa,
     """
     m = ints[I_M]
     g00 = float(g64[0, 0, 0])
+    driven = rate != 0.0
+    shift = rate * tspan if driven else 0.0  # the drive's largest increase between two syncs
     if entry == 0:
         k = alist[0]
         sa[0] = float(sigma[k])
@@ -57,12 +65,12 @@ def avalanche(sigma, thr, thr_arr, active, eps, greal3, g64, g2_3, q, alist, sa,
         ints[I_NK] = 1
         flts[F_PNORM] = 0.0
         nc = _relist(sigma, greal3, q, g2_3, alist, 1, thr, kpos, (budget * (1.0 + _SLACK)) ** 2, cand, cpos, 0,
-                     klist, 1, active, g00, P)
+                     klist, 1, active, g00, P, shift)
         ints[I_NC] = nc
         ints[I_COLUMNS] += 1
     else:
         _finish_sync(sigma, greal3, klist, amt, 0, q, g2_3, thr, kpos, cpos, klist, kc, P, alist, m, budget, cand,
-                     ints, flts)
+                     ints, flts, rate, shift)
     t = flts[F_T]
     nk = ints[I_NK]
     nc = ints[I_NC]
@@ -71,26 +79,43 @@ def avalanche(sigma, thr, thr_arr, active, eps, greal3, g64, g2_3, q, alist, sa,
     vec = np.zeros((0, 0), np.float64)
     respec = True  # the active set changed: its block's spectrum is needed anew
     while True:
+        if t >= t_end:
+            break  # the segment's end (synced there)
         # ---- interval data for the current active set
+        t_sync = min(flts[F_TS] + tspan, t_end)  # the drive's next sync (∞ for an avalanche)
         if m > 0:
             if respec:
                 lam, vec = block_spectrum(g64, alist, m)
             c = np.empty(m, np.float64)
+            d = np.zeros(m, np.float64)  # the drive γ̇ 1 in the eigenbasis
             for kk in range(m):
                 s = 0.0
                 for a in range(m):
                     s += vec[a, kk] * sa[a]
                 c[kk] = s
+                if driven:
+                    s = 0.0
+                    for a in range(m):
+                        s += vec[a, kk]
+                    d[kk] = rate * s
             t_off = t + exponential(rng, tau_off / m)
             rest = budget - flts[F_PNORM]
-            tau_b = budget_time(lam, c, rest, t_off - t) if rest > 0.0 else 0.0
+            if rest <= 0.0:
+                tau_b = 0.0
+            elif driven:
+                tau_b = budget_time_forced(lam, c, d, rest, t_off - t)
+            else:
+                tau_b = budget_time(lam, c, rest, t_off - t)
             horizon = t_off if tau_b >= t_off - t else t + tau_b
+            if t_sync < horizon:
+                horizon = t_sync
         else:
             c = np.zeros(0, np.float64)
+            d = np.zeros(0, np.float64)
             t_off = math.inf
-            horizon = math.inf
-            if nc == 0:
-                break  # no active site, nothing unstable: the avalanche is over
+            horizon = t_sync
+            if nc == 0 and not driven:
+                break  # no active site, nothing unstable: the avalanche is over (a segment: arrested)
         de = np.zeros(m, np.float64)
         snew = np.empty(m, np.float64)
         # ---- thinning: proposals at rate nc/τon until one is accepted or the horizon comes
@@ -103,8 +128,12 @@ def avalanche(sigma, thr, thr_arr, active, eps, greal3, g64, g2_3, q, alist, sa,
                 break
             ints[I_PROPOSALS] += 1
             i = cand[int(uniform(rng) * nc)]
-            advance(lam, vec, c, None, tp - t, snew, de)
-            val = _stress_now(i, sigma, g64, kc, P, nk, alist, kpos, de, m)
+            if driven:
+                advance(lam, vec, c, d, tp - t, snew, de)
+                val = _stress_now(i, sigma, g64, kc, P, nk, alist, kpos, de, m, rate * (tp - flts[F_TS]))
+            else:
+                advance(lam, vec, c, None, tp - t, snew, de)
+                val = _stress_now(i, sigma, g64, kc, P, nk, alist, kpos, de, m)
             if val > threshold_at(thr, i):
                 site = i
                 break
@@ -125,7 +154,10 @@ def avalanche(sigma, thr, thr_arr, active, eps, greal3, g64, g2_3, q, alist, sa,
         t1 = tp if site >= 0 else horizon
         # ---- bring the active sites to t1
         if m > 0:
-            advance(lam, vec, c, None, t1 - t, snew, de)
+            if driven:
+                advance(lam, vec, c, d, t1 - t, snew, de)
+            else:
+                advance(lam, vec, c, None, t1 - t, snew, de)
             pn = 0.0
             for a in range(m):
                 P[kpos[alist[a]]] += de[a]
@@ -161,7 +193,7 @@ def avalanche(sigma, thr, thr_arr, active, eps, greal3, g64, g2_3, q, alist, sa,
                 nk += 1
                 alist_new = alist[m - 1:m]
                 nc = _relist(sigma, greal3, q, g2_3, alist_new, 1, thr, kpos, (budget * (1.0 + _SLACK)) ** 2,
-                             cand, cpos, nc, klist, nk, active, g00, P)
+                             cand, cpos, nc, klist, nk, active, g00, P, shift)
                 ints[I_COLUMNS] += 1
         elif horizon == t_off:  # ---- deactivation of a uniformly chosen active site
             ints[I_DEACT] += 1
@@ -182,12 +214,12 @@ def avalanche(sigma, thr, thr_arr, active, eps, greal3, g64, g2_3, q, alist, sa,
                 for kk in range(nk):
                     pn += P[kk] * P[kk]
                 flts[F_PNORM] = math.sqrt(pn)
-            if cpos[j] < 0 and _k_candidate(j, sigma, thr, q, g00, P, kpos, (budget * (1.0 + _SLACK)) ** 2):
+            if cpos[j] < 0 and _k_candidate(j, sigma, thr, q, g00, P, kpos, (budget * (1.0 + _SLACK)) ** 2, shift):
                 cand[nc] = j
                 cpos[j] = nc
                 nc += 1
             do_sync = m == 0 or flts[F_PNORM] >= budget  # a kick may use up the budget
-        else:  # ---- the strain budget is used up
+        else:  # ---- the strain budget is used up, or the drive's sync (or the segment's end) is due
             ints[I_BUDGET] += 1
             do_sync = True
             respec = False  # same active set, same block
@@ -212,7 +244,7 @@ def avalanche(sigma, thr, thr_arr, active, eps, greal3, g64, g2_3, q, alist, sa,
                 return NEED_FFT
             csites = klist[:nk].copy()
             _finish_sync(sigma, greal3, csites, amt, nk, q, g2_3, thr, kpos, cpos, klist, kc, P, alist, m, budget,
-                         cand, ints, flts)
+                         cand, ints, flts, rate, shift)
             nk = ints[I_NK]
             nc = ints[I_NC]
     ints[I_M] = m
