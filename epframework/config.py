@@ -106,12 +106,13 @@ class NumericsConfig(CoreConfig):
     )
     scheme: Literal["auto", "euler", "exact"] = Field(
         "auto",
-        description="integration of the avalanche: euler = forward Euler with time step dt; exact = "
-        "continuous time, event by event (no time step: dt is ignored; rules that offer it: see "
-        "docs/architecture.md, The exact scheme); auto = exact where the rule's law and the driver allow "
+        description="integration of the avalanche (or of a time-driven driver's segments): euler = forward "
+        "Euler with time step dt; exact = continuous time, event by event (no time step: dt is ignored; "
+        "rules that offer it: see docs/architecture.md, The exact scheme; under strain_rate and stress "
+        "too, docs/rheology.md); auto = exact where the rule's law and the driver allow "
         "it (the quasistatic Picard family: faster and without dt bias, docs/performance.md), euler "
-        "otherwise (time-driven drivers, laws exact does not integrate); the scheme used is stored in "
-        "/numerics",
+        "otherwise (time-driven drivers unless exact is named, laws exact does not integrate); the scheme "
+        "used is stored in /numerics",
     )
     dtype: Literal["float64", "float32"] = "float64"
     fft_threshold: Union[NonNegativeInt, Literal["auto", "measured"]] = Field(

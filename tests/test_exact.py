@@ -567,19 +567,22 @@ def test_a_law_the_exact_scheme_cannot_integrate_is_refused_in_one_line(tmp_path
     assert "\n" not in msg and msg.startswith("numerics.scheme: exact") and "thermal" in msg
 
 
-def test_exact_with_a_time_driven_driver_is_refused_in_one_line(tmp_path):
-    """A finite strain rate runs segments of time by forward Euler (the time-driven scheme), not
-    avalanches: asking for the exact scheme there is refused before anything is written."""
+def test_exact_with_an_event_driven_rule_under_a_time_driven_driver_is_refused_in_one_line(tmp_path):
+    """The exact scheme integrates time-stepped laws, under every driver (quasistatic avalanches or
+    segments of time: tests/test_exact_driven.py); an event-driven rule under imposed stress asking
+    for it is refused before anything is written."""
     from epframework.config import validate_scene
     from epframework.errors import SceneError
     from epframework.simulation import Simulation
 
-    d = scene_dict(tmp_path / "sr.h5", scheme="exact", observables=[])
-    d["driver"] = {"name": "strain_rate", "rate": 0.01, "strain": 0.1, "transient_strain": 0.0}
+    d = scene_dict(tmp_path / "sr.h5", scheme="exact", observables=[{"name": "flow"}])
+    d["rule"] = {"name": "event_driven"}
+    d["kernel"] = {"name": "eshelby_normalized", "mode": "stress"}
+    d["driver"] = {"name": "stress", "stress": 0.5, "duration": 2.0, "sample_time": 1.0}
     with pytest.raises(SceneError) as e:
         Simulation(validate_scene(d)).run()
     msg = str(e.value)
-    assert "\n" not in msg and msg.startswith("numerics.scheme: exact") and "strain_rate" in msg
+    assert "\n" not in msg and msg.startswith("numerics.scheme") and "event" in msg, msg
     assert not (tmp_path / "sr.h5").exists()
 
 
@@ -629,8 +632,6 @@ def test_auto_resolves_to_exact_exactly_where_the_exact_scheme_applies(tmp_path,
 
 
 def test_auto_equals_an_explicit_exact_scene_bit_for_bit(tmp_path):
-    from reliability_helpers import assert_identical
-
     sims = []
     for name, num in (("auto", {}), ("exact", {"scheme": "exact"})):
         sims.append(run_scene(tmp_path / f"{name}.h5", shape=(12, 12), avalanches=200, transient=0.5, **num)[1])

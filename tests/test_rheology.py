@@ -29,7 +29,8 @@ PICARD = {"kernel": {"name": "eshelby", "kappa": 0.0}, "rule": {"name": "picard"
           "lattice": {"initial_stress": "compatible", "initial_std": 0.3}}
 EVENT = {"kernel": {"name": "eshelby_normalized", "mode": "stress"}, "rule": {"name": "event_driven"}, "numerics": {},
          "lattice": {"initial_stress": "compatible", "initial_std": 0.1}}
-FAMILIES = {"picard": PICARD, "event_driven": EVENT}
+PICARD_EXACT = {**PICARD, "numerics": {"dt": 0.05, "scheme": "exact"}}  # the same law in continuous time
+FAMILIES = {"picard": PICARD, "event_driven": EVENT, "picard_exact": PICARD_EXACT}
 
 
 def scene(fam, path, driver, shape=(16, 16), seed=1, rule=None, kernel=None, observables=None, **output):
@@ -197,6 +198,11 @@ CASES = {
     "strain_rate/picard": ("picard", {"name": "strain_rate", "rate": 0.02, "strain": 1.0, "transient_strain": 0.2,
                                       "sample_strain": 0.02}, None, {"name": "eshelby", "kappa": 1.0}),
     "stress/picard": ("picard", {"name": "stress", "stress": 0.85, "duration": 40.0, "sample_time": 0.5}, None, None),
+    "strain_rate/picard_exact": ("picard_exact", {"name": "strain_rate", "rate": 0.02, "strain": 1.0,
+                                                  "transient_strain": 0.2, "sample_strain": 0.02}, None,
+                                 {"name": "eshelby", "kappa": 1.0}),
+    "stress/picard_exact": ("picard_exact", {"name": "stress", "stress": 0.85, "duration": 40.0, "sample_time": 0.5},
+                            None, None),
     "stress/event_driven": ("event_driven", {"name": "stress", "stress": 0.8, "duration": 40.0, "sample_time": 0.5},
                             None, None),
     "stress/thermal": ("event_driven", {"name": "stress", "stress": 0.5, "duration": 40.0, "sample_time": 0.5},
@@ -238,7 +244,7 @@ def _child(scene, path):
 
 
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="needs fork and POSIX signals")
-@pytest.mark.parametrize("case", ["strain_rate/picard", "stress/thermal"])
+@pytest.mark.parametrize("case", ["strain_rate/picard", "strain_rate/picard_exact", "stress/thermal"])
 def test_sigkill_then_resume_is_bit_identical(tmp_path, case):
     fam, drv, rule, kernel = CASES[case]
     drv = {**drv, **({"strain": 3.0} if "strain" in drv else {"duration": 120.0})}

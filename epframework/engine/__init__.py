@@ -12,4 +12,4 @@ from .lattice import EventDrivenRule, EventScheme, ExactScheme, LatticeRule, Pic
 from .laws import Piece, switch_probability  # noqa: F401
 from .propagator import Propagator, add_column, add_columns_scan, initial_stress, scan_unstable, stream_pass  # noqa: F401
 from .rng import normal, uniform  # noqa: F401
-from .timed import KineticMonteCarlo, TimedLoad, TimedPicard, TimedScheme  # noqa: F401
+from .timed import KineticMonteCarlo, TimedExact, TimedLoad, TimedPicard, TimedScheme  # noqa: F401

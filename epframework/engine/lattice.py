@@ -448,12 +448,10 @@ class LatticeRule(ActivationRule):
     def prepare_timed(self, ctx: Any, mode: str, driver: str) -> None:
         """Build the timed scheme of this rule's family for ``mode`` (``rate`` or ``stress``); called
         by time-driven drivers at setup; refuses, in one line, a family that cannot run ``mode``."""
-        from .timed import TIMED_SCHEMES
+        from .timed import EXACT_TIMED_SCHEMES, TIMED_SCHEMES
 
-        if getattr(ctx.numerics, "scheme", "euler") == "exact":
-            raise SceneError(f"numerics.scheme: exact integrates quasistatic avalanches; driver.{driver} is "
-                             "time-driven and its segments are integrated by forward Euler in dt (use scheme euler)")
-        cls = TIMED_SCHEMES.get(self.family)
+        exact = getattr(ctx.numerics, "scheme", "euler") == "exact"  # setup has made the exact scheme the rule's
+        cls = (EXACT_TIMED_SCHEMES if exact else TIMED_SCHEMES).get(self.family)
         if cls is None:
             raise SceneError(f"driver.{driver}: rule.{self.plugin_name()} ({self.family} family) has no "
                              "time-driven scheme")

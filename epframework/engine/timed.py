@@ -9,6 +9,7 @@ family, which the driver asks for at setup (:meth:`LatticeRule.prepare_timed`):
   the rule's own law (``drive`` in ``engine/schemes/picard_template.py``), no separation into
   avalanches; under imposed stress (γ̇ = 0) a step that finds no site active or unstable means the
   system has arrested.
+  With ``numerics.scheme: exact`` (:class:`TimedExact`): the same dynamics in continuous time, no dt.
 - event-driven family (:class:`KineticMonteCarlo`): rejection-free kinetic Monte Carlo
   (``engine/schemes/kmc_template.py``): each site fails at the rate of the law's ``rate`` piece
   (:meth:`LatticeRule.rate_piece`; default: rate 1 above threshold, 0 below, i.e. the athermal rule
@@ -32,7 +33,7 @@ import numpy as np
 from ..errors import RunError, SceneError
 from ..interfaces import Event, Load
 from .codegen import specialize
-from .lattice import NEED_FFT, LatticeRule, Scheme, resolve_fft_threshold
+from .lattice import NEED_FFT, LatticeRule, Scheme
 from .laws import Piece
 
 ARRESTED, LIMIT = 3, 4
@@ -132,6 +133,58 @@ class TimedPicard(TimedScheme):
                      extra={"arrested": float(arrested), "loaded_strain": float(acc[1])})
 
 
+class TimedExact(TimedScheme):
+    """Segments of the time-stepped family in continuous time (``numerics.scheme: exact``): the exact
+    scheme's loop (:mod:`epframework.engine.exact`) run for the segment's duration from the current
+    active sites, every stress driven at γ̇ (finite strain rate) or not at all (imposed stress), with no
+    time step. Between events ``dΣ_A/dt = G_AA Σ_A + γ̇ 1`` is solved exactly; the sites active at a
+    segment's end stay active, and the next segment starts from them (the process is memoryless, so
+    the segments join into one continuous process in law, and a resumed run rebuilds every buffer
+    from the state). Under a strain rate the stresses are brought up to date (a sync) at least every
+    ``drive_margin/γ̇`` units of time; the candidate test carries that margin (``drive_margin``: 0.1 in
+    the stress units of the exact scheme's budget). Event: ``steps`` = events (switches and syncs);
+    ``duration`` = the segment's time, not rounded to any dt."""
+
+    name = "exact_driven"
+    family = "time_stepped"
+    modes = ("rate", "stress")
+    drive_margin = 0.1  # × the budget's stress scale: the drive's largest stress increase between syncs
+
+    def setup(self, rule, ctx):
+        """Use the exact scheme's buffers (free between segments)."""
+        self.base = rule.scheme
+        self.av = rule.scheme.av
+        self.margin = self.drive_margin * self.av.budget / 2.0  # av.budget = 2 × the stress scale
+
+    def run(self, rule, state, op, load):
+        """Integrate one segment exactly at the load's strain rate and return its Event."""
+        from .exact import DONE
+
+        thr_arr = state["threshold"]
+        thr = thr_arr
+        if rule.keeps_thresholds and rule.thresholds_uniform(state):
+            thr = thr_arr.dtype.type(thr_arr[0])
+        rate, duration = float(load.rate), float(load.duration)
+        tspan = self.margin / rate if rate > 0.0 else math.inf
+        status, size, events, t, nt, loaded = self.av.segment(state["sigma"], thr, state["active"], state["eps"],
+                                                              rate, duration, tspan, thr_arr)
+        c = state.counters
+        n = int(c["avalanches"])
+        if status != DONE:
+            raise RunError(f"segment {n}: more than numerics.max_steps = {self.base.max_steps} events within one "
+                           "segment; shorten the segment (driver.sample_strain or sample_time) or raise "
+                           "numerics.max_steps")
+        c["strain"] += loaded
+        c["time"] += t
+        arrested = t < duration
+        if arrested:
+            c["arrested"] = 1
+        if not math.isfinite(size):
+            raise RunError(f"segment {n}: non-finite stress (plastic strain {size})")
+        return Event(size=size, steps=events, duration=t, n_sites=nt,
+                     extra={"arrested": float(arrested), "loaded_strain": loaded})
+
+
 class KineticMonteCarlo(TimedScheme):
     """Segments of the event-driven family: rejection-free kinetic Monte Carlo, imposed stress only.
 
@@ -197,3 +250,4 @@ class KineticMonteCarlo(TimedScheme):
 
 
 TIMED_SCHEMES: dict[str, type[TimedScheme]] = {"time_stepped": TimedPicard, "event_driven": KineticMonteCarlo}
+EXACT_TIMED_SCHEMES: dict[str, type[TimedScheme]] = {"time_stepped": TimedExact}

@@ -31,7 +31,8 @@ class StrainRateConfig(PluginConfig):
     strain: PositiveFloat = Field(2.0, description="strain γ̇ t run (and measured) after the transient")
     transient_strain: NonNegativeFloat = Field(1.0, description="strain run first and not measured")
     sample_strain: PositiveFloat = Field(
-        0.01, description="strain per recorded segment (its duration sample_strain/γ̇ is rounded to whole steps dt)"
+        0.01, description="strain per recorded segment (its duration sample_strain/γ̇ is rounded to whole steps dt "
+        "by scheme euler, exact under scheme exact)"
     )
 
     @property
@@ -43,7 +44,8 @@ class StrainRateConfig(PluginConfig):
 class StrainRate(Driver):
     """Finite strain rate (time-stepped family): ``dΣ_i/dt = γ̇ + Σ_j G_ij n_j Σ_j``, no avalanches.
 
-    The run is a sequence of segments of ``sample_strain/γ̇`` time each (whole steps dt): first those
+    Forward Euler in dt, or in continuous time with ``numerics.scheme: exact``.
+    The run is a sequence of segments of ``sample_strain/γ̇`` time each (Euler: whole steps dt): first those
     that cover ``transient_strain`` (not measured), then those that cover ``strain``. Counters (engine):
     ``time``, ``strain`` (γ̇ t). The stress and strain-rate time series: observable ``flow``."""
 
@@ -83,7 +85,8 @@ class ImposedStressConfig(PluginConfig):
     name: Literal["stress"] = "stress"
     stress: float = Field(0.5, description="the mean stress Σ imposed (held exactly: needs a kernel with G_{q=0} = 0)")
     duration: PositiveFloat = Field(100.0, description="physical time run if the system does not arrest")
-    sample_time: PositiveFloat = Field(1.0, description="time per recorded segment (time-stepped: whole steps dt)")
+    sample_time: PositiveFloat = Field(1.0, description="time per recorded segment (time-stepped, scheme euler: "
+                                       "whole steps dt)")
     transient_time: NonNegativeFloat = Field(
         0.0, description="time from the start not measured (the flow summary averages the rest)"
     )
@@ -102,7 +105,7 @@ class ImposedStress(Driver):
     *arrests* (no site active or unstable, or — event-driven — no site with a non-zero failure rate):
     the run stops there and records it (``flow``: ``arrested``, ``arrest_strain``); or it flows
     for ``duration`` units of physical time, in segments of ``sample_time``. Time-stepped family:
-    the rule's own dynamics, dt steps; event-driven family: kinetic Monte Carlo with the rule's
+    the rule's own dynamics, dt steps (or continuous time: ``numerics.scheme: exact``); event-driven family: kinetic Monte Carlo with the rule's
     failure rates (athermal rules: rate 1 above threshold)."""
 
     Config = ImposedStressConfig
