@@ -192,7 +192,9 @@ def default_scheme_section(res, limits, b) -> list[str]:
             f"faster than at dt = 0.05 ({len(per)} sizes, 2D and 3D: {verdict}), and it has no dt bias: against "
             f"the fitted dt → 0 limit of Euler at L = {res['L']}, <x_min> {pct(*e['xmin_limit'])}%, flow stress "
             f"{pct(*e['stress_limit'])}%, P(x<0.05) {pct(*e['p_low_limit'])}% (float64), while Euler at "
-            "dt = 0.01 is biased by the amounts in the table of the dt → 0 limit below.", ""]
+            "dt = 0.01 is biased by the amounts in the table of the dt → 0 limit below. Under a strain rate or "
+            "an imposed stress `numerics.scheme: exact` can be asked for: its speed against Euler's dt bias "
+            "there is in docs/rheology.md.", ""]
 
 
 def exact_bench_section(b):

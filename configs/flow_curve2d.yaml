@@ -11,6 +11,6 @@ rule: {name: picard, tau_on: 1.0, tau_off: 1.0, sigma_th: 1.0}
 driver: {name: strain_rate, rate: 0.01, transient_strain: 10.0, strain: 4.0, sample_strain: 0.01}
 observables:
   - {name: flow}
-numerics: {dt: 0.05, dtype: float64}
+numerics: {dt: 0.05, dtype: float64}  # auto = Euler in dt here; scheme: exact runs with no dt (docs/rheology.md)
 output: {path: runs/flow_curve2d.h5}
 seed: 1
