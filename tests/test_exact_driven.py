@@ -57,7 +57,7 @@ def test_forced_strain_bound_bounds_the_strain_and_never_decreases(seed, m, scal
         assert b >= prev
         prev = b
     budget = 0.5 * ex.strain_bound(lam, c, d, taus[-1]) + 1e-12
-    tau = ex.budget_time_forced(lam, c, d, budget, taus[-1])
+    tau = ex.budget_time(lam, c, budget, taus[-1], d)
     assert 0.0 <= tau <= taus[-1] and ex.strain_bound(lam, c, d, tau) <= budget
     # with no forcing it is the unforced norm (the quasistatic avalanche's bound, which is exact)
     assert math.isclose(ex.strain_bound(lam, np.abs(c), np.zeros(m), 1.3), ex.strain_norm(lam, c, 1.3),

@@ -199,25 +199,6 @@ def strain_norm(lam, c, tau):
 
 
 @njit(cache=True)
-def budget_time(lam, c, budget, tmax):
-    """A τ ≤ ``tmax`` with ``strain_norm(τ) ≤ budget``: ``tmax`` if it is within the budget, else the
-    largest such τ to a relative 1e-4, from below (it only sets when the next sync comes)."""
-    if strain_norm(lam, c, tmax) <= budget:
-        return tmax
-    lo = 0.0
-    hi = tmax
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        if strain_norm(lam, c, mid) <= budget:
-            lo = mid
-        else:
-            hi = mid
-        if hi - lo <= 1e-4 * hi:
-            break
-    return lo
-
-
-@njit(cache=True)
 def strain_bound(lam, c, d, tau):
     """A bound of ``‖Δε_A(τ)‖₂`` under forcing (``d = Vᵀ b``) that does not decrease with τ:
     ``sqrt(Σ_k (|c_k| τ φ1(λ_k τ) + |d_k| τ² φ2(λ_k τ))²)``. Each mode's strain is
@@ -233,15 +214,25 @@ def strain_bound(lam, c, d, tau):
 
 
 @njit(cache=True)
-def budget_time_forced(lam, c, d, budget, tmax):
-    """As :func:`budget_time` under forcing ``d``: a τ ≤ ``tmax`` with ``strain_bound(τ) ≤ budget``."""
-    if strain_bound(lam, c, d, tmax) <= budget:
+def _strain_at(lam, c, d, tau):
+    """``strain_norm`` without forcing (``d`` None), ``strain_bound`` with it: both non-decreasing in τ."""
+    if d is None:
+        return strain_norm(lam, c, tau)
+    return strain_bound(lam, c, d, tau)
+
+
+@njit(cache=True)
+def budget_time(lam, c, budget, tmax, d=None):
+    """A τ ≤ ``tmax`` with ``strain_norm(τ) ≤ budget`` (under forcing ``d = Vᵀ b``: ``strain_bound(τ) ≤
+    budget``): ``tmax`` if it is within the budget, else the largest such τ to a relative 1e-4, from
+    below (it only sets when the next sync comes)."""
+    if _strain_at(lam, c, d, tmax) <= budget:
         return tmax
     lo = 0.0
     hi = tmax
     for _ in range(60):
         mid = 0.5 * (lo + hi)
-        if strain_bound(lam, c, d, mid) <= budget:
+        if _strain_at(lam, c, d, mid) <= budget:
             lo = mid
         else:
             hi = mid

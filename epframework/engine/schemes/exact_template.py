@@ -12,7 +12,7 @@ import numpy as np
 from numba import njit
 
 from epframework.engine.exact import (  # noqa: F401
-    _coords, _g_at, _finish_sync, _k_candidate, _relist, _stress_now, advance, block_spectrum, budget_time, budget_time_forced, exponential, DONE, NEED_FFT, TOO_MANY_EVENTS, I_M, I_NK, I_NC, I_NT, I_EVENTS, I_PROPOSALS, I_ACT, I_DEACT, I_SYNCS, I_COLUMNS, I_FFT, I_BUDGET, F_T, F_SIZE, F_PNORM, F_TS, _SLACK,
+    _coords, _g_at, _finish_sync, _k_candidate, _relist, _stress_now, advance, block_spectrum, budget_time, exponential, DONE, NEED_FFT, TOO_MANY_EVENTS, I_M, I_NK, I_NC, I_NT, I_EVENTS, I_PROPOSALS, I_ACT, I_DEACT, I_SYNCS, I_COLUMNS, I_FFT, I_BUDGET, F_T, F_SIZE, F_PNORM, F_TS, _SLACK,
 )
 from epframework.engine.propagator import threshold_at
 from epframework.engine.rng import uniform
@@ -103,7 +103,7 @@ def avalanche(sigma, thr, thr_arr, active, eps, greal3, g64, g2_3, q, alist, sa,
             if rest <= 0.0:
                 tau_b = 0.0
             elif driven:
-                tau_b = budget_time_forced(lam, c, d, rest, t_off - t)
+                tau_b = budget_time(lam, c, rest, t_off - t, d)
             else:
                 tau_b = budget_time(lam, c, rest, t_off - t)
             horizon = t_off if tau_b >= t_off - t else t + tau_b
