@@ -103,17 +103,12 @@ def test_budget_time_is_the_largest_time_within_the_budget():
     assert ex.budget_time(lam, c, 1e9, 3.0) == 3.0
 
 
-@settings(max_examples=40, deadline=None)
-@given(seed=st.integers(0, 2**31), nk=st.integers(1, 12), budget=st.floats(0.01, 5.0), dim=st.sampled_from([2, 3]),
-       random_kernel=st.booleans())
-def test_candidate_set_contains_every_site_that_can_be_above_threshold(seed, nk, budget, dim, random_kernel):
-    """The bound behind the thinning: after a sync pass with ``q = Σ_{j∈K} G²``, any pending strain
-    P on K with ‖P‖₂ ≤ B moves every site outside K by at most sqrt(q_i) B, so every site outside K
-    that P can put above its threshold is listed. Random K, P (of norm exactly B, the worst case),
-    thresholds and stresses on small 2D/3D lattices, Eshelby or random (G_q = −U(0, 1), symmetrized) kernels."""
+def sync_pass_case(rng, nk, dim, random_kernel=False):
+    """A small 2D/3D lattice (Eshelby kernel of random κ, or a random symmetrized one), a random set K of
+    ``nk`` sites, stresses U(0, 1) and thresholds U(0.8, 1.2), and the sync pass's empty buffers:
+    ``(op, n, g2, ks, kpos, sigma, thr, q, cand, cpos)``."""
     from epframework.engine.propagator import reflect
 
-    rng = np.random.default_rng(seed)
     shape = (12, 10) if dim == 2 else (6, 5, 4)
     if random_kernel:
         u = rng.uniform(0, 1, shape)
@@ -129,9 +124,19 @@ def test_candidate_set_contains_every_site_that_can_be_above_threshold(seed, nk,
     kpos[ks] = np.arange(nk)
     sigma = rng.uniform(0.0, 1.0, n)
     thr = rng.uniform(0.8, 1.2, n)
-    q = np.zeros(n)
-    cand = np.zeros(n, np.int64)
-    cpos = np.full(n, -1, np.int64)
+    return op, n, g2, ks, kpos, sigma, thr, np.zeros(n), np.zeros(n, np.int64), np.full(n, -1, np.int64)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31), nk=st.integers(1, 12), budget=st.floats(0.01, 5.0), dim=st.sampled_from([2, 3]),
+       random_kernel=st.booleans())
+def test_candidate_set_contains_every_site_that_can_be_above_threshold(seed, nk, budget, dim, random_kernel):
+    """The bound behind the thinning: after a sync pass with ``q = Σ_{j∈K} G²``, any pending strain
+    P on K with ‖P‖₂ ≤ B moves every site outside K by at most sqrt(q_i) B, so every site outside K
+    that P can put above its threshold is listed. Random K, P (of norm exactly B, the worst case),
+    thresholds and stresses on small 2D/3D lattices, Eshelby or random (G_q = −U(0, 1), symmetrized) kernels."""
+    rng = np.random.default_rng(seed)
+    op, n, g2, ks, kpos, sigma, thr, q, cand, cpos = sync_pass_case(rng, nk, dim, random_kernel)
     nc = ex.sync_pass(sigma, op.greal3, ks, np.zeros(nk), 0, q, g2, ks, nk, True, thr, kpos, budget**2, cand, cpos)
     listed = set(cand[:nc].tolist())
     for _ in range(20):

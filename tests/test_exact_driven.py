@@ -18,15 +18,13 @@ import scipy.stats
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from epframework.config import validate_scene
 from epframework.engine import Propagator
 from epframework.engine import exact as ex
-from epframework.engine.propagator import pad3
 from epframework.errors import RunError
-from epframework.simulation import Simulation
 from epframework.state import Streams
 
-from test_exact import eshelby_gq
+from test_exact import sync_pass_case
+from test_rheology import flow, run
 
 
 def scheme(op, tau_on=1.0, tau_off=1.0, seed=1, budget=2.0, max_events=10**6):
@@ -73,18 +71,7 @@ def test_candidate_set_with_the_drive_margin_contains_every_site_that_can_be_abo
     strain's sqrt(q_i) ‖P‖₂: every site outside K that a pending strain of norm B and any drive in
     [0, shift] can put above threshold is listed by the sync pass (worst cases: ‖P‖ = B, drive = shift)."""
     rng = np.random.default_rng(seed)
-    shape = (12, 10) if dim == 2 else (6, 5, 4)
-    op = Propagator(eshelby_gq(shape, float(rng.uniform(0, 1))))
-    n = op.n
-    g3 = np.ascontiguousarray(op.greal.reshape(pad3(op.shape)))
-    g2 = g3 * g3
-    g2[0, 0, 0] = 0.0
-    ks = rng.choice(n, size=nk, replace=False).astype(np.int64)
-    kpos = np.full(n, -1, np.int64)
-    kpos[ks] = np.arange(nk)
-    sigma = rng.uniform(0.0, 1.0, n)
-    thr = rng.uniform(0.8, 1.2, n)
-    q, cand, cpos = np.zeros(n), np.zeros(n, np.int64), np.full(n, -1, np.int64)
+    op, n, g2, ks, kpos, sigma, thr, q, cand, cpos = sync_pass_case(rng, nk, dim)
     nc = ex.sync_pass(sigma, op.greal3, ks, np.zeros(nk), 0, q, g2, ks, nk, True, thr, kpos, budget**2, cand, cpos,
                       0.0, shift)
     listed = set(cand[:nc].tolist())
@@ -171,18 +158,11 @@ def flow_scene(path, scheme="exact", rate=0.01, shape=(16, 16), strain=2.0, dt=0
             "observables": [{"name": "flow"}], "output": {"path": str(path)}}
 
 
-def run(d):
-    sim = Simulation(validate_scene(d))
-    sim.run(force=True)
-    return sim
-
-
 def flow_summary(path):
-    from ep_plugins.rheology import Flow
-
+    """test_rheology's ``flow`` (the summary and the series) and the scheme the run used."""
     with h5py.File(path, "r") as f:
-        g = f["observables/flow"]
-        return Flow.summarize(g), {k: g[k][()] for k in g}, str(f["numerics"].attrs["scheme"])
+        scheme = str(f["numerics"].attrs["scheme"])
+    return (*flow(path), scheme)
 
 
 @pytest.mark.parametrize("shape,dtype,tol", [((16, 16), "float64", 1e-11), ((6, 6, 6), "float64", 1e-11),
