@@ -120,7 +120,8 @@ def test_an_isolated_driven_site_crosses_at_the_closed_form_time_and_activates_a
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
 def test_an_active_driven_site_relaxes_to_the_closed_form_stress_and_strain(dtype):
     """One active site that never turns off (τoff huge), no coupling: dΣ/dt = γ̇ − g0 Σ, so
-    Σ(D) = Σ_ss + (Σ(0) − Σ_ss) e^{−g0 D} with Σ_ss = γ̇/g0 and ε(D) = Σ_ss D + (Σ(0) − Σ_ss)(1 − e^{−g0 D})/g0;
+    Σ(D) = Σ_ss + (Σ(0) − Σ_ss) e^{−g0 D} with Σ_ss = γ̇/g0 and
+    ε(D) = Σ_ss D + (Σ(0) − Σ_ss)(1 − e^{−g0 D})/g0;
     every other site gets the drive γ̇ D only. Several budget and drive syncs fall inside the segment.
     (g0 is the kernel's value in the run's dtype: the scheme integrates with that kernel in float64.)"""
     g0, rate, dur = float(dtype(0.8)), 0.3, 17.0

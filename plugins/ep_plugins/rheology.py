@@ -105,8 +105,8 @@ class ImposedStress(Driver):
     *arrests* (no site active or unstable, or — event-driven — no site with a non-zero failure rate):
     the run stops there and records it (``flow``: ``arrested``, ``arrest_strain``); or it flows
     for ``duration`` units of physical time, in segments of ``sample_time``. Time-stepped family:
-    the rule's own dynamics, dt steps (or continuous time: ``numerics.scheme: exact``); event-driven family: kinetic Monte Carlo with the rule's
-    failure rates (athermal rules: rate 1 above threshold)."""
+    the rule's own dynamics, dt steps (or continuous time: ``numerics.scheme: exact``); event-driven
+    family: kinetic Monte Carlo with the rule's failure rates (athermal rules: rate 1 above threshold)."""
 
     Config = ImposedStressConfig
     needs = ("sigma", "eps")
