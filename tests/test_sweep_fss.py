@@ -320,6 +320,31 @@ def test_fss_pools_seeds_through_observable_merge(kappa_dir):
     assert np.allclose(row["P"], counts / (samples * np.diff(edges)), rtol=1e-14, atol=0)
 
 
+def test_histograms_whose_edges_differ_by_round_off_merge_and_other_bins_are_refused():
+    """Records written on other machines: ``np.logspace`` there can give edges one ulp apart (the
+    128×128×4 slab's seed from another session did), which is the same binning; edges that differ
+    beyond round-off, or in number, are refused."""
+    from ep_plugins.observables import DistanceHistogram
+
+    edges = np.logspace(-6, 1, 141)
+    lin = np.linspace(0.0, 1.0, 11)
+
+    def group(log_edges, lin_edges=lin, c=1):
+        return {"log_edges": log_edges, "lin_edges": lin_edges, "log_counts": np.full(log_edges.size - 1, c),
+                "lin_counts": np.full(lin_edges.size - 1, c), "samples": np.array([c])}
+
+    ulp = edges.copy()
+    ulp[70:] = np.nextafter(ulp[70:], np.inf)
+    out = DistanceHistogram.merge([group(edges), group(ulp, c=2)])
+    assert np.array_equal(out["log_edges"], edges) and out["samples"][0] == 3
+    assert np.array_equal(out["log_counts"], np.full(140, 3))
+    for bad in (edges * (1 + 1e-9), np.logspace(-6, 1, 142)):
+        with pytest.raises(ValueError, match="different log_edges"):
+            DistanceHistogram.merge([group(edges), group(bad)])
+    with pytest.raises(ValueError, match="different lin_edges"):
+        DistanceHistogram.merge([group(edges), group(edges, np.linspace(0.0, 1.0, 12))])
+
+
 def test_a_campaign_summary_extended_by_a_later_part_fits_as_one_table(tmp_path):
     """collect_paper_summary.py --extend: joining the stored summary of the smaller sizes with that of a later
     part gives the per-size rows and the fits in N of the table made from all the runs at once."""

@@ -160,11 +160,14 @@ class DistanceHistogram(Observable):
 
     @classmethod
     def merge(cls, groups):
-        """Add the counts and samples of several runs (same bins)."""
-        out = {k: groups[0][k][()] for k in ("log_edges", "lin_edges")}
+        """Add the counts and samples of several runs (same bins: edges equal to round-off, since
+        ``np.logspace`` can differ by an ulp between machines and numpy builds; the first run's edges
+        are kept)."""
+        out = {k: np.asarray(groups[0][k][()]) for k in ("log_edges", "lin_edges")}
         for g in groups[1:]:
             for k in ("log_edges", "lin_edges"):
-                if not np.array_equal(out[k], g[k][()]):
+                e = np.asarray(g[k][()])
+                if e.shape != out[k].shape or not np.allclose(e, out[k], rtol=1e-12, atol=0.0):
                     raise ValueError(f"distance_histogram: cannot merge runs with different {k}")
         for k in ("log_counts", "lin_counts", "samples"):
             out[k] = sum(np.asarray(g[k][()]) for g in groups)
