@@ -1,6 +1,6 @@
 """Speed against error of the finite-strain-rate protocol: the exact scheme against forward Euler in dt.
 
-    python benchmarks/bench_flow_exact.py            # ~4 min (3.5 measured, 2 shared cores); writes results/bench_flow_exact.json
+    python benchmarks/bench_flow_exact.py            # 2–4 min (2 on idle cores, 3.5 on shared ones); writes results/bench_flow_exact.json
     python benchmarks/bench_flow_exact.py --quick    # ~20 s: L = 16, one rate, shorter runs; writes nothing
 
 2D Picard, Eshelby kernel (κ = 1), L = 32, driver ``strain_rate`` at γ̇ = 0.01 and 0.001: a transient
@@ -49,7 +49,9 @@ def run(path, scheme, dt, rate, L, strain, seed):
 
     with h5py.File(path, "r") as f:
         s = Flow.summarize(f["observables/flow"])
-    return s["stress"]["mean"], s["stress"]["sem"], wall
+        a = f["numerics"].attrs
+        counts = {k: int(a[k]) for k in ("activations", "proposals", "events", "syncs") if k in a}
+    return s["stress"]["mean"], s["stress"]["sem"], wall, counts
 
 
 def main(argv=None):
@@ -71,6 +73,8 @@ def main(argv=None):
                 sem = float(math.sqrt(sum(r[1] ** 2 for r in res)) / len(res))
                 wall = float(sum(r[2] for r in res))
                 row = {"rate": rate, "scheme": scheme, "dt": dt, "stress": mean, "sem": sem, "wall_s": wall}
+                if scheme == "exact":  # what the exact scheme spends: its counters, summed over the seeds
+                    row["counts"] = {k: sum(r[3][k] for r in res) for k in res[0][3]}
                 if ref is None:
                     ref = row
                 row["error"] = mean - ref["stress"]
@@ -89,6 +93,12 @@ def main(argv=None):
         err = "—" if r["scheme"] == "exact" else f"{r['error']:+.4f} ± {r['error_sem']:.4f}"
         print(f"| {r['rate']:g} | {name} | {r['stress']:.4f} ± {r['sem']:.4f} | {err} | {r['wall_s']:.1f} | "
               f"{r['time_ratio']:.2f} |")
+    for r in rows:
+        if "counts" in r:
+            c = r["counts"]
+            print(f"\nγ̇ = {r['rate']:g}, exact: {c['activations']} activations, "
+                  f"{c['proposals'] / c['activations']:.1f} thinning proposals and "
+                  f"{c['syncs'] / c['activations']:.2f} syncs per activation")
 
 
 if __name__ == "__main__":
