@@ -19,14 +19,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import time
 
 import common  # noqa: F401  (paths, plugin autoload off)
 import numpy as np
 import yaml
-
 from common import ROOT
+
 from epframework.config import validate_scene
 from epframework.engine import TimedLoad
 from epframework.simulation import Simulation

@@ -20,8 +20,7 @@ import numpy as np
 
 os.environ.setdefault("EPFRAMEWORK_DISABLE_PLUGIN_AUTOLOAD", "1")
 
-from ep_plugins.walkers import (GAUSS, PARETO, TRUNCATED, KickSampler, _Scratch, compiled, free_kicks,  # noqa: E402
-                                reset_kicks)
+from ep_plugins.walkers import GAUSS, PARETO, TRUNCATED, KickSampler, _Scratch, compiled, free_kicks, reset_kicks  # noqa: E402
 
 
 def numpy_free(x, ks, rng, steps):

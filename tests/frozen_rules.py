@@ -7,14 +7,13 @@ from __future__ import annotations
 
 import math
 
+import frozen_event_loop
+import frozen_picard_loop
 import numpy as np
 
 from epframework.api import ActivationRule, Event, RunError
 from epframework.engine import initial_stress
 from epframework.engine.lattice import LatticeRule, resolve_fft_threshold
-
-import frozen_event_loop
-import frozen_picard_loop
 
 NEED_FFT, TOO_MANY_STEPS = 1, 2
 

@@ -2,9 +2,9 @@
 relaxation, every site above threshold relaxes with the law's ``relax`` piece until none is left."""
 from numba import njit
 
-from epframework.engine.propagator import add_column
 from epframework.engine.laws import linear_relax as law_relax  # law
 from epframework.engine.laws import uniform_threshold as law_initial  # law
+from epframework.engine.propagator import add_column
 
 
 @njit(cache=True)

@@ -8,7 +8,6 @@ from typing import Literal
 
 import h5py
 import numpy as np
-
 from conftest import picard_scene
 
 ROOT = Path(__file__).parent.parent
@@ -78,9 +77,9 @@ def make_registry():
     the stress at a chosen avalanche, registered directly in a Registry."""
     from pydantic import Field
 
+    from ep_plugins.drivers import Quasistatic, QuasistaticConfig
     from epframework.api import FourierKernel, PluginConfig
     from epframework.registry import Registry
-    from ep_plugins.drivers import Quasistatic, QuasistaticConfig
 
     class UnstableConfig(PluginConfig):
         name: Literal["unstable_test"] = "unstable_test"

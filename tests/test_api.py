@@ -102,10 +102,9 @@ def test_import_stays_light():
 def test_submodule_imports_keep_the_functions():
     import types
 
+    import epframework
     from epframework.fss import sweep_table  # noqa: F401 - loads the submodules
     from epframework.sweep import plan  # noqa: F401
-
-    import epframework
 
     # the package attribute is the module, callable as the API function
     assert isinstance(ep.sweep, types.ModuleType) and callable(ep.sweep) and callable(ep.fss)

@@ -5,13 +5,6 @@ import signal
 
 import h5py
 import pytest
-
-from epframework import storage
-from epframework.config import validate_scene
-from epframework.errors import Interrupted, RunError
-from epframework.simulation import Simulation, resume_run
-from epframework.storage import WriteError
-
 from reliability_helpers import (
     assert_identical,
     checkpoint_avalanches,
@@ -21,6 +14,12 @@ from reliability_helpers import (
     scratch_files,
     small_scene,
 )
+
+from epframework import storage
+from epframework.config import validate_scene
+from epframework.errors import Interrupted, RunError
+from epframework.simulation import Simulation, resume_run
+from epframework.storage import WriteError
 
 
 class Stop(BaseException):

@@ -10,7 +10,6 @@ import time
 from pathlib import Path
 
 import h5py
-
 from reliability_helpers import cli_env
 from test_sweep_dask import SET, checkpoint_at, write_sweep
 

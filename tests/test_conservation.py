@@ -4,9 +4,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from ep_plugins.kernels import Eshelby, QuenchedRandom
 from epframework.engine import Propagator
 from epframework.simulation import Simulation
-from ep_plugins.kernels import Eshelby, QuenchedRandom
 
 
 def kernel_and_field():

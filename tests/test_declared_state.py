@@ -2,12 +2,11 @@
 fit is refused at validation in one line naming the parts, and a plugin that does not add what it
 declares is caught when the run is built."""
 import pytest
+from conftest import picard_scene
 
 from epframework.config import validate_scene
 from epframework.errors import PluginError, SceneError
 from epframework.simulation import Simulation
-
-from conftest import picard_scene
 
 
 def test_reset_rule_with_the_quasistatic_driver_is_refused_in_one_line():

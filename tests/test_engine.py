@@ -2,12 +2,12 @@
 propagation methods, any dimension."""
 import numpy as np
 import pytest
-
-from epframework.engine import Propagator, add_column, add_columns_scan, scan_unstable
-from epframework.simulation import Simulation
-from ep_plugins.kernels import Eshelby, QuenchedRandom
 from frozen_rules import FrozenPicard
 from reference_picard import reference_avalanche
+
+from ep_plugins.kernels import QuenchedRandom
+from epframework.engine import Propagator, add_column, add_columns_scan, scan_unstable
+from epframework.simulation import Simulation
 
 
 def run_state(scene, rule_class=None):

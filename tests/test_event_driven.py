@@ -10,13 +10,12 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from reliability_helpers import assert_identical, datasets, scratch_files
 
 from epframework import analysis
 from epframework.api import Load
 from epframework.config import validate_scene
 from epframework.simulation import Simulation, resume_run
-
-from reliability_helpers import assert_identical, datasets, scratch_files
 
 ORDERS = ["random", "extremal", "synchronous"]
 
@@ -58,8 +57,8 @@ def stable(state):
 @pytest.mark.parametrize("shape", [(16, 16), (8, 12), (6, 6, 4)])
 @pytest.mark.parametrize("mode", ["strain", "stress"])
 def test_normalized_kernel(shape, mode):
-    from epframework.engine import Propagator
     from ep_plugins.event_driven import EshelbyNormalized
+    from epframework.engine import Propagator
 
     gq = EshelbyNormalized(mode=mode).fourier(shape, np.random.default_rng(0))
     op = Propagator(gq)  # accepts G_0 = 0 (κ = 0)
@@ -78,8 +77,8 @@ def test_normalized_kernel(shape, mode):
 
 @pytest.mark.parametrize("kappa", [0.0, 0.5, 1.0, 3.0])
 def test_normalized_kernel_with_kappa(kappa):
-    from epframework.engine import Propagator
     from ep_plugins.event_driven import EshelbyNormalized
+    from epframework.engine import Propagator
 
     gq = EshelbyNormalized(kappa=kappa, mode="stress").fourier((10, 14), None)
     op = Propagator(gq)

@@ -481,10 +481,10 @@ def test_columns_and_fft_syncs_give_the_same_run_to_round_off(tmp_path):
 def test_resume_after_a_crash_is_bit_identical(tmp_path, dtype):
     """A run stopped at avalanche 137 (checkpoints every 25) and resumed gives the same file as the
     uninterrupted run: the exact scheme keeps nothing between avalanches outside State and Streams."""
+    from reliability_helpers import assert_identical, datasets, small_scene
+
     from epframework.config import validate_scene
     from epframework.simulation import Simulation, resume_run
-
-    from reliability_helpers import assert_identical, datasets, small_scene
 
     class Stop(BaseException):
         pass
@@ -524,12 +524,11 @@ def test_engine_laws_run_under_the_exact_scheme(case, tmp_path):
     exact scheme and under Euler at dt = 0.01 (the scene-assembled one with a wider spread, 0.4): same <x_min> within 3 combined error bars (Euler's
     bias at this dt, ≈ 1 %, is below the ≈ 2 % resolution), the identity <x_min> = κ<S>/N, and the
     stress equal to its exact recomputation."""
-    from epframework.analysis import block_sem
-    from epframework.simulation import Simulation
-
+    import h5py
     from lattice_laws import law_scene, plastic_strain, registry
 
-    import h5py
+    from epframework.analysis import block_sem
+    from epframework.simulation import Simulation
 
     reg = registry()
     if case == "random_thresholds":
@@ -558,10 +557,10 @@ def test_engine_laws_run_under_the_exact_scheme(case, tmp_path):
 
 
 def test_a_law_the_exact_scheme_cannot_integrate_is_refused_in_one_line(tmp_path):
+    from lattice_laws import law_scene, registry
+
     from epframework.errors import SceneError
     from epframework.simulation import Simulation
-
-    from lattice_laws import law_scene, registry
 
     reg = registry()
     d = law_scene("picard", tmp_path / "t.h5", rule={"name": "lattice_law", "onset": "thermal"})

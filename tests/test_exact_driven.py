@@ -17,14 +17,13 @@ import pytest
 import scipy.stats
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from test_exact import sync_pass_case
+from test_rheology import flow, run
 
 from epframework.engine import Propagator
 from epframework.engine import exact as ex
 from epframework.errors import RunError
 from epframework.state import Streams
-
-from test_exact import sync_pass_case
-from test_rheology import flow, run
 
 
 def scheme(op, tau_on=1.0, tau_off=1.0, seed=1, budget=2.0, max_events=10**6):

@@ -13,14 +13,6 @@ import numpy as np
 import pytest
 import yaml
 from click.testing import CliRunner
-
-from epframework import storage
-from epframework.cli import main
-from epframework.config import load_scene, validate_scene
-from epframework.errors import RunError, SceneError
-from epframework.simulation import Simulation, resume_run
-from epframework.storage import PAUSE_ENV, RunWriter, WriteError
-
 from reliability_helpers import (
     assert_identical,
     checkpoint_avalanches,
@@ -30,6 +22,13 @@ from reliability_helpers import (
     scratch_files,
     small_scene,
 )
+
+from epframework import storage
+from epframework.cli import main
+from epframework.config import load_scene, validate_scene
+from epframework.errors import RunError, SceneError
+from epframework.simulation import Simulation, resume_run
+from epframework.storage import PAUSE_ENV, RunWriter, WriteError
 
 
 class Stop(BaseException):

@@ -10,18 +10,11 @@ import os
 import random
 import signal
 import subprocess
-import sys
 import time
 
 import h5py
 import pytest
 import yaml
-
-from epframework.config import validate_scene
-from epframework.errors import RunError
-from epframework.simulation import Simulation, resume_run
-from epframework.storage import PAUSE_ENV, read_run
-
 from reliability_helpers import (
     assert_identical,
     checkpoint_avalanches,
@@ -31,6 +24,11 @@ from reliability_helpers import (
     scratch_files,
     small_scene,
 )
+
+from epframework.config import validate_scene
+from epframework.errors import RunError
+from epframework.simulation import Simulation, resume_run
+from epframework.storage import PAUSE_ENV, read_run
 
 pytestmark = pytest.mark.skipif(not hasattr(os, "fork"), reason="needs fork and POSIX signals")
 

@@ -8,12 +8,11 @@ import time
 import h5py
 import numpy as np
 import pytest
+from lattice_laws import LAWS, law_scene, plastic_strain, registry
+from reliability_helpers import assert_identical, datasets
 
 from epframework.analysis import block_sem
 from epframework.simulation import Simulation, resume_run
-
-from lattice_laws import LAWS, law_scene, plastic_strain, registry
-from reliability_helpers import assert_identical, datasets
 
 REG = registry()
 

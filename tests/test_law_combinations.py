@@ -6,11 +6,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from ep_plugins.lattice_law import ONSETS, RELAXATIONS, RENEWALS, SCHEMES
 from epframework.config import validate_scene
 from epframework.errors import SceneError
 from epframework.simulation import Simulation
-
-from ep_plugins.lattice_law import ONSETS, RELAXATIONS, RENEWALS, SCHEMES
 
 
 def scene(path, shape, rule, kernel, avalanches=6, seed=0):

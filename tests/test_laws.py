@@ -8,16 +8,15 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import picard_scene
+from frozen_rules import FrozenEventDriven, FrozenPicard
+from test_event_driven import ed_scene
 
 from epframework.api import Load
 from epframework.config import validate_scene
 from epframework.engine import codegen, laws
 from epframework.errors import SceneError
 from epframework.simulation import Simulation
-
-from conftest import picard_scene
-from frozen_rules import FrozenEventDriven, FrozenPicard
-from test_event_driven import ed_scene
 
 
 def run(scene_dict, rule_class=None):
@@ -221,7 +220,7 @@ def test_thresholds_set_by_hand_are_read_per_site(tmp_path):
 def test_a_scheme_from_outside_the_engine_plugs_in(tmp_path):
     """The seam: a Scheme subclass with its own template module, and a rule whose law fills its slots."""
     from epframework.api import Event
-    from epframework.engine import LatticeRule, Scheme
+    from epframework.engine import Scheme
 
     class Deterministic(Scheme):
         name = "deterministic"

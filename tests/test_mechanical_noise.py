@@ -3,14 +3,13 @@ synthetic walks of known Hurst exponent, a short real run, bit-identical resume.
 import h5py
 import numpy as np
 import pytest
+from conftest import picard_scene
+from reliability_helpers import ROOT, assert_identical, datasets, small_scene
 
+from ep_plugins.noise import MechanicalNoise, analyse, hill_tail, hurst, spread_sites
 from epframework.config import load_scene, validate_scene
 from epframework.errors import RunError, SceneError
 from epframework.simulation import Simulation, resume_run
-
-from conftest import picard_scene
-from ep_plugins.noise import MechanicalNoise, analyse, hill_tail, hurst, spread_sites
-from reliability_helpers import ROOT, assert_identical, datasets, small_scene
 
 NOISE = {"name": "mechanical_noise", "sites": 8}
 

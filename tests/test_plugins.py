@@ -2,7 +2,6 @@
 import os
 import subprocess
 import sys
-import textwrap
 
 import pytest
 
@@ -50,6 +49,7 @@ def test_third_party_plugin_found_and_usable(fake_dist, tmp_path):
     assert "eshelby" in reg.plugins("kernel")  # built-ins are there too
     # usable in a scene and in a run
     from conftest import picard_scene
+
     from epframework.simulation import Simulation
 
     data = picard_scene(shape=(8, 8), avalanches=50, transient=0.0, kernel={"name": "flat_test", "kappa": 1.0},

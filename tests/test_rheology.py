@@ -17,13 +17,12 @@ import time
 import h5py
 import numpy as np
 import pytest
+from reliability_helpers import assert_identical, cli_env, datasets, ep_cmd
 from scipy import stats
 
 from epframework.config import validate_scene
 from epframework.errors import EPError, Interrupted
 from epframework.simulation import Simulation, resume_run
-
-from reliability_helpers import assert_identical, cli_env, datasets, ep_cmd
 
 PICARD = {"kernel": {"name": "eshelby", "kappa": 0.0}, "rule": {"name": "picard"}, "numerics": {"dt": 0.05},
           "lattice": {"initial_stress": "compatible", "initial_std": 0.3}}

@@ -3,13 +3,12 @@ import copy
 
 import pytest
 import yaml
+from conftest import picard_scene
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from epframework.config import _loc_part, load_scene, validate_scene
 from epframework.errors import SceneError
-
-from conftest import picard_scene
 
 SECTIONS = ("lattice", "kernel", "rule", "driver", "observables", "numerics", "output", "seed", "description")
 FUZZ = settings(max_examples=300, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)

@@ -9,13 +9,12 @@ import signal
 import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from reliability_helpers import assert_identical, scratch_files, small_scene
+from test_scene_fuzz import names_a_field
 
 from epframework.config import load_scene
 from epframework.errors import EPError, Interrupted, SceneError
 from epframework.simulation import Simulation, resume_run
-
-from reliability_helpers import assert_identical, scratch_files, small_scene
-from test_scene_fuzz import names_a_field
 
 
 def interrupt_at(n):

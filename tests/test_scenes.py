@@ -5,11 +5,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import picard_scene
 
 from epframework.config import load_scene, validate_scene
 from epframework.errors import SceneError
-
-from conftest import picard_scene
 
 CONFIGS = sorted(p for p in (Path(__file__).parent.parent / "configs").glob("**/*.yaml") if "sweeps" not in p.parts)
 SWEEPS = sorted((Path(__file__).parent.parent / "configs" / "sweeps").glob("*.yaml"))
@@ -140,8 +139,8 @@ def test_transient_all_yielded_needs_a_plastic_strain():
     """Every rule shipped keeps ``eps``; a rule that does not (an external one) is refused when the driver is set up."""
     from types import SimpleNamespace
 
-    from epframework.state import State
     from ep_plugins.drivers import Quasistatic, QuasistaticConfig
+    from epframework.state import State
 
     st = State()
     st.add("sigma", np.zeros(16))

@@ -14,11 +14,10 @@ from pathlib import Path
 import h5py
 import pytest
 import yaml
+from reliability_helpers import assert_identical, cli_env, ep_cmd
 
 from epframework.errors import Interrupted, SceneError
 from epframework.sweep import DirectoryLock, dry_run, list_commands, plan, run_index, run_point, run_sweep
-
-from reliability_helpers import assert_identical, cli_env, ep_cmd
 
 ROOT = Path(__file__).parent.parent
 GRID = {"lattice.shape": [[12, 12], [16, 16]], "seed": [1, 2, 3]}

@@ -6,9 +6,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
-import yaml
 
 from epframework.errors import SceneError
 from epframework.fss import run_metrics, sweep_table
@@ -92,11 +92,10 @@ def test_sweep_runs_resumes_and_analyses(tmp_path):
 def test_never_yielded_is_the_fraction_of_sites_with_zero_plastic_strain(tmp_path):
     """A run stopped early keeps sites that never yielded; a long one has none; the table takes the largest."""
     import h5py
+    from conftest import picard_scene
 
     from epframework.config import validate_scene
     from epframework.simulation import Simulation
-
-    from conftest import picard_scene
 
     fr = {}
     for name, aval in (("short", 3), ("long", 4000)):
@@ -140,12 +139,11 @@ def test_plane_share_is_one_for_a_band_of_planes_and_scale_free(shape, axis, see
 def test_plane_share_of_a_run_is_that_of_its_final_plastic_strain(tmp_path):
     """``run_metrics`` reports plane_share of the stored final plastic strain, ``sweep_table`` the largest."""
     import h5py
+    from conftest import picard_scene
 
     from epframework.analysis import plane_share
     from epframework.config import validate_scene
     from epframework.simulation import Simulation
-
-    from conftest import picard_scene
 
     path = tmp_path / "r.h5"
     Simulation(validate_scene(picard_scene(shape=(16, 8), avalanches=300, transient=0.0, path=path))).run()
@@ -460,8 +458,8 @@ def test_a_run_record_with_mistyped_fields_is_skipped(tmp_path):
     """Fields of the wrong type (text for a number, a nested list for the counts, no lattice or no seed in the
     scene, a shape that is not a list of positive integers, no samples, edges that do not fit the counts,
     booleans for counts, nested avalanche sizes) are each one line, not a traceback."""
-    from epframework.fss import read_record, save_records
     from epframework.errors import RunError
+    from epframework.fss import read_record, save_records
 
     p = write_sweep(tmp_path, {"lattice.shape": [[6, 6]], "seed": [1]},
                     set={"driver.avalanches": 100, "driver.transient_strain": 0.5})

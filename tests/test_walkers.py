@@ -14,11 +14,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import special, stats
 
+from ep_plugins.walkers import GAUSS, PARETO, TRUNCATED, KickSampler, _Scratch, compiled, free_kicks
 from epframework.config import load_scene, validate_scene
 from epframework.errors import SceneError
 from epframework.simulation import Simulation
-
-from ep_plugins.walkers import GAUSS, PARETO, TRUNCATED, KickSampler, _Scratch, compiled, free_kicks
 
 ELL = -special.zeta(0.5) / math.sqrt(2.0 * math.pi)  # Milne length / σ = 0.5826
 

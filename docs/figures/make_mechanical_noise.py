@@ -22,9 +22,9 @@ import matplotlib  # noqa: E402
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from ep_plugins.noise import MechanicalNoise, detrend, displacement_stats, lags_for  # noqa: E402
 from epframework.config import load_scene  # noqa: E402
 from epframework.simulation import Simulation  # noqa: E402
-from ep_plugins.noise import MechanicalNoise, detrend, displacement_stats, lags_for  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 OUT = ROOT / "docs" / "figures"

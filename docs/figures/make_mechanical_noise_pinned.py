@@ -29,8 +29,8 @@ import matplotlib  # noqa: E402
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from epframework.sweep import plan  # noqa: E402
 from ep_plugins.noise import MechanicalNoise, detrend, displacement_stats, hill_tail, hurst  # noqa: E402
+from epframework.sweep import plan  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 OUT = ROOT / "docs" / "figures"

@@ -6,13 +6,13 @@ from __future__ import annotations
 
 from typing import Literal, Optional
 
-import numpy as np
 from pydantic import Field, NonNegativeFloat, PositiveFloat, model_validator
 
 from epframework.api import FourierKernel, PluginConfig, SceneError
 from epframework.engine import EventDrivenRule, laws
 
 from .kernels import Eshelby
+
 
 # --------------------------------------------------------------------------- kernel
 class EshelbyNormalizedConfig(PluginConfig):

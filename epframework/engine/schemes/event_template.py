@@ -6,13 +6,13 @@ law; everything else is the scheme, shared by every law of the event-driven fami
 """
 from numba import njit
 
+from epframework.engine.laws import abs_excess as law_excess  # law
+from epframework.engine.laws import abs_unstable as law_unstable  # law
+from epframework.engine.laws import noisy_drop as law_drop  # law
+from epframework.engine.laws import normal_threshold as law_initial  # law
+from epframework.engine.laws import normal_threshold as law_renew  # law
 from epframework.engine.propagator import add_column
 from epframework.engine.rng import uniform
-from epframework.engine.laws import abs_unstable as law_unstable  # law
-from epframework.engine.laws import abs_excess as law_excess  # law
-from epframework.engine.laws import noisy_drop as law_drop  # law
-from epframework.engine.laws import normal_threshold as law_renew  # law
-from epframework.engine.laws import normal_threshold as law_initial  # law
 
 RENEW_KICKS = False  # flag
 

@@ -12,12 +12,41 @@ import numpy as np
 from numba import njit
 
 from epframework.engine.exact import (  # noqa: F401
-    _coords, _g_at, _finish_sync, _k_candidate, _relist, _stress_now, advance, block_spectrum, budget_time, exponential, DONE, NEED_FFT, TOO_MANY_EVENTS, I_M, I_NK, I_NC, I_NT, I_EVENTS, I_PROPOSALS, I_ACT, I_DEACT, I_SYNCS, I_COLUMNS, I_FFT, I_BUDGET, F_T, F_SIZE, F_PNORM, F_TS, _SLACK,
+    _SLACK,
+    DONE,
+    F_PNORM,
+    F_SIZE,
+    F_T,
+    F_TS,
+    I_ACT,
+    I_BUDGET,
+    I_COLUMNS,
+    I_DEACT,
+    I_EVENTS,
+    I_FFT,
+    I_M,
+    I_NC,
+    I_NK,
+    I_NT,
+    I_PROPOSALS,
+    I_SYNCS,
+    NEED_FFT,
+    TOO_MANY_EVENTS,
+    _coords,
+    _finish_sync,
+    _g_at,
+    _k_candidate,
+    _relist,
+    _stress_now,
+    advance,
+    block_spectrum,
+    budget_time,
+    exponential,
 )
-from epframework.engine.propagator import threshold_at
-from epframework.engine.rng import uniform
 from epframework.engine.laws import keep_threshold as law_renew  # law
 from epframework.engine.laws import uniform_threshold as law_initial  # law
+from epframework.engine.propagator import threshold_at
+from epframework.engine.rng import uniform
 
 RENEW_CHANGES_THRESHOLD = False  # flag
 RENEW_KICKS = False  # flag

@@ -6,15 +6,14 @@ law; everything else is the scheme, shared by every event-driven law with a ``ra
 """
 import math
 
-import numpy as np
 from numba import njit
 
-from epframework.engine.propagator import _row_add
-from epframework.engine.rng import uniform
 from epframework.engine.laws import athermal_rate as law_rate  # law
 from epframework.engine.laws import noisy_drop as law_drop  # law
-from epframework.engine.laws import normal_threshold as law_renew  # law
 from epframework.engine.laws import normal_threshold as law_initial  # law
+from epframework.engine.laws import normal_threshold as law_renew  # law
+from epframework.engine.propagator import _row_add
+from epframework.engine.rng import uniform
 
 RENEW_KICKS = False  # flag
 

@@ -5,12 +5,12 @@ law; everything else is the scheme, shared by every law of the time-stepped fami
 """
 from numba import njit
 
-from epframework.engine.propagator import add_column, add_columns_scan, scan_unstable, threshold_at
 from epframework.engine.laws import delayed_onset as law_onset  # law
-from epframework.engine.laws import rate_offset as law_offset  # law
-from epframework.engine.laws import linear_relax as law_relax  # law
 from epframework.engine.laws import keep_threshold as law_renew  # law
+from epframework.engine.laws import linear_relax as law_relax  # law
+from epframework.engine.laws import rate_offset as law_offset  # law
 from epframework.engine.laws import uniform_threshold as law_initial  # law
+from epframework.engine.propagator import add_column, add_columns_scan, scan_unstable, threshold_at
 
 ONSET_EVERY_SITE = False  # flag
 RENEW_CHANGES_THRESHOLD = False  # flag

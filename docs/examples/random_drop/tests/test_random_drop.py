@@ -20,10 +20,11 @@ def test_found_through_its_entry_point():
 
 
 def test_one_failure_releases_a_fraction_in_range():
+    import yaml
+
     from epframework.api import Load
     from epframework.config import validate_scene
     from epframework.simulation import Simulation
-    import yaml
 
     d = yaml.safe_load((HERE / "scene.yaml").read_text())
     d["lattice"]["shape"] = [8, 8]
