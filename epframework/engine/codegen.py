@@ -26,12 +26,14 @@ import importlib.util
 import inspect
 import os
 import re
+import stat
 import sys
 import tempfile
 from pathlib import Path
 from types import ModuleType
 from typing import Mapping
 
+from ..errors import RunError
 from .laws import Piece
 
 _LAW = re.compile(r"^from [\w.]+ import \w+ as law_(\w+)  # law$", re.M)
@@ -40,21 +42,72 @@ _loaded: dict[str, ModuleType] = {}
 
 
 def cache_dir() -> Path:
-    """Where generated scheme modules live (created on first use)."""
+    """Where generated scheme modules live (created on first use, private to the user).
+
+    The directory holds code that is imported and numba's pickled compilations (``__pycache__``), which
+    are unpickled: it is used only when it and its ``__pycache__`` are owned by the user, are not
+    symbolic links and are not writable by group or others (:func:`_private`). A directory named by
+    ``$EPFRAMEWORK_CACHE_DIR`` that fails this is refused in one line; the default one (``~/.cache``,
+    or ``$TMPDIR/epframework-UID`` when that cannot be created) is replaced by a fresh private
+    temporary directory for this process (correct, only not shared with later processes)."""
+    global _fallback
     env = os.environ.get("EPFRAMEWORK_CACHE_DIR")
     if env:
-        d = Path(env)
-    elif os.environ.get("NUMBA_CACHE_DIR"):
+        d = Path(env) / "schemes"
+        try:
+            _make_private(d)
+        except OSError as e:
+            raise RunError(f"EPFRAMEWORK_CACHE_DIR={env}: cannot create {d} ({e.strerror or e})") from None
+        why = _unsafe(d) or _unsafe(d / "__pycache__")
+        if why:
+            raise RunError(f"EPFRAMEWORK_CACHE_DIR={env}: {why}; compiled code is loaded only from a private "
+                           f"directory")
+        return d
+    if os.environ.get("NUMBA_CACHE_DIR"):
         d = Path(os.environ["NUMBA_CACHE_DIR"]) / "epframework"
     else:
         d = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "epframework"
-    d = d / "schemes"
+    uid = os.getuid() if hasattr(os, "getuid") else "user"
+    for cand in (d / "schemes", Path(tempfile.gettempdir()) / f"epframework-{uid}" / "schemes"):
+        try:
+            _make_private(cand)
+        except OSError:
+            continue
+        if not (_unsafe(cand) or _unsafe(cand / "__pycache__")):
+            return cand
+    if _fallback is None:  # nothing shared is safe: a private directory for this process only
+        _fallback = Path(tempfile.mkdtemp(prefix="epframework-schemes-"))
+        _make_private(_fallback)
+        print(f"epframework: no private cache directory for compiled schemes ({d / 'schemes'}); "
+              f"using {_fallback} for this process (set EPFRAMEWORK_CACHE_DIR)", file=sys.stderr)
+    return _fallback
+
+
+_fallback: Path | None = None
+
+
+def _make_private(d: Path) -> None:
+    """Create ``d`` and its ``__pycache__`` (mode 0700 where they are new)."""
+    d.mkdir(mode=0o700, parents=True, exist_ok=True)
+    (d / "__pycache__").mkdir(mode=0o700, exist_ok=True)
+
+
+def _unsafe(d: Path) -> str:
+    """Why ``d`` may not hold code that is executed or unpickled ('' when it may): a symbolic link, not a
+    directory, owned by another user, or writable by group or others."""
     try:
-        d.mkdir(parents=True, exist_ok=True)
-    except OSError:
-        d = Path(tempfile.gettempdir()) / f"epframework-{os.getuid() if hasattr(os, 'getuid') else 'user'}" / "schemes"
-        d.mkdir(parents=True, exist_ok=True)
-    return d
+        st = d.lstat()
+    except OSError as e:
+        return f"{d}: {e.strerror or e}"
+    if stat.S_ISLNK(st.st_mode):
+        return f"{d} is a symbolic link"
+    if not stat.S_ISDIR(st.st_mode):
+        return f"{d} is not a directory"
+    if hasattr(os, "getuid") and st.st_uid != os.getuid():
+        return f"{d} is owned by another user (uid {st.st_uid})"
+    if st.st_mode & 0o022:
+        return f"{d} is writable by others (mode {stat.S_IMODE(st.st_mode):o})"
+    return ""
 
 
 def template_slots(template: str) -> tuple[list[str], list[str]]:
