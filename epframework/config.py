@@ -388,6 +388,11 @@ class StrictLoader(yaml.SafeLoader):
 
 StrictLoader.add_constructor("tag:yaml.org,2002:int", StrictLoader.construct_yaml_int)
 StrictLoader.add_constructor("tag:yaml.org,2002:float", StrictLoader.construct_yaml_float)
+# YAML 1.1 reads ``1e-6`` (an exponent without a dot) as a string; a person writing a small number means
+# a number, as YAML 1.2 does: such scalars resolve to floats (``1.0e-6``, ``1.5``, ``.inf`` already did)
+StrictLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float", re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"))
 
 
 def load_yaml(text: str) -> Any:
@@ -416,6 +421,9 @@ def format_validation_error(err: ValidationError, single: dict[str, str] | None 
         if msg.startswith("Value error, "):
             msg = msg[len("Value error, "):]
         msg = " ".join(str(msg).split())  # one line, whatever a validator put in its message
+        inp = e.get("input")
+        if isinstance(inp, float) and math.isnan(inp) and "nan" not in msg.lower():
+            msg = f"got NaN, which is not a number ({msg})"  # NaN fails every bound; say so, not 'should be ≥ 0'
         if loc:
             lines.append(f"{'.'.join(loc)}: {msg}")
         else:  # a model-level validator: our own messages start with their location (rule.name: ...)
