@@ -25,7 +25,10 @@ def _scene_data(scene: Any) -> tuple[dict, Path | None]:
     from .config import read_scene_dict
 
     if isinstance(scene, Mapping):
-        return json.loads(json.dumps(dict(scene))), None
+        try:
+            return json.loads(json.dumps(_plain(scene))), None
+        except (TypeError, ValueError) as e:
+            raise SceneError(f"scene: a value that is not a number, string, boolean, list or mapping ({e})") from None
     if isinstance(scene, Path) or (isinstance(scene, str) and "\n" not in scene and
                                    (scene.strip().endswith((".yaml", ".yml")) or Path(scene).is_file())):
         return read_scene_dict(scene), Path(scene).parent
@@ -43,14 +46,40 @@ def _scene_data(scene: Any) -> tuple[dict, Path | None]:
     raise SceneError(f"scene: give a path, a YAML string or a dict, got {type(scene).__name__}")
 
 
+def _plain(value: Any) -> Any:
+    """A value as the scene's JSON types: numpy scalars and arrays (``np.int64(50)``, ``np.float32``,
+    ``np.bool_``, an ``ndarray`` shape) become Python numbers, booleans and lists, recursively."""
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, Mapping):
+        return {_plain(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
 def _apply_overrides(data: dict, overrides: Mapping[str, Any] | list[str] | tuple[str, ...] | None) -> None:
     from .config import parse_override, set_dotted
 
-    if not overrides:
+    if overrides is None or (isinstance(overrides, (Mapping, list, tuple)) and not overrides):
         return
-    items = overrides.items() if isinstance(overrides, Mapping) else (parse_override(t) for t in overrides)
+    if isinstance(overrides, str) or not isinstance(overrides, (Mapping, list, tuple)):
+        raise SceneError(f"overrides: give a mapping {{'lattice.shape': [32, 32]}} or a list of 'key=value' "
+                         f"strings, got {type(overrides).__name__}")
+    if isinstance(overrides, Mapping):
+        items = list(overrides.items())
+    else:
+        bad = [t for t in overrides if not isinstance(t, str)]
+        if bad:
+            raise SceneError(f"overrides: a list of 'key=value' strings, got {type(bad[0]).__name__} {bad[0]!r}")
+        items = [parse_override(t) for t in overrides]
     for key, value in items:
-        set_dotted(data, key, value)
+        if not isinstance(key, str):
+            raise SceneError(f"overrides: keys are dotted field names (strings such as 'driver.avalanches'), "
+                             f"got {type(key).__name__} {key!r}")
+        set_dotted(data, key, _plain(value))
 
 
 def run(scene: Any, overrides: Mapping[str, Any] | list[str] | None = None, output: str | Path | None = None,

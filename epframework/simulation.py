@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import os
 import signal
 import sys
 import threading
@@ -14,7 +15,7 @@ from typing import Any, Callable
 import numpy as np
 
 from . import __version__
-from .errors import EPError, Interrupted, RunError
+from .errors import EPError, Interrupted, RunError, SceneError
 from .registry import Registry, get_registry
 from .state import Context, State, Streams
 
@@ -194,6 +195,11 @@ class Simulation:
         """
         from .storage import RunWriter
 
+        if output is not None:
+            out = os.fspath(output)
+            if out == "" or "\x00" in out:
+                raise SceneError(f"output: {'an empty path' if out == '' else 'a path with a NUL byte'} "
+                                 f"(give a run file such as runs/name.h5)")
         path = Path(output or self.scene.output.path)
         oc = self.scene.output
         self.every_s = oc.checkpoint_every_s if checkpoint_every_s is None else float(checkpoint_every_s)
