@@ -121,6 +121,8 @@ def _tau_mle_fixed(s: np.ndarray, s_min: float, s_max: float) -> tuple[float, fl
     w = math.log(s_max / s_min) if np.isfinite(s_max) else math.inf
     ubar = float(np.mean(np.log(s / s_min)))
     n = s.size
+    if not (ubar > 0.0 and math.isfinite(ubar)):  # every value at s_min: no exponent can be told
+        raise ValueError(f"fit_tau_mle: every size in [{s_min:g}, {s_max:g}] equals s_min")
     if not np.isfinite(w):
         beta = 1.0 / ubar  # Hill estimator
     else:
@@ -137,14 +139,24 @@ def _tau_mle_fixed(s: np.ndarray, s_min: float, s_max: float) -> tuple[float, fl
 
 
 def _ks_distance(s: np.ndarray, tau: float, s_min: float, s_max: float) -> float:
-    """Kolmogorov–Smirnov distance between the sorted values ``s`` and the fitted truncated law."""
+    """Kolmogorov–Smirnov distance between the sorted values ``s`` and the fitted truncated law.
+
+    The CDF is evaluated in ``u = ln(s/s_min)`` with ``expm1``, never as ``s**(1-τ)``: for sizes below 1
+    (plastic strains) and a steep fit that power overflows (a Python ``OverflowError``)."""
     a = 1.0 - tau
-    if abs(a) < 1e-12:
-        cdf = np.log(s / s_min) / math.log(s_max / s_min)
-    elif np.isfinite(s_max):
-        cdf = (s**a - s_min**a) / (s_max**a - s_min**a)
-    else:
-        cdf = 1.0 - (s / s_min) ** a
+    u = np.log(np.asarray(s, np.float64) / s_min)
+    with np.errstate(over="ignore", under="ignore", invalid="ignore"):
+        if abs(a) < 1e-12:
+            cdf = u / math.log(s_max / s_min)
+        elif np.isfinite(s_max):
+            w = math.log(s_max / s_min)
+            if a < 0.0:
+                cdf = np.expm1(a * u) / math.expm1(a * w)
+            else:  # divide through by e^{a w}: no overflow for large a w
+                cdf = np.exp(a * (u - w)) * np.expm1(-a * u) / math.expm1(-a * w)
+        else:
+            cdf = -np.expm1(a * u)
+    cdf = np.clip(np.nan_to_num(cdf, nan=1.0), 0.0, 1.0)
     n = s.size
     i = np.arange(1, n + 1)
     return float(max(np.max(i / n - cdf), np.max(cdf - (i - 1) / n)))
@@ -199,9 +211,14 @@ def fit_tau_mle(sizes: np.ndarray, s_min: float | None = None, s_max: float = ma
         cands = np.unique(data[np.unique(np.linspace(0, top - 1, n_candidates).astype(int))])
         best = None
         for c in cands:
-            r = fit_at(data, float(c))
+            try:
+                r = fit_at(data, float(c))
+            except ValueError:  # a degenerate window (every value at that s_min): not a candidate
+                continue
             if best is None or r[2] < best[3]:
                 best = (float(c), *r)
+        if best is None:
+            raise ValueError("fit_tau_mle: no candidate s_min leaves a window with distinct sizes")
         return best
 
     smin, tau, err, ks, n = choose(s)
@@ -209,9 +226,15 @@ def fit_tau_mle(sizes: np.ndarray, s_min: float | None = None, s_max: float = ma
            "s_max": float(s_max), "n": int(n), "ks": float(ks), "method": "mle-truncated-power-law"}
     if bootstrap > 0:
         rng = np.random.default_rng(seed)
-        taus = [choose(np.sort(rng.choice(s, s.size)))[1] for _ in range(bootstrap)]
-        out["tau_err"] = float(np.std(taus, ddof=1))
+        taus = []
+        for _ in range(bootstrap):
+            try:
+                taus.append(choose(np.sort(rng.choice(s, s.size)))[1])
+            except ValueError:  # a degenerate resample (possible for few distinct sizes): left out, counted
+                pass
+        out["tau_err"] = float(np.std(taus, ddof=1)) if len(taus) >= max(2, bootstrap // 2) else math.nan
         out["bootstrap"] = int(bootstrap)
+        out["bootstrap_failed"] = int(bootstrap - len(taus))
     return out
 
 

@@ -3,8 +3,10 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
-from epframework.analysis import fit_tau_mle, theta_windows
+from epframework.analysis import _ks_distance, fit_tau_mle, theta_windows
 
 
 def truncated_power_law(rng, n, tau, a, b):
@@ -133,3 +135,25 @@ def test_density_below_is_the_density_of_a_uniform_sample():
     w = edges[1:][edges[1:] <= 0.1 * (1 + 1e-9)].max()
     assert w <= 0.1 and density_below(edges, counts, x.size, 0.1)[0] == counts[edges[1:] <= w].sum() / (x.size * w)
     assert all(np.isnan(density_below(edges, counts, x.size, 1e-7)))
+
+
+def test_sizes_below_one_and_degenerate_resamples_do_not_overflow():
+    """Avalanche sizes measured as plastic strain are below 1 at small L, and many equal the smallest
+    value: the KS distance of a steep candidate was ``s_min**(1 - τ)`` in Python floats (OverflowError
+    in ``ep fss``), and a window whose values all equal s_min had no exponent (ZeroDivisionError)."""
+    rng = np.random.default_rng(3)
+    s = 0.01 * (1 - rng.random(4000)) ** (-1 / 0.3)
+    s[:3000] = 0.01
+    for s_max in (math.inf, 50.0):
+        r = fit_tau_mle(s, s_max=s_max, bootstrap=30, seed=1)
+        assert math.isfinite(r["tau"]) and abs(r["tau"] - 1.3) < 0.1 and math.isfinite(r["tau_err"])
+    with pytest.raises(ValueError, match="distinct sizes|equals s_min"):
+        fit_tau_mle(np.full(200, 0.02))
+
+
+@given(st.floats(0.05, 3.0), st.floats(1e-4, 1e4), st.floats(1.5, 1e6))
+def test_ks_distance_is_a_distance_for_every_exponent(tau, s_min, ratio):
+    s = np.sort(s_min * np.geomspace(1.0, ratio, 50))
+    for s_max in (math.inf, s_min * ratio):
+        d = _ks_distance(s, tau, s_min, s_max)
+        assert 0.0 <= d <= 1.0
