@@ -59,8 +59,11 @@ def summarize_run(path: str, registry: Any = None) -> dict[str, Any]:
     return info
 
 
-def _num(v: float, e: float | None = None) -> str:
-    """``v ± e`` with the error to 2 significant digits and the value to the same decimal place."""
+def _num(v: float | None, e: float | None = None) -> str:
+    """``v ± e`` with the error to 2 significant digits and the value to the same decimal place; a
+    quantity with no sample (``None``: a creep run that arrested in its transient) is "none measured"."""
+    if v is None:
+        return "none measured"
     if e is None or not math.isfinite(e) or e <= 0 or not math.isfinite(v):
         return f"{v:.6g}"
     d = max(0, 1 - int(math.floor(math.log10(e))))
