@@ -40,6 +40,8 @@ from .config import CoreConfig, format_validation_error, parse_override, read_sc
 from .errors import EPError, Interrupted, SceneError
 
 MAX_VALUES = 100_000  # a sweep file, its scene or an override expanding to more values than this is refused
+MAX_POINTS = 20_000  # a grid of more points than this is refused before it is planned (each is a validated scene)
+MAX_NAME_BYTES = 200  # a run name longer than this would not fit a file name (255 bytes) with .h5.partial etc.
 
 JOBQUEUE_TYPES = {"slurm": "SLURMCluster", "pbs": "PBSCluster", "sge": "SGECluster", "lsf": "LSFCluster",
                   "htcondor": "HTCondorCluster", "oar": "OARCluster", "moab": "MoabCluster"}
@@ -150,6 +152,10 @@ def plan(path: str | Path, overrides: dict[str, Any] | None = None) -> tuple[Swe
     for k, v in {**sweep.set, **(overrides or {})}.items():
         set_dotted(base, k, copy.deepcopy(v))
     keys = list(sweep.grid)
+    n_points = math.prod(len(sweep.grid[k]) for k in keys)
+    if n_points > MAX_POINTS:
+        raise SceneError(f"{path}: grid: {' × '.join(str(len(sweep.grid[k])) for k in keys)} = {n_points} points, "
+                         f"more than a sweep plans ({MAX_POINTS}); split it into several sweeps")
     runs = []
     for i, combo in enumerate(itertools.product(*[sweep.grid[k] for k in keys])):
         values = dict(zip(keys, combo))
@@ -161,6 +167,9 @@ def plan(path: str | Path, overrides: dict[str, Any] | None = None) -> tuple[Swe
         except SceneError as e:
             raise SceneError(f"{path}: run {run_name(values)}: {e}") from None
         name = run_name(values)
+        if len(name.encode()) > MAX_NAME_BYTES:
+            raise SceneError(f"{path}: grid values give a run name of {len(name.encode())} bytes ({name[:40]}...), "
+                             f"longer than a file name can hold ({MAX_NAME_BYTES}); use shorter grid values")
         runs.append({"index": i, "name": name, "values": values, "scene": scene,
                      "path": str(Path(sweep.output_dir) / f"{name}.h5")})
     names = [r["name"] for r in runs]
