@@ -363,6 +363,8 @@ def plugins(ctx: click.Context) -> None:
         return
     for info in reg.infos():
         click.echo(f"{info.family:<11} {info.name:<22} {info.distribution} {info.version:<8} {first_sentence(info.cls.__doc__)}")
+    for dist in sorted(reg.broken):
+        click.echo(f"{'(broken)':<11} {dist:<22} failed to load: see the line above")
 
 
 def first_sentence(doc: str | None) -> str:

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import importlib
 import os
+import sys
 from dataclasses import dataclass
 from importlib import metadata
 from typing import Any
@@ -39,6 +40,7 @@ class Registry:
         self._scene_model = None
         self._synced: list[Any] = []  # pluggy plugins whose classes are in _info
         self._origin: dict[int, tuple[str, str]] = {}  # id(plugin) -> (distribution, version)
+        self.broken: dict[str, str] = {}  # third-party packages that failed to load -> the one-line reason
 
     # ------------------------------------------------------------------ registration
     def register_module(self, module: Any, source: str, distribution: str = "", version: str = "") -> None:
@@ -100,8 +102,15 @@ class Registry:
                 continue
             try:
                 module = ep.load()
-            except Exception as e:  # a broken third-party plugin must say who it is
-                raise PluginError(f"entry point {ep.name} = {ep.value} ({dist}) failed to load: {e}") from e
+            except Exception as e:  # a broken third-party plugin must say who it is, and block nothing else
+                if dist == BUILTIN_DIST:
+                    raise PluginError(f"entry point {ep.name} = {ep.value} ({dist}) failed to load: {e}") from e
+                msg = (f"plugin package {dist or ep.value} (entry point {ep.name} = {ep.value}) failed to load and "
+                       f"is left out: {type(e).__name__}: {' '.join(str(e).split())} (fix or uninstall it; "
+                       f"{DISABLE_ENV}=1 loads the built-in plugins only)")
+                self.broken[dist or ep.value] = msg
+                print(f"epframework: {msg}", file=sys.stderr)
+                continue
             version = ep.dist.version if ep.dist is not None else ""
             self.register_module(module, source=f"entry point {ep.name} ({dist})", distribution=dist, version=version)
         for modname in filter(None, (m.strip() for m in os.environ.get(EXPLICIT_ENV, "").split(","))):
@@ -129,7 +138,8 @@ class Registry:
             return self._info[family][name]
         except KeyError:
             avail = ", ".join(sorted(self._info[family])) or "none"
-            raise PluginError(f"unknown {family} plugin {name!r}; available: {avail}") from None
+            broken = f" (left out, failed to load: {', '.join(sorted(self.broken))})" if self.broken else ""
+            raise PluginError(f"unknown {family} plugin {name!r}; available: {avail}{broken}") from None
 
     def get(self, family: str, name: str) -> type[Plugin]:
         """The class of one plugin."""
