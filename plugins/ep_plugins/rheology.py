@@ -10,16 +10,27 @@ import math
 from typing import Literal
 
 import numpy as np
-from pydantic import Field, NonNegativeFloat, PositiveFloat
+from pydantic import Field, NonNegativeFloat, PositiveFloat, model_validator
 
 from epframework.api import Driver, Observable, PluginConfig, SceneError, analysis
 
 from .event_driven import EventDriven, EventDrivenConfig
 
 
+MAX_SEGMENTS = 10**8  # recorded segments per run (each is a row of every time series: 10^8 is ~1 GB per series)
+
+
 def _segments(total: float, per: float) -> int:
     """Whole segments of length ``per`` that cover ``total`` (0 for total 0)."""
     return int(math.ceil(total / per - 1e-9)) if total > 0.0 else 0
+
+
+def _check_segments(total: float, per: float, fields: str) -> None:
+    """Refuse a run of more than :data:`MAX_SEGMENTS` segments (1e300 / 1e-300 overflowed to inf)."""
+    n = total / per
+    if not n <= MAX_SEGMENTS:
+        raise ValueError(f"{fields} give {n:.3g} segments, more than a run records ({MAX_SEGMENTS:.0e}); "
+                         f"use a longer segment or a shorter run")
 
 
 # --------------------------------------------------------------------------- finite strain rate
@@ -34,6 +45,12 @@ class StrainRateConfig(PluginConfig):
         0.01, description="strain per recorded segment (its duration sample_strain/γ̇ is rounded to whole steps dt "
         "by scheme euler, exact under scheme exact)"
     )
+
+    @model_validator(mode="after")
+    def _fits(self):
+        _check_segments(self.transient_strain + self.strain, self.sample_strain,
+                        "transient_strain + strain over sample_strain")
+        return self
 
     @property
     def avalanches(self) -> int:
@@ -91,6 +108,11 @@ class ImposedStressConfig(PluginConfig):
         0.0, description="time from the start not measured (the flow summary averages the rest)"
     )
 
+    @model_validator(mode="after")
+    def _fits(self):
+        _check_segments(self.duration, self.sample_time, "duration over sample_time")
+        return self
+
     @property
     def avalanches(self) -> int:
         """Measured segments (what progress bars count)."""
@@ -127,6 +149,10 @@ class ImposedStress(Driver):
         self.n_total = _segments(c.duration, c.sample_time)
         sigma = ctx.state["sigma"]
         shift = c.stress - float(np.mean(sigma, dtype=np.float64))
+        top = float(np.finfo(sigma.dtype).max) / 4  # room for the stress changes of the run itself
+        if not abs(c.stress) + float(np.max(np.abs(sigma), initial=0.0)) < top:
+            raise SceneError(f"driver.stress: {c.stress:g} does not fit the run's {sigma.dtype} stresses "
+                             f"(at most about {top:.3g}; numerics.dtype: float64 holds up to about 4e307)")
         sigma += sigma.dtype.type(shift)  # the stress step; a resumed run overwrites it with the checkpoint
         ctx.state.counters["strain"] += float(sigma.dtype.type(shift))
 

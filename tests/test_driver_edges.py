@@ -1,0 +1,38 @@
+"""Time-driven drivers at their edges: refused in one line naming the field, never an internal error."""
+import warnings
+
+import pytest
+import yaml
+
+from epframework.config import validate_scene
+from epframework.errors import SceneError
+from epframework.simulation import Simulation
+
+CREEP = yaml.safe_load(open("configs/creep2d.yaml"))
+FLOW = yaml.safe_load(open("configs/flow_curve2d.yaml"))
+
+
+def _with(scene, **driver):
+    return {**scene, "lattice": {**scene["lattice"], "shape": [16, 16]}, "driver": {**scene["driver"], **driver}}
+
+
+@pytest.mark.parametrize("scene, driver, field", [
+    (CREEP, {"duration": 1e300, "sample_time": 1e-300}, "driver.stress"),
+    (CREEP, {"duration": 1e300}, "driver.stress"),
+    (FLOW, {"strain": 1e300}, "driver.strain_rate"),
+    (FLOW, {"sample_strain": 1e-300}, "driver.strain_rate"),
+])
+def test_runs_of_more_segments_than_can_be_recorded_are_refused(scene, driver, field):
+    with pytest.raises(SceneError, match="segments, more than a run records") as e:
+        validate_scene(_with(scene, **driver))
+    assert str(e.value).startswith(field) and "\n" not in str(e.value)
+
+
+def test_an_imposed_stress_beyond_float32_names_the_field_without_warnings(tmp_path):
+    scene = _with(CREEP, stress=1e300)
+    scene["numerics"] = {**scene.get("numerics", {}), "dtype": "float32"}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the overflow of the cast printed four RuntimeWarning lines
+        with pytest.raises(SceneError, match=r"^driver.stress: 1e\+300 does not fit the run's float32"):
+            Simulation(validate_scene(scene)).run(output=str(tmp_path / "r.h5"))
+    assert not (tmp_path / "r.h5").exists()
