@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from ..errors import SceneError
 from .rng import normal, uniform
 
 SLOT_SIGNATURES = {
@@ -54,6 +55,11 @@ SLOT_SIGNATURES = {
     "renew": "(p, rng, i, sigma, thr) -> float",
     "rate": "(p, s, t) -> float",
 }
+
+
+class PieceError(SceneError, TypeError):
+    """A law piece that is not a module-level compiled function: a scene error (one line, no traceback)
+    that is also the TypeError it always was."""
 
 
 @dataclass(frozen=True)
@@ -80,7 +86,8 @@ class Piece:
     def __post_init__(self):
         py = getattr(self.fn, "py_func", None)
         if py is None or "<locals>" in py.__qualname__:
-            raise TypeError(f"law piece {self.fn!r}: must be a module-level @njit(cache=True) function")
+            raise PieceError(f"law piece {getattr(self.fn, '__qualname__', self.fn)!r}: must be a module-level "
+                             f"@njit(cache=True) function (docs/plugins.md), got {type(self.fn).__name__}")
         if not self.name:
             object.__setattr__(self, "name", py.__name__)
         object.__setattr__(self, "params", tuple(float(v) for v in self.params))
@@ -296,3 +303,80 @@ def athermal(failure_rate: float = 1.0) -> Piece:
 def arrhenius(failure_rate: float, temperature: float, alpha: float = 1.5) -> Piece:
     """Thermal activation: rate ``f0`` above threshold, ``f0 exp(−(σy − |Σ|)^α / T)`` below."""
     return Piece(arrhenius_rate, (failure_rate, temperature, alpha), name="arrhenius")
+
+
+# --------------------------------------------------------------------------- probing a law at build
+def _arity(slot: str) -> int:
+    return SLOT_SIGNATURES[slot].split(")")[0].count(",") + 1
+
+
+def probe_law(rule_name: str, pieces: dict[str, Piece], dtype: Any = np.float64) -> None:
+    """Refuse, in one line naming the rule and the piece, a law whose pieces do not do what their slot
+    and flags say: a wrong number of arguments, a body that does not compile for the slot's argument
+    types, a wrong return type, and — for the renewal and the initial thresholds, called here on a small
+    probe lattice with a stream of their own (the run's streams are not touched) — a piece that writes the
+    stress, writes another site's threshold, writes thresholds without ``changes_threshold=True`` or returns
+    a plastic strain without ``kicks=True``. Such laws ran silently wrong (a threshold written behind the
+    scheme's back leaves its list of unstable sites stale) or ended in a numba typing dump."""
+    import inspect
+
+    dt = np.dtype(dtype).type
+    for slot, piece in pieces.items():
+        if piece is None:
+            continue
+        sig_slot = "renew" if slot == "initial" else slot
+        if sig_slot not in SLOT_SIGNATURES:
+            continue
+        where = f"rule.{rule_name}: law piece {slot!r} ({piece.name})"
+        want = _arity(sig_slot)
+        try:
+            got = len(inspect.signature(piece.fn.py_func).parameters)
+        except (TypeError, ValueError):  # pragma: no cover - a builtin
+            got = want
+        if got != want:
+            raise SceneError(f"{where} takes {got} arguments; slot {sig_slot} is {sig_slot}{SLOT_SIGNATURES[sig_slot]}")
+        rng = np.array([0x9E3779B97F4A7C15, 0xBF58476D1CE4E5B9, 0x94D049BB133111EB, 0x2545F4914F6CDD1D],
+                       dtype=np.uint64)
+        p = piece.array()
+        s_, t_ = dt(0.5), dt(1.0)
+        args = {"onset": (p, rng, s_, t_, 0.01), "offset": (p, rng, s_, t_, 0.01), "relax": (p, s_, 0.01),
+                "unstable": (p, s_, t_), "excess": (p, s_, t_), "drop": (p, rng, s_, t_), "rate": (p, s_, t_)}
+        if sig_slot != "renew":
+            out = _call(where, sig_slot, piece, args[sig_slot])
+            boolean = sig_slot in ("onset", "offset", "unstable")
+            if boolean and not isinstance(out, (bool, np.bool_)):
+                raise SceneError(f"{where} returns {type(out).__name__}; slot {sig_slot} returns a bool")
+            if not boolean and (isinstance(out, (bool, np.bool_)) or not isinstance(out, (float, int, np.number))):
+                raise SceneError(f"{where} returns {type(out).__name__}; slot {sig_slot} returns a float")
+            continue
+        for i in (1, 2):
+            sigma = np.array([0.3, 0.6, 0.9, 1.2], dtype=dtype)
+            thr = np.ones(4, dtype=dtype)
+            s0, t0 = sigma.copy(), thr.copy()
+            out = _call(where, "renew", piece, (p, rng, i, sigma, thr))
+            if isinstance(out, (bool, np.bool_)) or not isinstance(out, (float, int, np.number)):
+                raise SceneError(f"{where} returns {type(out).__name__}; slot renew returns a float (an extra "
+                                 f"plastic strain, 0.0 for none)")
+            if not np.array_equal(sigma, s0):
+                raise SceneError(f"{where} writes sigma; a renewal may set thr[i] and return an extra plastic "
+                                 f"strain of site i (kicks=True), which the scheme propagates: it must not change "
+                                 f"the stress itself")
+            changed = np.flatnonzero(thr != t0)
+            if changed.size and set(changed.tolist()) != {i}:
+                raise SceneError(f"{where} writes the threshold of other sites than the one it renews (thr[i])")
+            if slot == "renew" and changed.size and not piece.changes_threshold:
+                raise SceneError(f"{where} writes thr[i] but does not declare changes_threshold=True (the scheme "
+                                 f"would keep a stale list of unstable sites)")
+            if slot == "renew" and float(out) != 0.0 and not piece.kicks:
+                raise SceneError(f"{where} returns a plastic strain ({float(out):g}) but does not declare kicks=True "
+                                 f"(it would be dropped)")
+
+
+def _call(where: str, slot: str, piece: Piece, args: tuple) -> Any:
+    """Call a compiled piece on probe arguments; a typing failure or an exception is one line."""
+    try:
+        return piece.fn(*args)
+    except Exception as e:  # numba's TypingError (a dump of many lines), or the piece's own error
+        first = next((ln.strip() for ln in str(e).splitlines() if ln.strip()), type(e).__name__)
+        raise SceneError(f"{where} fails on the arguments of slot {slot}{SLOT_SIGNATURES[slot]}: "
+                         f"{type(e).__name__}: {first[:200]}") from None
