@@ -7,9 +7,12 @@ so that an error names the plugin: ``kernel.eshelby.kappa: Input should be great
 """
 from __future__ import annotations
 
+import difflib
 import json
 import math
 import re
+import types
+import typing
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
@@ -401,11 +404,71 @@ def load_yaml(text: str) -> Any:
 
 
 # --------------------------------------------------------------------------- loading
-def format_validation_error(err: ValidationError, single: dict[str, str] | None = None) -> str:
+def _unwrap(t: Any) -> Any:
+    """The type inside ``Annotated[...]`` / ``Optional[...]``."""
+    while typing.get_origin(t) is typing.Annotated:
+        t = typing.get_args(t)[0]
+    args = [a for a in typing.get_args(t) if a is not type(None)]
+    if typing.get_origin(t) in (typing.Union, types.UnionType) and len(args) == 1:
+        return _unwrap(args[0])
+    return t
+
+
+def _models_of(t: Any) -> list[type[BaseModel]]:
+    t = _unwrap(t)
+    if isinstance(t, type) and issubclass(t, BaseModel):
+        return [t]
+    if typing.get_origin(t) in (typing.Union, types.UnionType):
+        return [m for a in typing.get_args(t) for m in _models_of(a)]
+    return []
+
+
+def _fields_at(model: Any, loc: tuple) -> list[str]:
+    """The field names of the model at a validation error's location (``()``: the scene itself), found
+    by walking the scene model: list indices, plugin tags of a family union, field names."""
+    t: Any = model
+    for part in loc:
+        t = _unwrap(t)
+        if isinstance(part, int):
+            args = typing.get_args(t)
+            if not args:
+                return []
+            t = args[0]
+            continue
+        models = _models_of(t)
+        if len(models) > 1:  # a family: the part is the plugin's tag
+            tagged = [m for m in models if "name" in m.model_fields and m.model_fields["name"].default == part]
+            if not tagged:
+                return []
+            t = tagged[0]
+            continue
+        if len(models) == 1 and part in models[0].model_fields:
+            t = models[0].model_fields[part].annotation
+            continue
+        return []
+    models = _models_of(t)
+    return list(models[0].model_fields) if len(models) == 1 else []
+
+
+def _hint(e: Any, model: Any) -> str:
+    """What to write instead: "did you mean" for an unknown key, the expected form for a mistyped value."""
+    kind, loc, inp = e.get("type"), tuple(e["loc"]), e.get("input")
+    if kind == "extra_forbidden" and model is not None and loc and isinstance(loc[-1], str):
+        near = difflib.get_close_matches(loc[-1], _fields_at(model, loc[:-1]), n=1, cutoff=0.6)
+        return f" (did you mean {near[0]!r}?)" if near else ""
+    if kind == "list_type" and isinstance(inp, (int, float, str)) and not isinstance(inp, bool):
+        if loc and loc[-1] == "shape":
+            return f" (a list of sizes, e.g. [{inp}, {inp}]; on the command line: --set lattice.shape=[{inp},{inp}])"
+        return f" (a list, e.g. [{inp}])"
+    return ""
+
+
+def format_validation_error(err: ValidationError, single: dict[str, str] | None = None, model: Any = None) -> str:
     """One ``dotted.location: message`` per problem, joined by ``; `` (one line).
 
     ``single`` maps a family key with one registered plugin to its name: pydantic gives no tag in
-    the location of a one-member union, so it is put back (``kernel.eshelby.kappa``).
+    the location of a one-member union, so it is put back (``kernel.eshelby.kappa``). ``model``: the
+    scene model, for the "did you mean" of an unknown key.
     """
     single = single or {}
     lines = []
@@ -424,6 +487,7 @@ def format_validation_error(err: ValidationError, single: dict[str, str] | None 
         inp = e.get("input")
         if isinstance(inp, float) and math.isnan(inp) and "nan" not in msg.lower():
             msg = f"got NaN, which is not a number ({msg})"  # NaN fails every bound; say so, not 'should be ≥ 0'
+        msg += _hint(e, model)
         if loc:
             lines.append(f"{'.'.join(loc)}: {msg}")
         else:  # a model-level validator: our own messages start with their location (rule.name: ...)
@@ -516,7 +580,7 @@ def validate_scene(data: dict, registry: Any = None) -> BaseModel:
     try:
         return model.model_validate(data, strict=True)
     except ValidationError as e:
-        raise SceneError(format_validation_error(e, getattr(model, "__single_plugin__", {}))) from None
+        raise SceneError(format_validation_error(e, getattr(model, "__single_plugin__", {}), model)) from None
     except RecursionError:
         raise SceneError("scene: nested too deeply (a recursive YAML alias?)") from None
     except Exception as e:  # a plugin validator that raised something else than ValueError
