@@ -23,9 +23,9 @@ def _fail(e: Exception, debug: bool) -> None:
 class _Progress:
     """A tqdm bar on a terminal; a plain line every ``every_s`` seconds otherwise (logs)."""
 
-    def __init__(self, total: int, transient: float, every_s: float):
+    def __init__(self, total: int, transient: float, every_s: float, bar: bool | None = None):
         self.total, self.transient, self.every_s = total, transient, every_s
-        self.tty = sys.stderr.isatty()
+        self.tty = sys.stderr.isatty() if bar is None else bar  # a Jupyter cell shows tqdm's text bar too
         self.bar = None
         self.last = time.monotonic()
         self.t0 = self.last
@@ -168,9 +168,9 @@ def run(ctx: click.Context, scene_path: str | None, overrides: tuple[str, ...], 
         sys.exit(1)
 
 
-def _progress_for(scene) -> _Progress:
+def _progress_for(scene, bar: bool | None = None) -> _Progress:
     return _Progress(scene.driver.avalanches, getattr(scene.driver, "transient_strain", math.nan),
-                     scene.output.progress_every_s)
+                     scene.output.progress_every_s, bar=bar)
 
 
 @main.command()

@@ -82,15 +82,29 @@ def _apply_overrides(data: dict, overrides: Mapping[str, Any] | list[str] | tupl
         set_dotted(data, key, _plain(value))
 
 
+def watched() -> bool:
+    """Whether a person is watching: stderr is a terminal, or this is a Jupyter kernel (whose output
+    cell shows a text progress bar). Batch jobs, pipes and CI are not watched."""
+    import sys
+
+    if getattr(sys.stderr, "isatty", lambda: False)():
+        return True
+    ip = sys.modules.get("IPython")
+    shell = getattr(ip, "get_ipython", lambda: None)() if ip is not None else None
+    return shell is not None and "ipykernel" in sys.modules and hasattr(shell, "kernel")
+
+
 def run(scene: Any, overrides: Mapping[str, Any] | list[str] | None = None, output: str | Path | None = None,
-        *, force: bool = False, progress: bool = False) -> Result:
+        *, force: bool = False, progress: bool | None = None) -> Result:
     """Run a scene and return its :class:`Result`.
 
     ``scene``: a path to a YAML file, a YAML string or a dict (the sections of ``docs/config.md``).
     ``overrides``: ``{"lattice.shape": [32, 32], "seed": 1}`` or ``["lattice.shape=[32,32]"]`` (the
     ``--set`` of ``ep run``). ``output``: the run file; by default a new file in a temporary directory
     (the scene's ``output.path`` is used only by ``ep run``). An existing ``output`` is refused unless
-    ``force``. ``progress``: print a progress line every ``output.progress_every_s`` seconds.
+    ``force``. ``progress``: a progress bar (in a terminal or a Jupyter cell; a line every
+    ``output.progress_every_s`` seconds elsewhere); ``None`` (default): shown when a person is watching
+    (:func:`watched`), silent in batch; ``False``: silent.
     """
     from .config import validate_scene
     from .simulation import Simulation
@@ -101,10 +115,10 @@ def run(scene: Any, overrides: Mapping[str, Any] | list[str] | None = None, outp
     if output is None:
         output = Path(tempfile.mkdtemp(prefix="ep-run-")) / "run.h5"
     prog = None
-    if progress:
+    if progress or (progress is None and watched()):
         from .cli import _progress_for
 
-        prog = _progress_for(sc)
+        prog = _progress_for(sc, bar=watched())
     sim = Simulation(sc)
     try:
         path = sim.run(output=str(output), force=force, progress=prog, handle_signals=False)
@@ -289,8 +303,11 @@ class Result:
             "units": "1/mu", "description": "Poisson error of P(x) (a lower bound: the x_i are correlated)"})
 
 
-def sweep(sweep: str | Path | Mapping[str, Any], jobs: int | None = None, quiet: bool = True) -> list[Result]:
+def sweep(sweep: str | Path | Mapping[str, Any], jobs: int | None = None, quiet: bool | None = None) -> list[Result]:
     """Run a sweep (a sweep YAML file, or its contents as a dict) and return the :class:`Result` of each run.
+
+    ``quiet``: no progress lines; ``None`` (default): the lines of ``ep sweep`` when a person is watching
+    (:func:`watched`: a terminal or a Jupyter cell), none in batch.
 
     Finished runs are skipped and interrupted ones resumed, as with ``ep sweep``. A dict's relative
     ``scene`` and ``output_dir`` are taken relative to the working directory.
@@ -306,6 +323,8 @@ def sweep(sweep: str | Path | Mapping[str, Any], jobs: int | None = None, quiet:
         tmp = Path(tempfile.mkdtemp(prefix="ep-sweep-")) / "sweep.yaml"
         tmp.write_text(yaml.safe_dump(d))
         sweep = tmp
+    if quiet is None:
+        quiet = not watched()
     runs = run_sweep(sweep, jobs=jobs, echo=(lambda m: None) if quiet else print)
     out = []
     for r in runs:
