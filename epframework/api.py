@@ -5,6 +5,9 @@ from .config import CoreConfig, LatticeConfig, NumericsConfig  # noqa: F401
 from .errors import EPError, PluginError, RunError, SceneError  # noqa: F401
 from .hookspecs import hookimpl  # noqa: F401
 from .interfaces import (  # noqa: F401
+    FSS_HISTOGRAM,
+    FSS_SIZES,
+    FSS_XMIN,
     ActivationRule,
     Driver,
     Event,
@@ -14,6 +17,7 @@ from .interfaces import (  # noqa: F401
     Observable,
     Plugin,
     PluginConfig,
+    kernel_kappa,
 )
 from .lattice import lattice_q2, pinned_sites, spread_sites  # noqa: F401
 from .state import Context, State, Streams  # noqa: F401

@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 
 from .analysis import block_means, block_sem, fit_power_law, fit_tau_mle, plane_share
+from .interfaces import FSS_HISTOGRAM, FSS_SIZES, FSS_XMIN, Observable
 from .storage import read_run, read_run_checked
 
 
@@ -58,24 +59,57 @@ def _window(edges: np.ndarray, counts: np.ndarray, samples: float, lo: float, hi
 
 RECORD_FORMAT = "epframework-run-record-1"
 RECORD_SUFFIX = ".run.json"
-_POOLED = ("distance_histogram", "avalanches")  # the observables whose runs the table pools
+
+
+def observable_classes(scene: dict[str, Any], labels: Any = (), registry: Any = None) -> dict[str, type[Observable]]:
+    """The observable classes of a run by group label, in scene order: the stored scene's (a dict)
+    ``observables`` entries, then any of ``labels`` (the groups of a file or record) that no entry
+    names, read by the plugin of that name (the default label). Plugins not installed (in ``registry``,
+    default the process-wide one) are left out."""
+    from .config import observable_label
+    from .registry import get_registry
+
+    plugins = (registry or get_registry()).plugins("observable")
+    out: dict[str, type[Observable]] = {}
+    entries = scene.get("observables") if isinstance(scene, dict) else None
+    for entry in entries if isinstance(entries, list) else []:
+        if isinstance(entry, dict) and entry.get("name") in plugins:
+            out.setdefault(observable_label(entry), plugins[entry["name"]])  # type: ignore[index]
+    for label in labels:
+        if label not in out and label in plugins:
+            out[label] = plugins[label]
+    return out
+
+
+def fss_inputs(groups: Any, classes: dict[str, type[Observable]]) -> dict[str, Any]:
+    """What the analysis takes from a run's observables (``Observable.fss_inputs``, by role), each role
+    from the first observable in scene order that gives it. ``groups``: label → the stored group, a
+    record's copy of it, or several runs' merge."""
+    out: dict[str, Any] = {}
+    for label, cls in classes.items():
+        if label in groups:
+            for role, value in cls.fss_inputs(groups[label]).items():
+                out.setdefault(role, value)
+    return out
 
 
 def run_record(path: str | Path) -> dict[str, Any]:
     """What the table needs of one complete run file, small enough to keep in a repository: the scene, the
     ``x_min`` mean, block sem and drift, the never-yielded fraction and plane share of the final plastic
-    strain, the run time, and the datasets of the two pooled observables (the histogram and the avalanche
-    sizes). A campaign run over several sessions or machines keeps these (:func:`save_records`, one
-    ``*.run.json`` per run) instead of the ``.h5`` files; :func:`sweep_table` reads either, and gives the
-    same table from the records as from the run files."""
+    strain, the run time, and the datasets the observables pool over seeds (``Observable.pooled``: the
+    histogram and the avalanche sizes of the built-in ones). A campaign run over several sessions or
+    machines keeps these (:func:`save_records`, one ``*.run.json`` per run) instead of the ``.h5`` files;
+    :func:`sweep_table` reads either, and gives the same table from the records as from the run files."""
     with read_run_checked(path) as f:
         scene = str(f.attrs["scene"])
-        x = np.asarray(f["observables/xmin/x_min"][()], dtype=np.float64)
-        h = f["observables/distance_histogram"]
-        hist = {k: np.asarray(h[k][()]) for k in h.keys()}
-        obs = {"distance_histogram": hist}
-        if "observables/avalanches/size" in f:
-            obs["avalanches"] = {"size": np.asarray(f["observables/avalanches/size"][()])}
+        groups = f["observables"] if "observables" in f else {}
+        classes = observable_classes(json.loads(scene), list(groups))
+        x = np.asarray(fss_inputs(groups, classes)[FSS_XMIN], dtype=np.float64)
+        obs = {}
+        for label, cls in classes.items():
+            kept = {k: np.asarray(groups[label][k][()]) for k in cls.pooled if label in groups and k in groups[label]}
+            if kept:
+                obs[label] = kept
         eps = f["checkpoint/state/eps"][()] if "checkpoint/state/eps" in f else None
         wall = float(f["checkpoint"].attrs.get("wall_s", np.nan)) if "checkpoint" in f else float("nan")
     shape = json.loads(scene)["lattice"]["shape"]
@@ -89,6 +123,21 @@ def run_record(path: str | Path) -> dict[str, Any]:
     return {"format": RECORD_FORMAT, "source": Path(path).name, "scene": scene, "wall_s": wall,
             "avalanches": int(x.size), "xmin": float(x.mean()), "xmin_err": block_sem(x), "xmin_drift": drift,
             "never_yielded": never, "plane_share": planes, "observables": obs}
+
+
+def _check_inputs(inputs: dict[str, Any]) -> None:
+    """Raise ``ValueError`` unless the pooled roles of a record are lists of numbers that fit."""
+    if FSS_HISTOGRAM not in inputs:
+        raise ValueError("no observable of the record gives the histogram of x")
+    edges, counts, samples = (np.asarray(a) for a in inputs[FSS_HISTOGRAM])
+    arrays = {"histogram edges": edges, "histogram counts": counts, "histogram samples": samples}
+    if FSS_SIZES in inputs:
+        arrays["avalanche sizes"] = np.asarray(inputs[FSS_SIZES])
+    for k, v in arrays.items():
+        if v.dtype.kind not in "iuf" or v.ndim != 1:
+            raise ValueError(f"{k} is not a list of numbers")
+    if samples.size == 0 or edges.size != counts.size + 1:
+        raise ValueError("the histogram needs samples and one more edge than counts")
 
 
 def write_record(record: dict[str, Any], path: str | Path) -> None:
@@ -122,21 +171,12 @@ def read_record(path: str | Path) -> dict[str, Any]:
     if not isinstance(r, dict) or r.get("format") != RECORD_FORMAT:
         raise RunError(f"{path}: not an epframework run record (format is not {RECORD_FORMAT})")
     try:
-        obs = {name: {k: np.asarray(v, dtype=np.float64 if name == "avalanches" else None) for k, v in g.items()}
-               for name, g in r["observables"].items()}
-        h = obs["distance_histogram"]
-        arrays = {f"distance_histogram {k}": h[k] for k in ("log_edges", "log_counts", "samples")}
-        if "avalanches" in obs:
-            arrays["avalanches size"] = obs["avalanches"]["size"]
-        for k, v in arrays.items():
-            if v.dtype.kind not in "iuf" or v.ndim != 1:
-                raise ValueError(f"{k} is not a list of numbers")
-        if h["samples"].size == 0 or h["log_edges"].size != h["log_counts"].size + 1:
-            raise ValueError("distance_histogram needs samples and one more log edge than log counts")
+        obs = {label: {k: np.asarray(v) for k, v in g.items()} for label, g in r["observables"].items()}
+        scene = json.loads(str(r["scene"]))
+        _check_inputs(fss_inputs(obs, observable_classes(scene, list(obs))))
         out = {**r, "observables": obs, "scene": str(r["scene"]), "avalanches": int(r["avalanches"])}
         for k in ("wall_s", "xmin", "xmin_err", "xmin_drift", "never_yielded", "plane_share"):
             out[k] = float("nan") if r[k] is None else float(r[k])
-        scene = json.loads(out["scene"])
         shape, _ = scene["lattice"]["shape"], scene["seed"]
         if not (isinstance(shape, list) and shape and all(type(n) is int and n > 0 for n in shape)):
             raise ValueError(f"lattice.shape {shape!r} is not a list of positive integers")
@@ -166,10 +206,9 @@ def run_metrics(run: str | Path | dict[str, Any], p0_window: tuple[float, float]
     rec = run if isinstance(run, dict) else run_record(run)
     scene = json.loads(rec["scene"])
     shape = scene["lattice"]["shape"]
-    h = rec["observables"]["distance_histogram"]
-    edges, counts, samples = np.asarray(h["log_edges"], float), np.asarray(h["log_counts"]), float(np.asarray(h["samples"])[0])
-    a = rec["observables"].get("avalanches")
-    sizes = np.asarray(a["size"], float) if a is not None else np.zeros(0)
+    inputs = fss_inputs(rec["observables"], observable_classes(scene, list(rec["observables"])))
+    edges, counts, samples = _histogram(inputs[FSS_HISTOGRAM])
+    sizes = np.asarray(inputs[FSS_SIZES], float) if FSS_SIZES in inputs else np.zeros(0)
     xm = rec["xmin"]
     p0, p0e = _window(edges, counts, samples, p0_window[0] * xm, p0_window[1] * xm)
     px, pxe = _window(edges, counts, samples, xm / math.sqrt(2), xm * math.sqrt(2))
@@ -190,6 +229,12 @@ def run_metrics(run: str | Path | dict[str, Any], p0_window: tuple[float, float]
             "S_mean_err": block_sem(sizes) if sizes.size else float("nan"),
             "S_c": float((sizes**2).mean() / sizes.mean()) if sizes.size else float("nan"), "_sizes": sizes,
             "_record": rec}
+
+
+def _histogram(h: tuple[Any, Any, Any]) -> tuple[np.ndarray, np.ndarray, float]:
+    """The role ``FSS_HISTOGRAM`` as (edges, counts, number of values counted)."""
+    edges, counts, samples = h
+    return np.asarray(edges, float), np.asarray(counts), float(np.asarray(samples).reshape(-1)[0])
 
 
 def size_distribution(sizes: np.ndarray, per_decade: int = 8) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -305,11 +350,13 @@ def collect_runs(directory: str | Path, skipped: list[str]) -> list[dict[str, An
                     skipped.append(f"{p}: incomplete run (checkpoint at avalanche {aval}), skipped; "
                                    f"continue it with: ep run --resume {p}")
                     continue
-                missing = [k for k in ("observables/xmin/x_min", "observables/distance_histogram/log_counts")
-                           if k not in f]
+                groups = f["observables"] if "observables" in f else {}
+                inputs = fss_inputs(groups, observable_classes(json.loads(f.attrs["scene"]), list(groups)))
+                missing = [what for role, what in ((FSS_XMIN, "x_min series"), (FSS_HISTOGRAM, "histogram of x"))
+                           if role not in inputs]
                 if missing:
-                    skipped.append(f"{p}: has no {', '.join(missing)} (the xmin and distance_histogram "
-                                   "observables), skipped")
+                    skipped.append(f"{p}: has no {' and no '.join(missing)} (none of its observables gives it; "
+                                   "the built-in ones: xmin, distance_histogram), skipped")
                     continue
                 scene = _normalized_scene(f.attrs["scene"])
         except Exception as e:  # noqa: BLE001 - any malformed file: one line, and the others still count
@@ -366,17 +413,15 @@ def split_series(runs: list[dict[str, Any]], by: tuple[str, ...] = ()) -> list[t
     return out
 
 
-def _pooled(records: list[dict[str, Any]]) -> dict[str, dict[str, np.ndarray]]:
-    """The pooled observables (histogram, avalanches) of the runs' records combined by their plugin's
-    ``Observable.merge`` (histogram counts added, series concatenated)."""
-    from .registry import get_registry
-
-    plugins = get_registry().plugins("observable")
-    out: dict[str, dict[str, np.ndarray]] = {}
-    for name in _POOLED:
-        if name in plugins and all(name in r["observables"] for r in records):
-            out[name] = plugins[name].merge([r["observables"][name] for r in records])
-    return out
+def _pooled(records: list[dict[str, Any]]) -> dict[str, Any]:
+    """The roles of ``Observable.fss_inputs`` of the seeds pooled: the ``pooled`` datasets of each
+    observable that every record has, combined by its plugin's ``Observable.merge`` (the built-ins:
+    histogram counts added, avalanche sizes concatenated)."""
+    scene = json.loads(records[0]["scene"])
+    classes = observable_classes(scene, list(records[0]["observables"]))
+    merged = {label: cls.merge([r["observables"][label] for r in records]) for label, cls in classes.items()
+              if cls.pooled and all(label in r["observables"] for r in records)}
+    return fss_inputs(merged, classes)
 
 
 def sweep_table(directory: str | Path, by: tuple[str, ...] = (), skipped: list[str] | None = None,
@@ -446,13 +491,12 @@ def _series_table(runs_in: list[Path | dict[str, Any]], **kw: Any) -> dict[str, 
         # the seeds pooled by the observables' own merge: histogram counts added (the pooled P(x) of the
         # figures), avalanche sizes concatenated
         pooled = _pooled([r["_record"] for r in rs])
-        h = pooled["distance_histogram"]
-        edges = np.asarray(h["log_edges"], float)
+        edges, counts, samples = _histogram(pooled[FSS_HISTOGRAM])
+        counts = np.asarray(counts, float)
         row["x"] = np.sqrt(edges[:-1] * edges[1:]).tolist()
-        counts, samples = np.asarray(h["log_counts"], float), float(np.asarray(h["samples"])[0])
         row["P"] = (counts / (samples * np.diff(edges))).tolist()
         row.update(_theta_by_window(np.asarray(row["x"]), np.asarray(row["P"]), counts, samples, edges, rs, row["P0"]))
-        row["_sizes"] = np.asarray(pooled["avalanches"]["size"], float) if "avalanches" in pooled else np.zeros(0)
+        row["_sizes"] = np.asarray(pooled[FSS_SIZES], float) if FSS_SIZES in pooled else np.zeros(0)
         sizes.append(row)
     fits = fits_in_n(sizes)
     aval = avalanche_exponents([(s["N"], len(s["shape"]), s["_sizes"]) for s in sizes])

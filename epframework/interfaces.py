@@ -107,8 +107,8 @@ class Kernel(Plugin, ABC):
 
     ``operator(ctx)`` is called once per run and returns the object the activation rule uses to
     redistribute stress. Lattice kernels derive from :class:`FourierKernel` and only give ``G_q``;
-    a walker system's "kernel" returns a kick sampler instead. A rule checks that the operator it gets
-    is of the kind it needs (see ``ActivationRule.requires``).
+    a walker system's "kernel" returns a kick sampler instead. A rule checks in its ``setup`` that the
+    operator it gets is of the kind it needs.
     """
 
     family = "kernel"
@@ -142,11 +142,10 @@ class ActivationRule(Plugin, ABC):
 
     ``setup`` allocates what the rule needs in the state (stresses, thresholds, activity flags...),
     ``distances`` returns the distance to threshold ``x_i`` of every site, which drivers and
-    observables use. ``requires`` is the operator type the rule works with.
+    observables use.
     """
 
     family = "rule"
-    requires: ClassVar[type | tuple[type, ...]] = object
     #: counters the rule adds to ``state.counters`` in ``setup`` and keeps up to date (e.g. ``("failures",)``);
     #: a scene whose driver needs a counter the rule does not keep is refused at validation
     counters: ClassVar[tuple[str, ...]] = ()
@@ -236,11 +235,20 @@ class Observable(Plugin):
     one value per event (resizable datasets), ``rec.write(name, array)`` for accumulated arrays.
 
     ``summarize(group)`` (a classmethod on the stored HDF5 group) gives the numbers ``ep show`` prints;
-    ``merge(groups)`` combines realizations (per-event series concatenate, histogram counts add).
+    ``merge(groups)`` combines realizations (per-event series concatenate, histogram counts add);
+    ``fss_inputs(data)`` says what the finite-size-scaling analysis (``ep fss``, the figures, the
+    P(x) line of ``ep show``) takes from the observable, and ``pooled`` which datasets it pools
+    over seeds. The core reads an observable's group only through these methods.
+
+    The group of an observable is ``/observables/<label>``: the scene entry's ``label``, by default
+    the plugin's name (two entries of one plugin need distinct labels).
     """
 
     family = "observable"
     steady_only: ClassVar[bool] = True
+    #: the datasets of the group that the finite-size-scaling analysis pools over the seeds of a
+    #: lattice size through :meth:`merge`; run records (``epframework.fss.run_record``) keep them
+    pooled: ClassVar[tuple[str, ...]] = ()
 
     def start(self, ctx: Context, rec: Recorder) -> None:
         """Keep the recorder (``self.rec``); declare units and descriptions with ``rec.describe``."""
@@ -275,6 +283,24 @@ class Observable(Plugin):
         return {}
 
     @classmethod
+    def fss_inputs(cls, data: Any) -> dict[str, Any]:
+        """What the finite-size-scaling analysis takes from this observable, by role (:data:`FSS_ROLES`):
+        ``FSS_XMIN``: the 1-d series of ``x_min`` before each measured load; ``FSS_HISTOGRAM``:
+        ``(edges, counts, samples)``, the distances ``x_i`` counted on log-spaced bins and the number of
+        values counted; ``FSS_SIZES``: the 1-d avalanche sizes. ``data`` is the stored group, a run
+        record's copy of the :attr:`pooled` datasets, or what :meth:`merge` made of several; a role
+        whose datasets are absent is left out. Default: none."""
+        return {}
+
+    @classmethod
+    def xarray_variables(cls, group: Any) -> dict[str, Any]:
+        """What ``Result.to_xarray`` shows of the stored group beyond (or instead of) its datasets:
+        ``xarray.DataArray`` objects by name; a dataset's name given here replaces that dataset, and
+        ``None`` leaves it out (a coordinate the observable attaches itself). The other datasets are
+        shown as they are (per-event series on the ``avalanche`` dimension). Default: none."""
+        return {}
+
+    @classmethod
     def merge(cls, groups: list[Any]) -> dict[str, np.ndarray]:
         """Default merge: concatenate every 1-d dataset of the groups (dimension scales left out)."""
         from .layout import is_scale
@@ -283,6 +309,20 @@ class Observable(Plugin):
         for key in [k for k in groups[0].keys() if not is_scale(groups[0][k])]:
             out[key] = np.concatenate([np.asarray(g[key]) for g in groups])
         return out
+
+
+#: the roles of :meth:`Observable.fss_inputs`
+FSS_XMIN = "xmin_series"
+FSS_HISTOGRAM = "x_histogram"
+FSS_SIZES = "avalanche_sizes"
+FSS_ROLES = (FSS_XMIN, FSS_HISTOGRAM, FSS_SIZES)
+
+
+def kernel_kappa(op: Any) -> float | None:
+    """κ = −G_(q=0) of a lattice operator (the kernel's ``G_q`` at q = 0, so ``G_(q=0) = −κ``); None
+    for an operator without ``G_q`` (a walker system's kick sampler)."""
+    gq = getattr(op, "gq", None)
+    return None if gq is None else -float(np.asarray(gq).flat[0])
 
 
 FAMILIES: dict[str, type[Plugin]] = {

@@ -5,14 +5,17 @@ import json
 import math
 from typing import Any
 
+import numpy as np
+
+from .fss import fss_inputs, observable_classes, run_metrics
+from .interfaces import FSS_HISTOGRAM, FSS_XMIN
 from .storage import read_run_checked
 
 
 def distance_metrics(path: str) -> dict[str, Any] | None:
     """P0, P(<x_min>) and θ of one run with their errors (definitions: ``epframework/fss.py``); None
-    when the run has no ``xmin`` series or no finished ``distance_histogram``."""
-    from .fss import run_metrics
-
+    when no observable of the run gives an ``x_min`` series and a finished histogram of x
+    (``Observable.fss_inputs``)."""
     try:
         m = run_metrics(path)
     except (KeyError, ValueError, ZeroDivisionError):
@@ -51,10 +54,11 @@ def summarize_run(path: str, registry: Any = None) -> dict[str, Any]:
                 info["observables"][name] = {"datasets": sorted(g.keys()), "note": f"plugin {plugin!r} not installed"}
                 continue
             info["observables"][name] = cls.summarize(g)
-        has_hist = "distance_histogram" in f["observables"] and "samples" in f["observables/distance_histogram"]
-        has_xmin = "xmin" in f["observables"] and f["observables/xmin"].get("x_min") is not None \
-            and f["observables/xmin/x_min"].shape[0] > 0
-    if has_hist and has_xmin:
+        groups = f["observables"]
+        inputs = fss_inputs(groups, observable_classes(info["scene"], list(groups), reg))
+        # the P(x) metrics need a finished histogram of x and a non-empty x_min series
+        has_metrics = FSS_HISTOGRAM in inputs and FSS_XMIN in inputs and np.size(inputs[FSS_XMIN]) > 0
+    if has_metrics:
         info["distance_metrics"] = distance_metrics(path)
     return info
 

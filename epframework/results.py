@@ -175,10 +175,16 @@ class Result:
                     {"units": "unknown", "description": f"{ds.name} (file without descriptions)"}
 
             n_all = int(f["checkpoint"].attrs["avalanches"]) if "checkpoint" in f else None
-            steady = None
-            if "observables" in f and "stress" in f["observables"] and "steady" in f["observables/stress"]:
-                steady = np.flatnonzero(f["observables/stress/steady"][()])
-            for gname, g in f.get("observables", {}).items():
+            n_measured = int(f["checkpoint"].attrs["measured"]) if "checkpoint" in f else None
+            # older files (no avalanche index): a series of one value per measured avalanche covers the
+            # last ones, since every driver's transient comes first
+            steady = np.arange(n_all - n_measured, n_all) if n_all is not None and n_measured is not None else None
+            groups = f.get("observables", {})
+            from .fss import observable_classes
+
+            classes = observable_classes(scene, list(groups))
+            for gname, g in groups.items():
+                own = classes[gname].xarray_variables(g) if gname in classes else {}
                 series = {k: ds for k, ds in g.items() if ds.maxshape == (None,) and k != INDEX}
                 index = g[INDEX][()] if INDEX in g else None
                 for k, ds in series.items():
@@ -194,15 +200,14 @@ class Result:
                             continue
                     variables[(gname, k)] = xr.DataArray(v, dims=(INDEX,), coords={INDEX: idx}, attrs=meta(ds))
                 for k, ds in g.items():
-                    if k in series or k == INDEX or ds.maxshape == (None,) or \
+                    if k in series or k == INDEX or ds.maxshape == (None,) or k in own or \
                             NOT_A_VARIABLE.encode() in bytes(ds.attrs.get("NAME", b"")):
                         continue
-                    if k in ("log_bin", "lin_bin", "log_edges", "lin_edges"):
-                        continue  # coordinates, set below
                     dims = tuple(_dim_name(ds, a, k) for a in range(ds.ndim))
                     variables[(gname, k)] = xr.DataArray(ds[()], dims=dims, attrs=meta(ds))
-                if "log_counts" in g and "samples" in g:
-                    self._histogram(g, gname, variables, meta)
+                for k, v in own.items():  # the observable's own view of its datasets (Observable.xarray_variables)
+                    if v is not None:
+                        variables[(gname, k)] = v
             if "checkpoint" in f and "state" in f["checkpoint"]:
                 st = f["checkpoint/state"]
                 names = [k for k, ds in st.items() if "CLASS" not in ds.attrs]
@@ -236,28 +241,6 @@ class Result:
                 ds[d].attrs = {"units": "1", "description": f"lattice coordinate along {d} (site index)"}
         ds.attrs = attrs
         return ds
-
-    @staticmethod
-    def _histogram(g, gname: str, variables: dict, meta) -> None:
-        import xarray as xr
-
-        from .analysis import density
-
-        total = float(g["samples"][0])
-        for kind in ("log", "lin"):
-            edges, counts = g[f"{kind}_edges"][()], g[f"{kind}_counts"][()]
-            centre = np.sqrt(edges[1:] * edges[:-1]) if kind == "log" else 0.5 * (edges[1:] + edges[:-1])
-            coords = {f"{kind}_bin": (f"{kind}_bin", centre, {"units": "mu", "description": f"centre of the {kind} bins of x"})}
-            variables[(gname, f"{kind}_counts")] = xr.DataArray(counts, dims=(f"{kind}_bin",), coords=coords,
-                                                                attrs=meta(g[f"{kind}_counts"]))
-            variables[(gname, f"{kind}_edges")] = xr.DataArray(edges, dims=(f"{kind}_edge",),
-                                                               attrs=meta(g[f"{kind}_edges"]))
-        le, lc = g["log_edges"][()], g["log_counts"][()]
-        c = {"log_bin": variables[(gname, "log_counts")].log_bin}
-        variables[(gname, "P")] = xr.DataArray(density(lc, le, total), dims=("log_bin",), coords=c, attrs={
-            "units": "1/mu", "description": "P(x): density of the x_i on the log bins (all measured configurations)"})
-        variables[(gname, "P_err")] = xr.DataArray(density(np.sqrt(lc), le, total), dims=("log_bin",), coords=c, attrs={
-            "units": "1/mu", "description": "Poisson error of P(x) (a lower bound: the x_i are correlated)"})
 
 
 def sweep(sweep: str | Path | Mapping[str, Any], jobs: int | None = None, quiet: bool = True) -> list[Result]:

@@ -7,7 +7,16 @@ from typing import Literal
 import numpy as np
 from pydantic import Field, PositiveFloat, PositiveInt, model_validator
 
-from epframework.api import Observable, PluginConfig, analysis, pinned_sites
+from epframework.api import (
+    FSS_HISTOGRAM,
+    FSS_SIZES,
+    FSS_XMIN,
+    Observable,
+    PluginConfig,
+    analysis,
+    kernel_kappa,
+    pinned_sites,
+)
 
 
 def _series(group, name, mask=None):
@@ -38,6 +47,11 @@ class XMin(Observable):
     def after_load(self, state, load):
         """Record ``x_min`` of the configuration about to be loaded."""
         self.rec.append("x_min", load.x_min)
+
+    @classmethod
+    def fss_inputs(cls, data):
+        """The ``x_min`` series."""
+        return {FSS_XMIN: np.asarray(data["x_min"][()], dtype=np.float64)} if "x_min" in data else {}
 
     @classmethod
     def summarize(cls, group):
@@ -76,6 +90,7 @@ class DistanceHistogram(Observable):
     """
 
     Config = DistanceHistogramConfig
+    pooled = ("log_edges", "log_counts", "lin_edges", "lin_counts", "samples", "log_bin", "lin_bin")
 
     def start(self, ctx, rec):
         """Set up the bins and declare the datasets."""
@@ -159,6 +174,43 @@ class DistanceHistogram(Observable):
         }
 
     @classmethod
+    def fss_inputs(cls, data):
+        """The log-binned histogram ``(log_edges, log_counts, samples)`` once it is written (at the end)."""
+        if not all(k in data for k in ("log_edges", "log_counts", "samples")):
+            return {}
+        return {FSS_HISTOGRAM: (np.asarray(data["log_edges"][()]), np.asarray(data["log_counts"][()]),
+                                np.asarray(data["samples"][()]))}
+
+    @classmethod
+    def xarray_variables(cls, group):
+        """The counts on their bin centres (coordinates ``log_bin``, ``lin_bin``), the edges, and the density
+        ``P`` with its Poisson error ``P_err`` on the log bins."""
+        if "log_counts" not in group or "samples" not in group:
+            return {}
+        import xarray as xr
+
+        def meta(ds):
+            return {k: str(ds.attrs[k]) for k in ("units", "description") if k in ds.attrs} or \
+                {"units": "unknown", "description": f"{ds.name} (file without descriptions)"}
+
+        total = float(group["samples"][0])
+        out = {"log_bin": None, "lin_bin": None}
+        for kind in ("log", "lin"):
+            edges, counts = group[f"{kind}_edges"][()], group[f"{kind}_counts"][()]
+            centre = np.sqrt(edges[1:] * edges[:-1]) if kind == "log" else 0.5 * (edges[1:] + edges[:-1])
+            coords = {f"{kind}_bin": (f"{kind}_bin", centre, {"units": "mu", "description": f"centre of the {kind} bins of x"})}
+            out[f"{kind}_counts"] = xr.DataArray(counts, dims=(f"{kind}_bin",), coords=coords,
+                                                 attrs=meta(group[f"{kind}_counts"]))
+            out[f"{kind}_edges"] = xr.DataArray(edges, dims=(f"{kind}_edge",), attrs=meta(group[f"{kind}_edges"]))
+        le, lc = group["log_edges"][()], group["log_counts"][()]
+        c = {"log_bin": out["log_counts"].log_bin}
+        out["P"] = xr.DataArray(analysis.density(lc, le, total), dims=("log_bin",), coords=c, attrs={
+            "units": "1/mu", "description": "P(x): density of the x_i on the log bins (all measured configurations)"})
+        out["P_err"] = xr.DataArray(analysis.density(np.sqrt(lc), le, total), dims=("log_bin",), coords=c, attrs={
+            "units": "1/mu", "description": "Poisson error of P(x) (a lower bound: the x_i are correlated)"})
+        return out
+
+    @classmethod
     def merge(cls, groups):
         """Add the counts and samples of several runs (same bins: edges equal to round-off, since
         ``np.logspace`` can differ by an ulp between machines and numpy builds; the first run's edges
@@ -188,6 +240,7 @@ class Avalanches(Observable):
     it is then recorded as ``plastic_strain`` and used for the identity."""
 
     Config = AvalanchesConfig
+    pooled = ("size",)
 
     def start(self, ctx, rec):
         """Store ``n_sites_total`` and ``kappa``; declare the datasets."""
@@ -198,7 +251,7 @@ class Avalanches(Observable):
         rec.describe("n_sites", "count", "distinct sites that yielded during the avalanche")
         rec.describe("plastic_strain", "1", "plastic strain Σ dσ of the avalanche (rules whose size is not it)")
         rec.group.attrs["n_sites_total"] = ctx.n_sites
-        kappa = getattr(ctx.op, "kappa", None)
+        kappa = kernel_kappa(ctx.op)
         if kappa is not None:
             rec.group.attrs["kappa"] = kappa
 
@@ -212,6 +265,11 @@ class Avalanches(Observable):
         ps = event.extra.get("plastic_strain")
         if ps is not None:
             r.append("plastic_strain", ps)
+
+    @classmethod
+    def fss_inputs(cls, data):
+        """The avalanche sizes."""
+        return {FSS_SIZES: np.asarray(data["size"][()], dtype=np.float64)} if "size" in data else {}
 
     @classmethod
     def summarize(cls, group):
