@@ -7,7 +7,7 @@ A walker scene only holds the arrays its plugins add: there is no lattice unless
 from __future__ import annotations
 
 import zlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -147,7 +147,6 @@ class Context:
     #: numerics.fft_threshold resolved once per run (auto / measured / a number) before the rule's
     #: setup, and stored with the run so a resume uses the same value; None: no FFT path
     fft_threshold: int | None = None
-    extras: dict[str, Any] = field(default_factory=dict)
 
     @property
     def n_sites(self) -> int:

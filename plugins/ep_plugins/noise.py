@@ -20,7 +20,7 @@ from typing import Literal, Union
 import numpy as np
 from pydantic import Field, NonNegativeInt, PositiveInt, field_validator
 
-from epframework.api import Observable, PluginConfig, RunError, pinned_sites
+from epframework.api import Observable, PluginConfig, RunError, kernel_kappa, pinned_sites
 from epframework.api import spread_sites as _spread_sites
 
 DATASET = "noise_{:03d}"  # one 1-d resizable dataset per test site, in the order of ``sites``
@@ -212,7 +212,7 @@ class MechanicalNoise(Observable):
                 ("the operator's g0 (a lattice kernel)" if g0 is None else "")
             raise RunError(f"observables.mechanical_noise needs {what}: the rule "
                            f"{type(ctx.rule).__name__} does not provide it (use rule picard)")
-        self.kappa = float(getattr(ctx.op, "kappa", 0.0))
+        self.kappa = kernel_kappa(ctx.op) or 0.0
         n = ctx.n_sites
         s = self.config.sites
         if s == "pinned":

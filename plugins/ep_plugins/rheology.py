@@ -12,7 +12,7 @@ from typing import Literal
 import numpy as np
 from pydantic import Field, NonNegativeFloat, PositiveFloat
 
-from epframework.api import Driver, Observable, PluginConfig, SceneError, analysis
+from epframework.api import Driver, Observable, PluginConfig, SceneError, analysis, kernel_kappa
 
 from .event_driven import EventDriven, EventDrivenConfig
 
@@ -117,7 +117,7 @@ class ImposedStress(Driver):
         ``stress``."""
         if not hasattr(rule, "prepare_timed"):
             raise SceneError(f"driver.stress: rule.{rule.plugin_name()} is not a lattice rule of the engine")
-        g0 = float(np.asarray(op.gq).flat[0])
+        g0 = -(kernel_kappa(op) or 0.0)
         if g0 != 0.0:
             raise SceneError(f"driver.stress: imposed stress needs a kernel that conserves stress (G_(q=0) = 0); "
                              f"kernel.{ctx.scene.kernel.name} has G_(q=0) = {g0:g} (kappa: 0, or mode: stress)")

@@ -276,7 +276,6 @@ class PowerLawKicks(Kernel):
 class WalkerRule(ActivationRule):
     """Common part of the walker rules: the state is ``x`` (one value per walker, ``lattice.shape = [N]``)."""
 
-    requires = KickSampler
     provides = ("x",)
     initial_hi: float = 1.0
     initial_lo: float = 0.0
