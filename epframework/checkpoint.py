@@ -25,11 +25,36 @@ import json
 import logging
 import math
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
 from .errors import RunError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .interfaces import Observable
+    from .state import Context, State, Streams
+
+
+class Checkpointed(Protocol):
+    """What a checkpoint reads of a run and puts back (:class:`epframework.simulation.Simulation`
+    gives it): the state, the streams, the observables by group label, the run time, the engine
+    statistics, the resolved FFT threshold (``ctx.fft_threshold``) and the run file's writer (for
+    its path in messages)."""
+
+    state: State
+    streams: Streams
+    ctx: Context
+    writer: Any
+    #: run time and engine statistics of the sessions before this one (set by :func:`restore`)
+    wall_before: float
+    stats_before: dict[str, float]
+
+    def labelled_observables(self) -> list[tuple[str, Observable]]: ...
+
+    def elapsed(self) -> float: ...
+
+    def engine_stats(self) -> dict[str, float]: ...
 
 log = logging.getLogger("epframework")
 
@@ -154,16 +179,16 @@ def check_finite(state: Any) -> None:
                 raise RunError(f"non-finite stress: state array {name!r} holds {a.flat[i].item()!r} at site {i}")
 
 
-def writer_for(sim: Any, reason: str):
+def writer_for(sim: Checkpointed, reason: str):
     """A function ``write(group, lengths)`` storing the simulation's current state in ``group``."""
 
     def write(g: Any, lengths: dict[str, dict[str, int]]) -> None:
         st = sim.state
-        _put_tree(g.require_group("state"), _lattice_shaped(st.arrays, tuple(sim.scene.lattice.shape)))
+        _put_tree(g.require_group("state"), _lattice_shaped(st.arrays, tuple(sim.ctx.shape)))
         streams = sim.streams.state_dict()
         _put_tree(g.require_group("compiled_streams"), streams["compiled"])
         _put_tree(g.require_group("observables"),
-                  {cfg.name: dict(obs.state_dict()) for obs, cfg in zip(sim.observables, sim.scene.observables)})
+                  {label: dict(obs.state_dict()) for label, obs in sim.labelled_observables()})
         c = st.counters
         a = g.attrs
         # strings as fixed-length ASCII: rewriting a variable-length string attribute leaves ~4 KiB of
@@ -185,12 +210,12 @@ def writer_for(sim: Any, reason: str):
     return write
 
 
-def restore(sim: Any, g: Any) -> dict[str, dict[str, int]]:
+def restore(sim: Checkpointed, g: Any) -> dict[str, dict[str, int]]:
     """Put the checkpoint ``g`` back into a freshly built simulation; return the dataset lengths.
 
     The checksum is verified first: a checkpoint changed after it was written (a flipped byte, an
     edited value) is refused and nothing of it is used. Any other malformation is one ``RunError``."""
-    w = getattr(sim, "writer", None)
+    w = sim.writer
     where = f"{w.path if w is not None else g.file.filename}: checkpoint"
     try:
         fmt = text(g.attrs.get("format", ""))
@@ -214,7 +239,7 @@ def restore(sim: Any, g: Any) -> dict[str, dict[str, int]]:
         raise RunError(f"{where} is malformed ({type(e).__name__}: {' '.join(str(e).split())})") from None
 
 
-def _restore(sim: Any, g: Any) -> dict[str, dict[str, int]]:
+def _restore(sim: Checkpointed, g: Any) -> dict[str, dict[str, int]]:
     st = sim.state
     saved = _get_tree(g["state"])
     if set(saved) != set(st.arrays):
@@ -236,8 +261,8 @@ def _restore(sim: Any, g: Any) -> dict[str, dict[str, int]]:
     compiled = {k: np.asarray(v, dtype=np.uint64) for k, v in _get_tree(g["compiled_streams"]).items()}
     sim.streams.load_state_dict({"numpy": json.loads(g.attrs["numpy_streams"]), "compiled": compiled})
     obs_saved = _get_tree(g["observables"]) if "observables" in g else {}
-    for obs, cfg in zip(sim.observables, sim.scene.observables):
-        obs.load_state_dict(obs_saved.get(cfg.name, {}))
+    for label, obs in sim.labelled_observables():
+        obs.load_state_dict(obs_saved.get(label, {}))
     sim.wall_before = float(g.attrs.get("wall_s", 0.0))
     sim.stats_before = {k: v for k, v in json.loads(g.attrs.get("engine_stats", "{}")).items()
                         if isinstance(v, (int, float))}

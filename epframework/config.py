@@ -11,7 +11,7 @@ import json
 import math
 import re
 from pathlib import Path
-from typing import Annotated, Any, Literal, Union
+from typing import Annotated, Any, Literal, Optional, Union
 
 import yaml
 from pydantic import (
@@ -22,6 +22,7 @@ from pydantic import (
     NonNegativeInt,
     PositiveFloat,
     PositiveInt,
+    PrivateAttr,
     ValidationError,
     create_model,
     field_validator,
@@ -168,10 +169,62 @@ def _family_type(family: str, configs: dict[str, type]) -> Any:
     return Annotated[Union[tuple(models)], Field(discriminator="name")]
 
 
+LABEL_PATTERN = r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$"
+
+
+def _labelled(config: type[BaseModel]) -> type[BaseModel]:
+    """An observable's config model with the scene's ``label`` key added (the core's, not the plugin's)."""
+    return create_model(
+        config.__name__, __base__=config, __module__=config.__module__,
+        label=(Optional[Annotated[str, Field(pattern=LABEL_PATTERN, max_length=100)]], Field(
+            None, description="name of the observable's HDF5 group /observables/<label> (default: the plugin's "
+            "name); two entries of one plugin need distinct labels")),
+    )
+
+
+def observable_label(entry: Any) -> str:
+    """The group label of a scene's observable entry (a validated config or a stored dict): its
+    ``label``, else its plugin's name."""
+    label = entry.get("label") if isinstance(entry, dict) else getattr(entry, "label", None)
+    name = entry.get("name") if isinstance(entry, dict) else entry.name
+    return str(label if label is not None else name)
+
+
+def observable_json(config: BaseModel) -> str:
+    """An observable entry as stored (in the scene and its group's ``config`` attribute): compact JSON,
+    without ``label`` when it is the default (so scenes without labels store what they always did)."""
+    return json.dumps(_observable_dict(config), separators=(",", ":"), allow_nan=True, ensure_ascii=False)
+
+
+def _observable_dict(config: BaseModel) -> dict[str, Any]:
+    return _drop_default_label(config.model_dump(mode="python"))
+
+
+def _drop_default_label(d: dict[str, Any]) -> dict[str, Any]:
+    if d.get("label", "") is None:
+        del d["label"]
+    return d
+
+
+def check_labels(observables: list[Any]) -> None:
+    """Raise ``ValueError`` (one line) when two observable entries would write the same group."""
+    seen: dict[str, int] = {}
+    for i, o in enumerate(observables):
+        label = observable_label(o)
+        if label in seen:
+            j = seen[label]
+            what = (f"a second {o.name} needs a distinct label" if o.name == observables[j].name
+                    else f"label {label!r} is taken")
+            raise ValueError(f"observables[{i}].label: {what} (observables[{j}] writes /observables/{label}); "
+                             f"give each one `label: NAME`")
+        seen[label] = i
+
+
 def build_scene_model(registry: Any) -> type[BaseModel]:
     """The ``Scene`` model for the plugins in ``registry``."""
     classes = {f: registry.plugins(f) for f in FAMILY_KEYS}
     fam = {f: {n: cls.Config for n, cls in c.items()} for f, c in classes.items()}
+    fam["observable"] = {n: _labelled(c) for n, c in fam["observable"].items()}
     schemes = {n: tuple(getattr(cls, "schemes", ("euler",))) for n, cls in classes["rule"].items()}
     kernel_t = _family_type("kernel", fam["kernel"])
     rule_t = _family_type("rule", fam["rule"])
@@ -179,6 +232,9 @@ def build_scene_model(registry: Any) -> type[BaseModel]:
     obs_t = _family_type("observable", fam["observable"])
 
     class SceneBase(CoreConfig):
+        #: set by :func:`check_round_trip` once this scene is known to read back from its stored JSON
+        _round_trip_checked: bool = PrivateAttr(default=False)
+
         @model_validator(mode="before")
         @classmethod
         def _names(cls, data: Any) -> Any:
@@ -208,6 +264,7 @@ def build_scene_model(registry: Any) -> type[BaseModel]:
         @model_validator(mode="after")
         def _runnable(self) -> Any:
             check_values(self)
+            check_labels(self.observables)
             check_plugins_fit(self, classes)
             have = schemes.get(self.rule.name, ("euler",))
             if self.numerics.scheme != "auto" and self.numerics.scheme not in have:
@@ -224,8 +281,10 @@ def build_scene_model(registry: Any) -> type[BaseModel]:
         def to_json(self) -> str:
             """The scene as stored in run files: compact JSON; a non-finite value that a field allows
             (``Field(allow_inf_nan=True)``) is written as ``NaN``/``Infinity``, so it reads back."""
-            return json.dumps(self.model_dump(mode="python"), separators=(",", ":"), allow_nan=True,
-                              ensure_ascii=False)
+            d = self.model_dump(mode="python")
+            for o in d.get("observables", []):
+                _drop_default_label(o)
+            return json.dumps(d, separators=(",", ":"), allow_nan=True, ensure_ascii=False)
 
         def dotted(self, key: str) -> Any:
             obj: Any = self
@@ -533,6 +592,8 @@ def load_scene(path: str | Path, overrides: list[str] | tuple[str, ...] = (), re
 def check_round_trip(scene: BaseModel, registry: Any = None) -> None:
     """Raise ``SceneError`` unless ``scene`` reads back from its stored JSON as the same scene (what a
     resumed run rebuilds from)."""
+    if getattr(scene, "_round_trip_checked", False):
+        return  # checked when the scene was loaded: a scene is validated once per run (and once read back)
     text = scene.to_json()
     try:
         again = scene_from_json(text, registry)
@@ -540,6 +601,8 @@ def check_round_trip(scene: BaseModel, registry: Any = None) -> None:
         raise SceneError(f"scene: does not survive being stored in the run file ({e})") from None
     if again.to_json() != text:
         raise SceneError("scene: does not survive being stored in the run file (it reads back differently)")
+    if hasattr(scene, "_round_trip_checked"):
+        scene._round_trip_checked = True
 
 
 def scene_from_json(text: Any, registry: Any = None) -> BaseModel:

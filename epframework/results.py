@@ -156,7 +156,8 @@ class Result:
         measured avalanches are NaN in the transient), the histogram bins ``log_bin`` and ``lin_bin``
         (coordinates: bin centres; ``P`` and ``P_err`` are the density on the log bins), the lattice
         ``x, y[, z]`` (``site`` for walkers; the last checkpointed state) and ``resync_avalanche``.
-        A dataset name that two groups share is prefixed by its group (``stress_steps``).
+        A dataset name that two groups share is prefixed by its group (``stress_steps``), and so are the
+        dimensions of a labelled observable (``label: fine`` gives ``fine_P`` on ``fine_log_bin``).
         Attributes: scene (JSON), seed, versions (JSON), complete.
         """
         import xarray as xr
@@ -208,6 +209,10 @@ class Result:
                 for k, v in own.items():  # the observable's own view of its datasets (Observable.xarray_variables)
                     if v is not None:
                         variables[(gname, k)] = v
+                if gname != str(g.attrs.get("plugin", gname)):  # a labelled instance: its own dimensions
+                    for key in [key for key in variables if key[0] == gname]:
+                        v = variables[key]
+                        variables[key] = v.rename({d: f"{gname}_{d}" for d in v.dims if d != INDEX})
             if "checkpoint" in f and "state" in f["checkpoint"]:
                 st = f["checkpoint/state"]
                 names = [k for k, ds in st.items() if "CLASS" not in ds.attrs]

@@ -15,6 +15,7 @@ import numpy as np
 
 from . import __version__
 from .errors import EPError, Interrupted, RunError
+from .interfaces import kernel_kappa
 from .registry import Registry, get_registry
 from .state import Context, State, Streams
 
@@ -84,6 +85,20 @@ class Simulation:
         self.avalanche_started: float | None = None  # monotonic time the running avalanche began
         self.fixed_fft_threshold: int | None = None  # a resumed run's stored value (set before build)
         self.stats_before: dict[str, float] = {}  # engine statistics of earlier sessions (resumed runs)
+
+    # ------------------------------------------------------------------ what checkpoints and sweeps use
+    def labelled_observables(self) -> list[tuple[str, Any]]:
+        """``(label, observable)`` of every observable, in scene order: the label names its group
+        ``/observables/<label>`` and its part of a checkpoint."""
+        from .config import observable_label
+
+        return [(observable_label(c), o) for c, o in zip(self.scene.observables, self.observables, strict=True)]
+
+    def request_stop(self, signum: int) -> None:
+        """Ask the run to stop after the running avalanche, with a checkpoint (as SIGINT/SIGTERM do);
+        it then raises :class:`~epframework.errors.Interrupted` with ``signum``. Safe from another thread."""
+        if self._stop_signal is None:
+            self._stop_signal = int(signum)
 
     # ------------------------------------------------------------------ metadata
     def versions(self) -> dict[str, Any]:
@@ -156,7 +171,7 @@ class Simulation:
         if getattr(self.rule, "euler_dt", False) and num.scheme == "euler" and num.dt * gmax >= 2.0:
             raise RunError(f"numerics.dt: {num.dt} is beyond the forward-Euler stable range of {kname}: "
                            f"dt·max|G_q| = {num.dt * gmax:.4g} ≥ 2 (use dt < {2.0 / gmax:.4g})")
-        if float(gq.flat[0]) == 0.0 and "max_steps" not in num.model_fields_set and not self.driver.timed:
+        if kernel_kappa(self.op) == 0.0 and "max_steps" not in num.model_fields_set and not self.driver.timed:
             raise RunError(f"{kname}: G_(q=0) = 0 conserves the stress (κ = 0), so an avalanche need not end; "
                            f"set numerics.max_steps explicitly (a step budget per avalanche) or use κ > 0")
 
@@ -253,10 +268,12 @@ class Simulation:
             self.wall_s = self.elapsed() - self.wall_before
 
     def _start_observables(self, writer) -> None:
+        from .config import observable_json
+
         self._numerics = writer.numerics()
-        for i, (obs, cfg) in enumerate(zip(self.observables, self.scene.observables)):
+        for i, ((label, obs), cfg) in enumerate(zip(self.labelled_observables(), self.scene.observables, strict=True)):
             _built(f"observables[{i}].{cfg.name}", obs.start, self.ctx,
-                   writer.recorder(cfg.name, cfg.name, cfg.model_dump_json()))
+                   writer.recorder(label, cfg.name, observable_json(cfg)))
 
     def _reopen(self, writer) -> None:
         """Resume: load the run file, start the observables on it and put the checkpoint back."""
@@ -476,9 +493,10 @@ def stored_scene(path: Any, scene_json: Any, registry: Registry | None = None) -
 
 
 def resume_run(path: str | Path, registry: Registry | None = None, progress: Callable | None = None,
-               **kw: Any) -> Simulation | None:
+               scene: Any = None, **kw: Any) -> Simulation | None:
     """Continue the run stored in ``path`` from its checkpoint, in place; return the Simulation, or
-    None when the run in ``path`` is already complete. The scene is the one stored in the file."""
+    None when the run in ``path`` is already complete. The scene is the one stored in the file
+    (``scene``: that scene, when the caller has already validated it with :func:`stored_scene`)."""
     from .storage import read_run_checked
 
     with read_run_checked(path) as f:
@@ -502,7 +520,7 @@ def resume_run(path: str | Path, registry: Registry | None = None, progress: Cal
         lock.release()
         return None
     registry = registry or get_registry()
-    sim = Simulation(stored_scene(path, scene_json, registry), registry=registry)
+    sim = Simulation(scene if scene is not None else stored_scene(path, scene_json, registry), registry=registry)
     now = sim.versions()
     for key in ("epframework", "numpy", "scipy", "numba", "pyfftw"):
         if stored_versions.get(key) != now.get(key):
