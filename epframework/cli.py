@@ -117,7 +117,7 @@ def run(ctx: click.Context, scene_path: str | None, overrides: tuple[str, ...], 
             with read_run_checked(resume_path) as f:
                 scene = stored_scene(resume_path, f.attrs["scene"])
             prog = None if quiet else _progress_for(scene)
-            sim = resume_run(resume_path, progress=prog, heartbeat=prog and prog.heartbeat, **kw)
+            sim = resume_run(resume_path, progress=prog, heartbeat=prog and prog.heartbeat, scene=scene, **kw)
             if sim is None:
                 click.echo(f"{resume_path}: the run is complete; nothing to resume", err=True)
                 return

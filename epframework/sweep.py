@@ -272,8 +272,8 @@ def run_point(scene_json: str, path: str, token: str | None = None) -> dict[str,
 
         def poll(sim: Any) -> None:
             s = stop_requested(token)
-            if s and sim._stop_signal is None:
-                sim._stop_signal = s
+            if s:
+                sim.request_stop(s)
 
         progress = poll if threading.current_thread() is not threading.main_thread() else None
         start = 0
