@@ -33,6 +33,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 from frozen_rules import FrozenEventDriven, FrozenPicard  # noqa: E402
 from lattice_laws import law_scene, registry  # noqa: E402
 
+from epframework.config import scene_model  # noqa: E402
 from epframework.simulation import Simulation  # noqa: E402
 
 # (dim, L, transient strain, avalanches timed, chunk)
@@ -172,7 +173,7 @@ def example_vs_picard(quick: bool) -> dict:
     drv = {}
     for law in ("picard", "picard_random_thresholds"):
         d = Driven.__new__(Driven)
-        d.sim = Simulation(reg.scene_model().model_validate(
+        d.sim = Simulation(scene_model(reg).model_validate(
             dict(law_scene(law, "unused.h5", shape=(L, L), avalanches=1), observables=[])), registry=reg)
         d.sim.build()
         d.state, d.c = d.sim.state, d.sim.state.counters

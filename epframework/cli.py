@@ -284,7 +284,8 @@ def fss(ctx: click.Context, directory: str, as_json: bool, plot: str | None, the
     try:
         from pathlib import Path
 
-        from .fss import plot_sweep, save_records, strict_json, sweep_table
+        from .figures import plot_sweep
+        from .fss import save_records, strict_json, sweep_table
 
         if plot and not Path(plot).resolve().parent.is_dir():
             raise EPError(f"--plot {plot}: the directory {Path(plot).parent} does not exist")
@@ -383,9 +384,10 @@ _ABBREVIATIONS = {"e.g", "i.e", "eq", "eqs", "fig", "figs", "sec", "secs", "vs",
 def schema(ctx: click.Context) -> None:
     """Print the JSON schema of scenes (for the plugins installed)."""
     try:
+        from .config import scene_model
         from .registry import get_registry
 
-        click.echo(json.dumps(get_registry().scene_model().model_json_schema(), indent=2))
+        click.echo(json.dumps(scene_model(get_registry()).model_json_schema(), indent=2))
     except EPError as e:
         _fail(e, ctx.obj["debug"])
 

@@ -556,12 +556,19 @@ def read_scene_dict(path: str | Path) -> dict:
     return data
 
 
+def scene_model(registry: Any = None) -> Any:
+    """The pydantic model of scenes for the plugins of ``registry`` (default: the process-wide one),
+    built once per set of plugins."""
+    from .registry import get_registry
+
+    return (registry or get_registry()).derived("scene_model", build_scene_model)
+
+
 def validate_scene(data: dict, registry: Any = None) -> BaseModel:
     """Validate a scene dict against the installed plugins; one-line errors naming the field."""
     from .registry import get_registry
 
-    registry = registry or get_registry()
-    model = registry.scene_model()
+    model = scene_model(registry or get_registry())
     if not isinstance(data, dict):
         raise SceneError(f"scene: should be a mapping of sections, got {type(data).__name__}")
     try:

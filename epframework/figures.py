@@ -176,3 +176,11 @@ def fss_figure(table: dict[str, Any], out: str | Path, title: str | None = None,
     fig.tight_layout()
     fig.savefig(out, dpi=dpi)
     return str(out)
+
+
+def plot_sweep(table: dict[str, Any], out: str | Path, title: str = "") -> str:
+    """Write the finite-size-scaling figure of a table (:func:`fss_figure`); a ``title`` that is only the
+    directory name is replaced by what the sweep varied."""
+    if title and Path(title) == Path(table.get("directory", "")):
+        title = ""
+    return fss_figure(table, out, title=title or None)

@@ -544,13 +544,3 @@ def strict_json(obj: Any) -> Any:
     if isinstance(obj, (float, np.floating)):
         return float(obj) if math.isfinite(obj) else None
     return obj
-
-
-def plot_sweep(table: dict[str, Any], out: str | Path, title: str = "") -> str:
-    """Write the finite-size-scaling figure (2×2 panels, ``epframework/figures.py``); a ``title`` that is
-    only the directory name is replaced by what the sweep varied."""
-    from .figures import fss_figure
-
-    if title and Path(title) == Path(table.get("directory", "")):
-        title = ""
-    return fss_figure(table, out, title=title or None)

@@ -5,7 +5,7 @@ import importlib
 import os
 from dataclasses import dataclass
 from importlib import metadata
-from typing import Any
+from typing import Any, Callable
 
 import pluggy
 
@@ -36,7 +36,7 @@ class Registry:
         self.pm = pluggy.PluginManager(hookspecs.PROJECT)
         self.pm.add_hookspecs(hookspecs)
         self._info: dict[str, dict[str, PluginInfo]] = {f: {} for f in FAMILIES}
-        self._scene_model = None
+        self._derived: dict[str, Any] = {}  # what is built from the plugins (the scene model), until one is added
         self._synced: list[Any] = []  # pluggy plugins whose classes are in _info
         self._origin: dict[int, tuple[str, str]] = {}  # id(plugin) -> (distribution, version)
 
@@ -65,7 +65,7 @@ class Registry:
             for cls in impl.function() or []:
                 self.add(cls, source=source, distribution=dist or source, version=version)
         self._synced.extend(plugins)
-        self._scene_model = None
+        self._derived.clear()
 
     def add(self, cls: type, source: str = "<direct>", distribution: str = "", version: str = "") -> None:
         """Register one plugin class (its family from its base class, its name from its config)."""
@@ -87,7 +87,7 @@ class Registry:
                 f"{have.cls.__qualname__}) and by {source} ({cls.__module__}.{cls.__qualname__})"
             )
         self._info[family][name] = PluginInfo(cls, family, name, source, distribution, version)
-        self._scene_model = None
+        self._derived.clear()
 
     def load_entry_points(self, autoload: bool | None = None) -> None:
         """Load the built-ins and (unless disabled by ``EPFRAMEWORK_DISABLE_PLUGIN_AUTOLOAD``) every
@@ -139,14 +139,13 @@ class Registry:
         """Instantiate the plugin a validated config section names."""
         return self.get(family, config.name)(config)
 
-    def scene_model(self) -> Any:
-        """The pydantic model of scenes for the plugins installed (built once)."""
+    def derived(self, key: str, build: Callable[[Registry], Any]) -> Any:
+        """``build(self)``, made once and kept until another plugin is registered (the scene model of
+        :func:`epframework.config.scene_model` is kept here)."""
         self._sync()
-        if self._scene_model is None:
-            from .config import build_scene_model
-
-            self._scene_model = build_scene_model(self)
-        return self._scene_model
+        if key not in self._derived:
+            self._derived[key] = build(self)
+        return self._derived[key]
 
 
 _REGISTRY: Registry | None = None

@@ -25,13 +25,16 @@ import threading
 import time
 import uuid
 from contextlib import contextmanager
-from typing import Any, Iterator
+from typing import TYPE_CHECKING, Any, Iterator
 
 from distributed import Client, LocalCluster, as_completed
 from distributed.diagnostics.plugin import WorkerPlugin
 
-from . import sweep as sw
+from . import sweep_point as sp
 from .errors import EPError, Interrupted
+
+if TYPE_CHECKING:  # pragma: no cover - the types of what ep sweep hands over
+    from .sweep import ClusterConfig, SignalFlag, SweepConfig, Tally
 
 STOP_GRACE_S = 60.0  # how long a stopping sweep waits for its running points to checkpoint
 MAX_INTERRUPTS = 3  # a point stopped this many times by its worker's own signals is listed as failed
@@ -73,23 +76,23 @@ class SweepWorkerGuard(WorkerPlugin):
             _die_with_parent()
 
     def _handler(self, signum: int, frame: Any) -> None:
-        if sw.stop_requested("*"):  # a second signal: as if there were no handler
+        if sp.stop_requested("*"):  # a second signal: as if there were no handler
             signal.signal(signum, signal.SIG_DFL)
             os.kill(os.getpid(), signum)
             return
-        sw.request_stop("*", signum)
+        sp.request_stop("*", signum)
         if self.loop is not None:
             self.loop.call_soon_threadsafe(lambda: asyncio.ensure_future(self._retire()))
 
     async def _retire(self) -> None:
         t0 = time.monotonic()
-        while sw._running and time.monotonic() - t0 < STOP_GRACE_S:
+        while sp._running and time.monotonic() - t0 < STOP_GRACE_S:
             await asyncio.sleep(0.05)
         await asyncio.sleep(0.2)  # let the results of the stopped points reach the scheduler
         try:
             await self.worker.close(reason="ep-sweep: signal", nanny=True)
         except Exception:  # noqa: BLE001 - closing anyway
-            os._exit(128 + (sw.stop_requested("*") or 15))
+            os._exit(128 + (sp.stop_requested("*") or 15))
 
 
 def _has_loop() -> bool:
@@ -123,7 +126,7 @@ def _blocked() -> Iterator[None]:
         signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
-def jobqueue_cluster(cfg: sw.ClusterConfig, scale: bool = True) -> Any:
+def jobqueue_cluster(cfg: ClusterConfig, scale: bool = True) -> Any:
     """The dask-jobqueue cluster of a ``cluster:`` section (``scale``: submit its jobs). Each worker
     runs one point at a time (``--nthreads 1``: the compiled loops are serial). Refused in one line
     where dask-jobqueue or the batch system's submit command is missing."""
@@ -133,7 +136,7 @@ def jobqueue_cluster(cfg: sw.ClusterConfig, scale: bool = True) -> Any:
         import dask_jobqueue
     except ImportError:
         raise EPError("cluster: needs dask-jobqueue: pip install 'epframework[cluster]'") from None
-    cls = getattr(dask_jobqueue, sw.JOBQUEUE_TYPES[cfg.type])
+    cls = getattr(dask_jobqueue, sp.JOBQUEUE_TYPES[cfg.type])
     kw = dict(cfg.model_extra or {})
     kw.setdefault("cores", 1)
     kw.setdefault("memory", "4GB")
@@ -155,7 +158,7 @@ def jobqueue_cluster(cfg: sw.ClusterConfig, scale: bool = True) -> Any:
     return cluster
 
 
-def connect(mode: str, jobs: int, sweep: sw.SweepConfig, scheduler: str | None, debug: bool) -> tuple[Client, Any]:
+def connect(mode: str, jobs: int, sweep: SweepConfig, scheduler: str | None, debug: bool) -> tuple[Client, Any]:
     """A client (and the cluster it owns, or None) for ``mode``: ``local``, ``scheduler`` or ``cluster``."""
     level = logging.WARNING if debug else logging.CRITICAL
     for name in ("distributed", "dask_jobqueue", "tornado", "asyncio"):
@@ -183,8 +186,8 @@ def connect(mode: str, jobs: int, sweep: sw.SweepConfig, scheduler: str | None, 
 
 
 # --------------------------------------------------------------------------- the loop
-def run_on_dask(todo: list[dict], tally: sw.Tally, flag: sw.SignalFlag, *, mode: str, jobs: int,
-                sweep: sw.SweepConfig, scheduler: str | None, debug: bool = False) -> None:
+def run_on_dask(todo: list[dict], tally: Tally, flag: SignalFlag, *, mode: str, jobs: int,
+                sweep: SweepConfig, scheduler: str | None, debug: bool = False) -> None:
     """Run ``todo`` as Dask tasks until all are done or failed, or the sweep is stopped (``flag``)."""
     client, cluster = connect(mode, jobs, sweep, scheduler, debug)
     token = uuid.uuid4().hex[:12]
@@ -196,9 +199,9 @@ def run_on_dask(todo: list[dict], tally: sw.Tally, flag: sw.SignalFlag, *, mode:
 
         def submit(r: dict) -> Any:
             attempts[r["name"]] = attempts.get(r["name"], 0) + 1
-            f = client.submit(sw.run_point, r["scene"].to_json(), os.path.abspath(r["path"]), token,
+            f = client.submit(sp.run_point, r["scene"].to_json(), os.path.abspath(r["path"]), token,
                               key=f"ep-point-{r['name']}-{token}-{attempts[r['name']]}", pure=False,
-                              priority=int(sw.work_units(r)))
+                              priority=int(sp.work_units(r)))
             futs[f] = r
             return f
 
@@ -214,7 +217,7 @@ def run_on_dask(todo: list[dict], tally: sw.Tally, flag: sw.SignalFlag, *, mode:
             if flag.signum is not None and stopping_since is None:
                 stopping_since = time.monotonic()
                 next_poll = 0.0
-                _call_workers(client, sw.request_stop, token, flag.signum)
+                _call_workers(client, sp.request_stop, token, flag.signum)
             if stopping_since is not None:
                 # done when no worker runs a point any more: the stopped ones have written their checkpoint
                 # (points not started yet are not waited for: they are simply left for the next run)
@@ -222,7 +225,7 @@ def run_on_dask(todo: list[dict], tally: sw.Tally, flag: sw.SignalFlag, *, mode:
                     break
                 if time.monotonic() >= next_poll:
                     next_poll = time.monotonic() + 0.2
-                    running = _call_workers(client, sw.running_points)
+                    running = _call_workers(client, sp.running_points)
                     if running is not None and not any(v for v in running.values() if isinstance(v, list)):
                         break
             if time.monotonic() >= next_poll and stopping_since is None:
@@ -233,7 +236,7 @@ def run_on_dask(todo: list[dict], tally: sw.Tally, flag: sw.SignalFlag, *, mode:
         _close(client, cluster)
 
 
-def _outcome(f: Any, r: dict, tally: sw.Tally, flag: sw.SignalFlag, stopping: bool, attempts: dict,
+def _outcome(f: Any, r: dict, tally: Tally, flag: SignalFlag, stopping: bool, attempts: dict,
              resubmit: Any) -> None:
     from distributed.scheduler import KilledWorker
 

@@ -16,7 +16,7 @@ from reliability_helpers import (
 )
 
 from epframework import storage
-from epframework.config import validate_scene
+from epframework.config import scene_model, validate_scene
 from epframework.errors import Interrupted, RunError
 from epframework.simulation import Simulation, resume_run
 from epframework.storage import WriteError
@@ -253,7 +253,7 @@ def test_nonfinite_stress_stops_the_run_and_is_never_written(tmp_path, value):
     p = tmp_path / "r.h5"
     d = small_scene(p)
     d["driver"] = {"name": "poison_test", "avalanches": 300, "transient_strain": 1.0, "at": 45, "value": value}
-    scene = reg.scene_model().model_validate(d)
+    scene = scene_model(reg).model_validate(d)
     with pytest.raises(RunError) as e:
         Simulation(scene, registry=reg).run()
     msg = str(e.value)
@@ -269,7 +269,7 @@ def test_nonfinite_state_caught_at_checkpoint_without_observables(tmp_path):
     d["driver"] = {"name": "poison_test", "avalanches": 300, "transient_strain": 1.0, "at": 45, "value": float("-inf")}
     with pytest.raises(RunError, match=r"avalanche 50: non-finite stress: state array 'sigma' holds -inf at site 3; "
                                        r"nothing after avalanche 25 was written"):
-        Simulation(reg.scene_model().model_validate(d), registry=reg).run()
+        Simulation(scene_model(reg).model_validate(d), registry=reg).run()
     assert no_nonfinite(p) and checkpoint_avalanches(p) == 25
 
 
@@ -278,7 +278,7 @@ def test_positive_fourier_mode_is_refused_before_the_run(tmp_path):
     p = tmp_path / "r.h5"
     d = small_scene(p, kernel={"name": "unstable_test"})
     with pytest.raises(RunError, match=r"kernel unstable_test: positive Fourier mode G_q = 0.5"):
-        Simulation(reg.scene_model().model_validate(d), registry=reg).run()
+        Simulation(scene_model(reg).model_validate(d), registry=reg).run()
     assert not p.exists() and scratch_files(p) == []
 
 

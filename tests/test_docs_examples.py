@@ -4,6 +4,7 @@ from pathlib import Path
 
 import numpy as np
 
+from epframework.config import scene_model
 from epframework.registry import Registry
 from epframework.simulation import Simulation
 
@@ -15,7 +16,7 @@ def test_example_plugins_run(tmp_path):
     reg = Registry()
     reg.load_entry_points(autoload=False)
     reg.register_module(example_plugins, source="docs example")
-    scene = reg.scene_model().model_validate({
+    scene = scene_model(reg).model_validate({
         "lattice": {"shape": [16, 16], "initial_stress": "zero"},
         "kernel": {"name": "screened_eshelby", "screening": 0.05},
         "rule": {"name": "instant_reset"},

@@ -16,6 +16,7 @@ import scipy.stats
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from epframework.config import scene_model
 from epframework.engine import Propagator
 from epframework.engine import exact as ex
 from epframework.engine.propagator import pad3
@@ -542,7 +543,7 @@ def test_engine_laws_run_under_the_exact_scheme(case, tmp_path):
         d = law_scene(law, tmp_path / f"{scheme}.h5", avalanches=3000, rule=rule)
         d["numerics"].update(scheme=scheme, dt=0.01)
         d["driver"]["transient_strain"] = 2.0
-        sim = Simulation(reg.scene_model().model_validate(d), registry=reg)
+        sim = Simulation(scene_model(reg).model_validate(d), registry=reg)
         path = sim.run()
         assert sim.rule.resync(sim.state, sim.op, apply=False) < 1e-10
         with h5py.File(path) as f:
@@ -566,7 +567,7 @@ def test_a_law_the_exact_scheme_cannot_integrate_is_refused_in_one_line(tmp_path
     d = law_scene("picard", tmp_path / "t.h5", rule={"name": "lattice_law", "onset": "thermal"})
     d["numerics"]["scheme"] = "exact"
     with pytest.raises(SceneError) as e:
-        Simulation(reg.scene_model().model_validate(d), registry=reg).run()
+        Simulation(scene_model(reg).model_validate(d), registry=reg).run()
     msg = str(e.value)
     assert "\n" not in msg and msg.startswith("numerics.scheme: exact") and "thermal" in msg
 

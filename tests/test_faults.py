@@ -25,7 +25,7 @@ from reliability_helpers import (
 
 from epframework import storage
 from epframework.cli import main
-from epframework.config import load_scene, validate_scene
+from epframework.config import load_scene, scene_model, validate_scene
 from epframework.errors import RunError, SceneError
 from epframework.simulation import Simulation, resume_run
 from epframework.storage import PAUSE_ENV, RunWriter, WriteError
@@ -586,7 +586,7 @@ def test_a_long_avalanche_is_reported_while_it_runs(tmp_path):
         if avalanche == 3:  # (the first avalanche may be reported too: it loads the compiled code)
             fired.set()
 
-    Simulation(reg.scene_model().model_validate(d), registry=reg).run(heartbeat=heartbeat)
+    Simulation(scene_model(reg).model_validate(d), registry=reg).run(heartbeat=heartbeat)
     assert fired.is_set() and any(a == 3 for a, _ in seen) and all(s >= 0.02 for _, s in seen), seen
 
 

@@ -12,13 +12,14 @@ from lattice_laws import LAWS, law_scene, plastic_strain, registry
 from reliability_helpers import assert_identical, datasets
 
 from epframework.analysis import block_sem
+from epframework.config import scene_model
 from epframework.simulation import Simulation, resume_run
 
 REG = registry()
 
 
 def validated(d):
-    return REG.scene_model().model_validate(d)
+    return scene_model(REG).model_validate(d)
 
 
 def run(d):

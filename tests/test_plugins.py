@@ -5,6 +5,7 @@ import sys
 
 import pytest
 
+from epframework.config import scene_model
 from epframework.errors import PluginError
 from epframework.registry import Registry
 
@@ -54,7 +55,7 @@ def test_third_party_plugin_found_and_usable(fake_dist, tmp_path):
 
     data = picard_scene(shape=(8, 8), avalanches=50, transient=0.0, kernel={"name": "flat_test", "kappa": 1.0},
                         path=tmp_path / "flat.h5")
-    scene = reg.scene_model().model_validate(data)
+    scene = scene_model(reg).model_validate(data)
     sim = Simulation(scene, registry=reg)
     sim.run()
     assert sim.state.counters["measured"] == 50

@@ -12,7 +12,8 @@ import argparse
 import json
 from pathlib import Path
 
-from epframework.fss import plot_sweep, sweep_table
+from epframework.figures import plot_sweep
+from epframework.fss import sweep_table
 from epframework.sweep import plan, run_sweep
 
 ROOT = Path(__file__).resolve().parents[2]
