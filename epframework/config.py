@@ -613,7 +613,9 @@ def check_round_trip(scene: BaseModel, registry: Any = None) -> None:
 
 
 def scene_from_json(text: Any, registry: Any = None) -> BaseModel:
-    """Validate a scene stored as JSON text (as run files store it)."""
+    """Validate a scene stored as JSON text (as run files store it). A scene that stores back as the same
+    text is known to survive being stored (validation is a function of its input), so
+    :func:`check_round_trip` does not validate it again."""
     if isinstance(text, bytes):
         text = text.decode("utf-8", "replace")
     if not isinstance(text, str):
@@ -622,7 +624,10 @@ def scene_from_json(text: Any, registry: Any = None) -> BaseModel:
         data = json.loads(text)
     except (ValueError, RecursionError) as e:
         raise SceneError(f"scene: not valid JSON ({' '.join(str(e).split())})") from None
-    return validate_scene(stored_defaults(data), registry)
+    scene = validate_scene(stored_defaults(data), registry)
+    if hasattr(scene, "_round_trip_checked") and scene.to_json() == text:  # type: ignore[attr-defined]
+        scene._round_trip_checked = True
+    return scene
 
 
 def stored_defaults(data: Any) -> Any:

@@ -52,3 +52,14 @@ def test_a_resume_validates_the_stored_scene_once(tmp_path, count):
     r = CliRunner().invoke(main, ["run", "--resume", str(tmp_path / "r.h5"), "--quiet"])
     assert r.exit_code == 0, r.output
     assert len(count) == 1
+
+
+def test_a_sweep_point_validates_its_scene_once(tmp_path, count):
+    """A sweep's point (run_point, on a worker) gets the scene as stored JSON: validated once there."""
+    from epframework.sweep import run_point
+
+    (tmp_path / "s.yaml").write_text(SCENE)
+    text = config.load_scene(tmp_path / "s.yaml").to_json()
+    count.clear()
+    assert run_point(text, str(tmp_path / "p.h5"))["status"] == "done"
+    assert len(count) == 1
