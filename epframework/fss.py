@@ -69,12 +69,12 @@ def observable_classes(scene: dict[str, Any], labels: Any = (), registry: Any = 
     from .config import observable_label
     from .registry import get_registry
 
-    plugins = (registry or get_registry()).plugins("observable")
+    plugins: dict[str, Any] = (registry or get_registry()).plugins("observable")  # Observable subclasses
     out: dict[str, type[Observable]] = {}
     entries = scene.get("observables") if isinstance(scene, dict) else None
     for entry in entries if isinstance(entries, list) else []:
         if isinstance(entry, dict) and entry.get("name") in plugins:
-            out.setdefault(observable_label(entry), plugins[entry["name"]])  # type: ignore[index]
+            out.setdefault(observable_label(entry), plugins[entry["name"]])
     for label in labels:
         if label not in out and label in plugins:
             out[label] = plugins[label]
