@@ -117,7 +117,7 @@ def run(ctx: click.Context, scene_path: str | None, overrides: tuple[str, ...], 
             with read_run_checked(resume_path) as f:
                 scene = stored_scene(resume_path, f.attrs["scene"])
             prog = None if quiet else _progress_for(scene)
-            sim = resume_run(resume_path, progress=prog, heartbeat=prog and prog.heartbeat, **kw)
+            sim = resume_run(resume_path, progress=prog, heartbeat=prog and prog.heartbeat, scene=scene, **kw)
             if sim is None:
                 click.echo(f"{resume_path}: the run is complete; nothing to resume", err=True)
                 return
@@ -284,7 +284,8 @@ def fss(ctx: click.Context, directory: str, as_json: bool, plot: str | None, the
     try:
         from pathlib import Path
 
-        from .fss import plot_sweep, save_records, strict_json, sweep_table
+        from .figures import plot_sweep
+        from .fss import save_records, strict_json, sweep_table
 
         if plot and not Path(plot).resolve().parent.is_dir():
             raise EPError(f"--plot {plot}: the directory {Path(plot).parent} does not exist")
@@ -385,9 +386,10 @@ _ABBREVIATIONS = {"e.g", "i.e", "eq", "eqs", "fig", "figs", "sec", "secs", "vs",
 def schema(ctx: click.Context) -> None:
     """Print the JSON schema of scenes (for the plugins installed)."""
     try:
+        from .config import scene_model
         from .registry import get_registry
 
-        click.echo(json.dumps(get_registry().scene_model().model_json_schema(), indent=2))
+        click.echo(json.dumps(scene_model(get_registry()).model_json_schema(), indent=2))
     except EPError as e:
         _fail(e, ctx.obj["debug"])
 
