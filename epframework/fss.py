@@ -138,6 +138,16 @@ def _check_inputs(inputs: dict[str, Any]) -> None:
             raise ValueError(f"{k} is not a list of numbers")
     if samples.size == 0 or edges.size != counts.size + 1:
         raise ValueError("the histogram needs samples and one more edge than counts")
+    if not (np.all(np.isfinite(samples)) and float(samples.reshape(-1)[0]) > 0):
+        raise ValueError(f"the histogram's samples {samples.tolist()} is not a positive number")
+    if not (np.all(np.isfinite(counts)) and np.all(counts >= 0)):
+        raise ValueError("the histogram counts are not finite numbers ≥ 0")
+    if not (np.all(np.isfinite(edges)) and np.all(np.diff(edges) > 0)):
+        raise ValueError("the histogram edges are not finite and increasing")
+    if FSS_SIZES in inputs:
+        sizes = np.asarray(inputs[FSS_SIZES], float)
+        if not (np.all(np.isfinite(sizes)) and np.all(sizes >= 0)):
+            raise ValueError("the avalanche sizes are not finite numbers ≥ 0")
 
 
 def write_record(record: dict[str, Any], path: str | Path) -> None:
@@ -174,12 +184,23 @@ def read_record(path: str | Path) -> dict[str, Any]:
         obs = {label: {k: np.asarray(v) for k, v in g.items()} for label, g in r["observables"].items()}
         scene = json.loads(str(r["scene"]))
         _check_inputs(fss_inputs(obs, observable_classes(scene, list(obs))))
-        out = {**r, "observables": obs, "scene": str(r["scene"]), "avalanches": int(r["avalanches"])}
+        aval = r["avalanches"]
+        if type(aval) is not int or not 0 < aval < 2**63:
+            raise ValueError(f"avalanches {aval!r} is not a positive integer")
+        out = {**r, "observables": obs, "scene": str(r["scene"]), "avalanches": aval}
         for k in ("wall_s", "xmin", "xmin_err", "xmin_drift", "never_yielded", "plane_share"):
+            if r[k] is not None and (isinstance(r[k], bool) or not isinstance(r[k], (int, float))):
+                raise ValueError(f"{k} {r[k]!r} is not a number")
             out[k] = float("nan") if r[k] is None else float(r[k])
-        shape, _ = scene["lattice"]["shape"], scene["seed"]
+        if not (math.isfinite(out["xmin"]) and out["xmin"] > 0):
+            raise ValueError(f"xmin {r['xmin']!r} is not a finite positive number")
+        if not (math.isfinite(out["xmin_err"]) and out["xmin_err"] >= 0):
+            raise ValueError(f"xmin_err {r['xmin_err']!r} is not a finite number ≥ 0")
+        shape, seed = scene["lattice"]["shape"], scene["seed"]
         if not (isinstance(shape, list) and shape and all(type(n) is int and n > 0 for n in shape)):
             raise ValueError(f"lattice.shape {shape!r} is not a list of positive integers")
+        if type(seed) is not int or seed < 0:
+            raise ValueError(f"seed {seed!r} is not an integer ≥ 0")
     except Exception as e:  # noqa: BLE001 - any missing or mistyped field: one line
         raise RunError(f"{path}: malformed run record ({type(e).__name__}: {' '.join(str(e).split())})") from None
     return out
@@ -331,6 +352,42 @@ def _normalized_scene(text: str) -> dict[str, Any]:
         return stored
 
 
+def _checksum_problem(f: Any) -> str:
+    """Why a complete run file cannot be trusted ('' when it can): its checkpoint's checksum covers every
+    dataset and the stored scene, so an edited file (a shape changed from [16, 16] to [12, 12] would be
+    tabulated at N = 144) no longer matches it. Files of the format before checksums pass (they cannot be
+    verified, as on resume)."""
+    from .checkpoint import CHECKPOINT_FORMAT, digest, text
+
+    if "checkpoint" not in f:
+        return "no checkpoint (not a run file written by ep run)"
+    g = f["checkpoint"]
+    if text(g.attrs.get("format", "")) != CHECKPOINT_FORMAT:
+        return ""
+    want = text(g.attrs.get("sha256", ""))
+    if not want:
+        return "no checksum"
+    if digest(g) != want:
+        return "does not match its checksum (corrupted or edited after it was written)"
+    return ""
+
+
+def _unique_runs(runs: list[dict[str, Any]], skipped: list[str]) -> list[dict[str, Any]]:
+    """The runs with one entry per scene and seed: a second file of the same scene and seed (a copied
+    ``.h5``, a record renamed beside its run) is the same run, not another seed, and is left out in one line."""
+    seen: dict[str, Path] = {}
+    out = []
+    for r in runs:
+        key = json.dumps(r["scene"], sort_keys=True)
+        if key in seen:
+            skipped.append(f"{r['path']}: the same scene and seed as {seen[key]} (a copy of one run, not another "
+                           f"seed), skipped")
+            continue
+        seen[key] = r["path"]
+        out.append(r)
+    return out
+
+
 def collect_runs(directory: str | Path, skipped: list[str]) -> list[dict[str, Any]]:
     """The complete run files (``*.h5``) and run records (``*.run.json``, :func:`run_record`) of a directory
     with their flattened scenes; every other ``*.h5`` (an interrupted run, a file that is not a run, one
@@ -349,6 +406,10 @@ def collect_runs(directory: str | Path, skipped: list[str]) -> list[dict[str, An
                     aval = int(f["checkpoint"].attrs.get("avalanches", 0)) if "checkpoint" in f else 0
                     skipped.append(f"{p}: incomplete run (checkpoint at avalanche {aval}), skipped; "
                                    f"continue it with: ep run --resume {p}")
+                    continue
+                why = _checksum_problem(f)
+                if why:
+                    skipped.append(f"{p}: {why}, skipped")
                     continue
                 groups = f["observables"] if "observables" in f else {}
                 inputs = fss_inputs(groups, observable_classes(json.loads(f.attrs["scene"]), list(groups)))
@@ -376,6 +437,7 @@ def collect_runs(directory: str | Path, skipped: list[str]) -> list[dict[str, An
             continue
         flat = {k: v for k, v in flatten(scene).items() if _parameter(k)}
         out.append({"path": p, "scene": scene, "flat": flat, "record": rec})
+    out = _unique_runs(out, skipped)
     if not out:
         why = f" ({len(skipped)} skipped: {skipped[0]}{' ...' if len(skipped) > 1 else ''})" if skipped else ""
         raise RunError(f"{directory}: no complete run files{why}")

@@ -556,12 +556,16 @@ def test_a_campaign_kept_as_records_is_summarized_across_sessions(tmp_path, monk
 
 
 @settings(max_examples=60, deadline=None)
-@given(sizes=st.lists(st.floats(allow_nan=False, allow_infinity=False, width=64), max_size=30),
+@given(sizes=st.lists(st.floats(min_value=0.0, allow_nan=False, allow_infinity=False, width=64) | st.just(-0.0),
+                      max_size=30),
        counts=st.lists(st.integers(0, 2**62), min_size=1, max_size=20),
-       xmin=st.floats(allow_nan=True, allow_infinity=True))
-def test_a_run_record_round_trips_its_numbers_exactly(tmp_path_factory, sizes, counts, xmin):
+       xmin=st.floats(min_value=5e-324, allow_nan=False, allow_infinity=False),
+       other=st.floats(allow_nan=True, allow_infinity=True))
+def test_a_run_record_round_trips_its_numbers_exactly(tmp_path_factory, sizes, counts, xmin, other):
     """write_record / read_record keep every finite float64 bit for bit (−0.0, subnormals, 1e308 included) and
-    integer counts exactly; a non-finite number comes back as NaN (strict JSON has no inf)."""
+    integer counts exactly; a non-finite number of an optional field comes back as NaN (strict JSON has no
+    inf). Values a run cannot have (x_min NaN, inf or ≤ 0, negative sizes) are refused:
+    tests/test_fss_trust.py."""
     import math
 
     from epframework.fss import RECORD_FORMAT, read_record, write_record
@@ -569,7 +573,7 @@ def test_a_run_record_round_trips_its_numbers_exactly(tmp_path_factory, sizes, c
     d = tmp_path_factory.mktemp("rec")
     edges = np.logspace(-6, 0, len(counts) + 1)
     rec = {"format": RECORD_FORMAT, "source": "r.h5", "scene": json.dumps({"lattice": {"shape": [4, 4]}, "seed": 1}),
-           "wall_s": 1.5, "avalanches": 7, "xmin": xmin, "xmin_err": 0.0, "xmin_drift": -0.0, "never_yielded": 0.0,
+           "wall_s": 1.5, "avalanches": 7, "xmin": xmin, "xmin_err": 0.0, "xmin_drift": -0.0, "never_yielded": other,
            "plane_share": float("nan"),
            "observables": {"distance_histogram": {"log_edges": edges, "log_counts": np.array(counts, np.int64),
                                                   "samples": np.array([3])},
@@ -580,7 +584,8 @@ def test_a_run_record_round_trips_its_numbers_exactly(tmp_path_factory, sizes, c
     assert got.dtype == np.float64 and got.tobytes() == np.array(sizes, np.float64).tobytes()
     assert np.array_equal(back["observables"]["distance_histogram"]["log_counts"], counts)
     assert back["observables"]["distance_histogram"]["log_edges"].tobytes() == edges.tobytes()
-    assert (back["xmin"] == xmin) if math.isfinite(xmin) else math.isnan(back["xmin"])
+    assert back["xmin"] == xmin
+    assert (back["never_yielded"] == other) if math.isfinite(other) else math.isnan(back["never_yielded"])
     assert math.copysign(1.0, back["xmin_drift"]) == -1.0 and math.isnan(back["plane_share"])
 
 
