@@ -87,7 +87,7 @@ def best_of(drivers, n: int, repeats: int):
     best = [float("inf")] * len(drivers)
     steps = [0] * len(drivers)
     for r in range(repeats):
-        order = list(enumerate(zip(drivers, snaps)))
+        order = list(enumerate(zip(drivers, snaps, strict=True)))
         for i, (d, snap) in (order if r % 2 == 0 else order[::-1]):  # alternate who runs first
             restore(d, snap)
             t, steps[i] = run_chunk(d, n)
@@ -183,7 +183,7 @@ def example_vs_picard(quick: bool) -> dict:
     for _ in range(m // chunk):
         c0 = {k: d.sim.rule.columns for k, d in drv.items()}
         best, steps = best_of(list(drv.values()), chunk, 3)
-        for (k, d), t, st in zip(drv.items(), best, steps):
+        for (k, d), t, st in zip(drv.items(), best, steps, strict=True):
             tot[k][0] += t
             tot[k][1] += st
             tot[k][2] += (d.sim.rule.columns - c0[k]) // 3

@@ -50,7 +50,7 @@ def bench_size(dim, L, transient, m, cap):
     ex = runs["exact"]
     t_tr = ex.to_strain(transient, max_s=cap)
     strain_tr = float(ex.c["strain"])  # reached by the transient (less than asked if the cap stopped it)
-    for name, d in runs.items():
+    for d in runs.values():
         if d is not ex:
             for k in COPY:
                 d.state[k][...] = ex.state[k]

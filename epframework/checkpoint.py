@@ -163,7 +163,7 @@ def writer_for(sim: Any, reason: str):
         streams = sim.streams.state_dict()
         _put_tree(g.require_group("compiled_streams"), streams["compiled"])
         _put_tree(g.require_group("observables"),
-                  {cfg.name: dict(obs.state_dict()) for obs, cfg in zip(sim.observables, sim.scene.observables)})
+                  {cfg.name: dict(obs.state_dict()) for obs, cfg in zip(sim.observables, sim.scene.observables, strict=True)})
         c = st.counters
         a = g.attrs
         # strings as fixed-length ASCII: rewriting a variable-length string attribute leaves ~4 KiB of
@@ -236,7 +236,7 @@ def _restore(sim: Any, g: Any) -> dict[str, dict[str, int]]:
     compiled = {k: np.asarray(v, dtype=np.uint64) for k, v in _get_tree(g["compiled_streams"]).items()}
     sim.streams.load_state_dict({"numpy": json.loads(g.attrs["numpy_streams"]), "compiled": compiled})
     obs_saved = _get_tree(g["observables"]) if "observables" in g else {}
-    for obs, cfg in zip(sim.observables, sim.scene.observables):
+    for obs, cfg in zip(sim.observables, sim.scene.observables, strict=True):
         obs.load_state_dict(obs_saved.get(cfg.name, {}))
     sim.wall_before = float(g.attrs.get("wall_s", 0.0))
     sim.stats_before = {k: v for k, v in json.loads(g.attrs.get("engine_stats", "{}")).items()

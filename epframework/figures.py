@@ -132,7 +132,7 @@ def fss_figure(table: dict[str, Any], out: str | Path, title: str | None = None,
         ax_c.text(0.5, 0.5, "collapse needs two sizes", ha="center", transform=ax_c.transAxes)
     n = np.array([s["N"] for s in sizes], float)
     names = {"xmin": "\\langle x_{\\min}\\rangle", "P0": "P_0", "P_xmin": "P(\\langle x_{\\min}\\rangle)"}
-    for (k, lab), m in zip(names.items(), "osD"):
+    for (k, lab), m in zip(names.items(), "osD", strict=True):
         y = np.array([s[k] for s in sizes])
         e = np.array([s[k + "_err"] for s in sizes])
         f = fits.get(k)
@@ -165,7 +165,7 @@ def fss_figure(table: dict[str, Any], out: str | Path, title: str | None = None,
     elif ax_s.lines:
         ax_s.legend(fontsize=7)
     heads = ("$P(x)$ per lattice size", "collapse", "finite-size scaling", "avalanche sizes")
-    for ax, letter, head in zip(axes.flat, "abcd", heads):
+    for ax, letter, head in zip(axes.flat, "abcd", heads, strict=True):
         ax.set_title(f"({letter}) {head}", loc="left", fontsize=10)
         ax.grid(True, which="major", alpha=0.25)
     title = sweep_title(directory, title) if directory else (title or "")

@@ -125,7 +125,7 @@ def label_group(g: h5py.Group, meta: dict[str, tuple], default: str, series_dim:
         if index is not None and ds.maxshape == (None,) and ds.shape == index.shape:
             _attach(ds, 0, index)
         elif dims:
-            for axis, (dim, n) in enumerate(zip(dims, ds.shape)):
+            for axis, (dim, n) in enumerate(zip(dims, ds.shape, strict=False)):
                 _attach(ds, axis, _scale(g, dim, n))
         _attach_own(g, ds, name)
 
@@ -139,7 +139,7 @@ def label_state(g: h5py.Group, shape: tuple[int, ...], meta: dict[str, tuple[str
         units, desc = meta.get(name) or STATE_META.get(name, ("unknown", f"state array {name}"))
         _set_attrs(ds, units, desc)
         if ds.shape == tuple(shape):
-            for axis, (dim, n) in enumerate(zip(dims, shape)):
+            for axis, (dim, n) in enumerate(zip(dims, shape, strict=True)):
                 _attach(ds, axis, _scale(g, dim, n, np.arange(n), "1",
                                          f"lattice coordinate along {dim} (site index)"))
         _attach_own(g, ds, name)

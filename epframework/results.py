@@ -213,7 +213,7 @@ class Result:
                     if v.size == n:
                         v = v.reshape(shape)
                         variables[("state", k)] = xr.DataArray(
-                            v, dims=dims, coords={d: np.arange(m) for d, m in zip(dims, shape)}, attrs=meta(st[k]))
+                            v, dims=dims, coords={d: np.arange(m) for d, m in zip(dims, shape, strict=True)}, attrs=meta(st[k]))
             if "numerics" in f and "resync_drift" in f["numerics"]:
                 g = f["numerics"]
                 variables[("numerics", "resync_drift")] = xr.DataArray(

@@ -254,7 +254,7 @@ class Simulation:
 
     def _start_observables(self, writer) -> None:
         self._numerics = writer.numerics()
-        for i, (obs, cfg) in enumerate(zip(self.observables, self.scene.observables)):
+        for i, (obs, cfg) in enumerate(zip(self.observables, self.scene.observables, strict=True)):
             _built(f"observables[{i}].{cfg.name}", obs.start, self.ctx,
                    writer.recorder(cfg.name, cfg.name, cfg.model_dump_json()))
 

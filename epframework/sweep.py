@@ -152,7 +152,7 @@ def plan(path: str | Path, overrides: dict[str, Any] | None = None) -> tuple[Swe
     keys = list(sweep.grid)
     runs = []
     for i, combo in enumerate(itertools.product(*[sweep.grid[k] for k in keys])):
-        values = dict(zip(keys, combo))
+        values = dict(zip(keys, combo, strict=True))
         data = copy.deepcopy(base)  # keeps shared references shared: nothing is expanded here
         for k, v in values.items():
             set_dotted(data, k, copy.deepcopy(v))

@@ -60,7 +60,7 @@ def test_fused_pass_equals_successive_columns(shape):
     sites = np.sort(rng.choice(n, size=5, replace=False))
     amounts = rng.normal(0.0, 0.3, 5)
     ref = sigma.copy()
-    for j, a in zip(sites, amounts):
+    for j, a in zip(sites, amounts, strict=True):
         add_column(ref, op.greal3, int(j), float(a))
     cand = np.zeros(n, np.int64)
     for thr in (1.0, np.full(n, 1.0), rng.uniform(0.8, 1.2, n)):

@@ -158,14 +158,14 @@ def test_the_three_orders_agree_when_one_site_is_unstable():
         assert ev.size == 1 and stable(s)
         states.append((s["sigma"].copy(), s["eps"].copy(), s["threshold"].copy()))
     for other in states[1:]:
-        for a, b in zip(states[0], other):
+        for a, b in zip(states[0], other, strict=True):
             assert np.array_equal(a, b)
 
 
 def test_transient_is_two_failures_per_site_and_steady_identity():
     """Imposed strain: load added = stress relaxed, <x_min> = <Σ dσ>/N (κ = 1) in the steady state."""
     sim = built(shape=(16, 16), transient=2.0, seed=2)
-    s, drv = sim.state, sim.driver
+    s = sim.state
     n = s["sigma"].size
     xmin, ps = [], []
     mean0 = None

@@ -42,7 +42,7 @@ def test_shape_of_theta_tells_constant_monotonic_and_non_monotonic_apart(lw):
     key = "theta_0.001_0.1"
 
     def rows(t):
-        return [{"Sigma": float(s), key: [float(v + rng.normal(0, 0.01)), 0.01]} for s, v in zip(sig, t)]
+        return [{"Sigma": float(s), key: [float(v + rng.normal(0, 0.01)), 0.01]} for s, v in zip(sig, t, strict=True)]
 
     const = lw.shape_of_theta(rows(np.full(8, 0.05)), key)
     assert not const["varies"] and not const["non_monotonic"]
@@ -58,7 +58,7 @@ def test_yield_stress_bracket_and_logistic_midpoint(lw):
     rng = np.random.default_rng(11)
     s = rng.uniform(0.48, 0.52, 400)
     fl = (rng.random(400) < 1 / (1 + np.exp(-(s - 0.5) / 0.004))).astype(int)
-    out = lw.bracket([{"per_seed": [[float(a), int(b)] for a, b in zip(s, fl)]}])
+    out = lw.bracket([{"per_seed": [[float(a), int(b)] for a, b in zip(s, fl, strict=True)]}])
     assert abs(out["half"] - 0.5) < 3 * out["half_err"] and 0 < out["half_err"] < 0.003, out
     assert out["flowed_min"] < out["arrested_max"]
     step = lw.bracket([{"per_seed": [[float(a), int(a > 0.5)] for a in s]}])

@@ -38,7 +38,7 @@ def test_recorded_noise_is_the_kernel_sum_over_other_sites(tmp_path):
     n = eps.size
     shape = op.shape
     ci = np.unravel_index(i, shape)
-    direct = sum(g[np.ravel_multi_index(tuple((a - b) % L for a, b, L in zip(ci, np.unravel_index(j, shape), shape)), shape)]
+    direct = sum(g[np.ravel_multi_index(tuple((a - b) % L for a, b, L in zip(ci, np.unravel_index(j, shape), shape, strict=True)), shape)]
                  * eps[j] for j in range(n) if j != i)
     assert abs(direct - exact[i]) < 1e-10
     with h5py.File(tmp_path / "r.h5") as f:

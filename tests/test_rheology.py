@@ -184,7 +184,7 @@ def test_finite_rate_stress_grows_with_the_rate_and_approaches_the_quasistatic_f
         res.append((s["stress"]["mean"], s["stress"]["sem"]))
         # steady state: plastic strain rate = γ̇/κ (κ = 1)
         assert abs(s["strain_rate"]["mean"] - rate) < 4 * s["strain_rate"]["sem"] + 0.02 * rate
-    for (a, ea), (b, eb) in zip(res, res[1:]):
+    for (a, ea), (b, eb) in zip(res, res[1:], strict=False):
         assert b > a - 2 * math.hypot(ea, eb)  # monotone within errors
     assert res[-1][0] > res[0][0] + 3 * math.hypot(res[0][1], res[-1][1])  # and it does grow
     gap0, gap2 = res[0][0] - sq_mean, res[-1][0] - sq_mean

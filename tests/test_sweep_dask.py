@@ -296,7 +296,7 @@ def test_interrupted_during_a_resumed_point_is_not_swallowed(tmp_path):
 
 BOMB = "a: &a [x, x, x, x, x, x, x, x, x, x]\n" + "".join(
     f"{c}: &{c} [*{p}, *{p}, *{p}, *{p}, *{p}, *{p}, *{p}, *{p}, *{p}, *{p}]\n"
-    for p, c in zip("abcdefgh", "bcdefghi"))
+    for p, c in zip("abcdefgh", "bcdefghi", strict=True))
 
 
 @pytest.mark.parametrize("where", ["set", "grid", "scene", "cli"])
@@ -314,7 +314,7 @@ def test_yaml_alias_bombs_are_refused_before_anything_is_serialized(tmp_path, wh
     args = []
     if where == "cli":  # the same bomb as one flow-style --set value
         flow = "[&a [x,x,x,x,x,x,x,x,x,x], " + ", ".join(
-            f"&{c} [" + ",".join([f"*{q}"] * 10) + "]" for q, c in zip("abcdefgh", "bcdefghi")) + "]"
+            f"&{c} [" + ",".join([f"*{q}"] * 10) + "]" for q, c in zip("abcdefgh", "bcdefghi", strict=True)) + "]"
         args = ["--set", f"description={flow}"]
     r = subprocess.run(ep_cmd("sweep", p, "--dry-run", *args), capture_output=True, text=True, env=cli_env(),
                        timeout=60)
@@ -339,7 +339,7 @@ def test_list_index_and_dry_run(tmp_path):
     sweep, runs = plan(p)
     cmds = list_commands(p)
     assert len(cmds) == len(runs) == 6
-    for cmd, r in zip(cmds, runs):  # each command gives the point's scene and file
+    for cmd, r in zip(cmds, runs, strict=True):  # each command gives the point's scene and file
         args = shlex.split(cmd)
         assert args[:2] == ["ep", "run"] and args[-2:] == ["--output", r["path"]]
         sets = [args[i + 1] for i, a in enumerate(args) if a == "--set"]

@@ -54,7 +54,7 @@ def counts_below(d, x):
 
 
 def bin_avg(f, e, n=101):
-    return np.array([f(np.linspace(a, b, n)).mean() for a, b in zip(e[:-1], e[1:])])
+    return np.array([f(np.linspace(a, b, n)).mean() for a, b in zip(e[:-1], e[1:], strict=True)])
 
 
 # --------------------------------------------------------------------------- structure
@@ -260,7 +260,7 @@ def test_heavy_tailed_walk_p0_exponent(tmp_path):
         cont = bin_avg(lambda u: (u * (1 - u)) ** (mu / 2) / special.beta(1 + mu / 2, 1 + mu / 2), e)
         amp = float(np.mean(p[sel] / cont[sel]))
         pts.append((s, p0 / amp, p0 / amp / math.sqrt(c)))
-    s, p, e = map(np.array, zip(*pts))
+    s, p, e = map(np.array, zip(*pts, strict=True))
     from epframework.analysis import fit_power_law
 
     slope, err = fit_power_law(s, p, e)
@@ -370,7 +370,7 @@ def test_plateau_scales_as_sigma_theta_without_drift(tmp_path):
         p0 = cc / (c.sum() * w)
         assert cc > 1000
         pts.append((sigma, p0, p0 / math.sqrt(cc)))
-    s, p, err = map(np.array, zip(*pts))
+    s, p, err = map(np.array, zip(*pts, strict=True))
     assert s[0] / s[-1] > 2.5
     a, da = fit_power_law(s, p, err)
     assert abs(a - 0.75) < 3 * da and da < 0.04, (a, da, pts)
@@ -401,7 +401,6 @@ def test_mu_close_to_1_and_2(tmp_path, mu):
     _, e, c, p, xm = nwalkers(tmp_path, 1000, True, 20000, 10000, mu=mu, name=f"mu{mu}", every=1)
     a, b = xm[: xm.size // 2], xm[xm.size // 2:]
     assert abs(a.mean() - b.mean()) < 4 * math.hypot(block_sem(a), block_sem(b))
-    n = c.sum() / 1.0
     c1 = c[(e[:-1] >= 1e-5 * 0.999) & (e[1:] <= 1e-4 * 1.001)].sum()
     c2 = c[(e[:-1] >= 1e-4 * 0.999) & (e[1:] <= 1e-3 * 1.001)].sum()
     assert c1 > 100, c1

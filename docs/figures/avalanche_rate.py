@@ -32,7 +32,7 @@ def main() -> None:
         edges, c = counts(path, a.bin)
         late = c[len(c) // 2:].mean()  # the second half of the run as the steady reference
         print(path)
-        for e, n in zip(edges, c):
+        for e, n in zip(edges, c, strict=True):
             print(f"  strain {e:7.1f} … {e + a.bin:7.1f}: {n:8d}  ({100 * (n / late - 1):+.1f} % of the second half's "
                   f"mean, Poisson ± {100 / np.sqrt(late):.1f} %)")
 

@@ -63,7 +63,7 @@ def figure(out: dict, keys: list[str], dest: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6.5, 4.5))
-    for k, mk in zip(keys, "osd^v"):
+    for k, mk in zip(keys, "osd^v", strict=False):
         q = [r for r in out["rows"] if r.get(k) and r[k][1] is not None]
         ax.errorbar([r["Sigma"] for r in q], [r[k][0] for r in q], [r[k][1] for r in q], fmt=mk + "-", ms=4, capsize=2,
                     label=f"[{k.split('_')[1]}, {k.split('_')[2]}]" + (" (the table's)" if k == out["window"] else ""))

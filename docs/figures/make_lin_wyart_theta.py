@@ -186,7 +186,7 @@ def run_quench(a, n: int, sigmas: list[float], w: float, seeds: list[int]) -> tu
     rows, curves = [], {}
     for s in sigmas:
         rs = [cached(f"q_N{n}_S{s}_w{w}_c{a.cap}_s{k}", quench, n, s, w, k, a.cap) for k in seeds]
-        for r, k in zip(rs, seeds):
+        for r, k in zip(rs, seeds, strict=True):
             if "sigma" not in r:  # a flowing run cached by an earlier version of this script
                 r["sigma"] = initial_sigma(n, s, w, k, a.cap)
         ok = [r for r in rs if not r["flowed"]]
@@ -267,7 +267,7 @@ def shape_of_theta(rows: list[dict], key: str) -> dict:
     from scipy.stats import chi2
 
     q = sorted([r for r in rows if r.get(key) and r[key][1]], key=lambda r: r["Sigma"])
-    s, t, e = (np.array(v, float) for v in zip(*[(r["Sigma"], r[key][0], r[key][1]) for r in q]))
+    s, t, e = (np.array(v, float) for v in zip(*[(r["Sigma"], r[key][0], r[key][1]) for r in q], strict=True))
     out = {"Sigma": [float(s.min()), float(s.max())], "theta": [float(t.min()), float(t.max())], "points": len(q)}
     for deg in (0, 1):
         coef = np.polyfit(s, t, deg, w=1 / e)
@@ -373,7 +373,7 @@ def figure(a, out: dict, curves: dict, key: str, dest: Path) -> None:
     ax[0, 0].set_title(f"arrested states after a quench, N = {n}, {a.seeds} seeds (bins with ≥ 5 values)", fontsize=9)
     ax[0, 1].set_title(f"forced-yield ensemble (gapped) and flowing state, N = {n}", fontsize=9)
     axt = ax[1, 0]
-    for n_, mk in zip(a.sizes, "os^"):
+    for n_, mk in zip(a.sizes, "os^", strict=False):
         q = [r for r in out["arrested"] if r["N"] == n_ and r["Sigma_target"] in a.arrested and r.get(key)
              and r[key][1] is not None]
         line = axt.errorbar([r["Sigma"] for r in q], [r[key][0] for r in q], [r[key][1] for r in q], fmt=mk + "-",
@@ -391,7 +391,7 @@ def figure(a, out: dict, curves: dict, key: str, dest: Path) -> None:
             title="θ(Σ); band: Σ_Y (where quenches of both outcomes occur)")
     axt.legend(fontsize=7)
     axw = ax[1, 1]
-    for (lo, hi), mk in zip(WINDOWS, "osd^v"):
+    for (lo, hi), mk in zip(WINDOWS, "osd^v", strict=False):
         k = f"theta_{lo:g}_{hi:g}"
         q = [r for r in out["arrested"] if r["N"] == n and r["Sigma_target"] in a.arrested and r.get(k)
              and r[k][1] is not None]

@@ -65,7 +65,6 @@ def main():
     fig, ax = plt.subplots(2, 2, figsize=(10, 8))
     for L in SIZES:
         data = [run(L, s, (1, 0)) for s in SEEDS]
-        n_sites = L * L
         s_mean = float(np.mean(np.concatenate([d[2] for d in data])))
         entry = {"mean_avalanche_size": s_mean}
         for wname, (lo, hi) in WINDOWS.items():

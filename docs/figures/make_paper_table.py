@@ -113,7 +113,7 @@ def walkers_drift_row() -> str:
         n0 = fam["rows"][fam["rows"].index(last) - 1]["N"]
         cells.append(f"A = {fam['A']:g}: {fmt(v, e)} (N = {n0:.0e}→{last['N']:.0e})")
         ok &= abs(v - d["theta_expected"]) <= 2 * e + 0.03
-        rising &= all(b["P0_local_exponent"] > a["P0_local_exponent"] for a, b in zip(loc, loc[1:]))
+        rising &= all(b["P0_local_exponent"] > a["P0_local_exponent"] for a, b in zip(loc, loc[1:], strict=False))
     agree = "yes" if ok else ("open: the local exponents still grow with N toward μ/2" if rising else "no")
     return f"| {name} | {pv:.3g} | see docs/walkers.md | {'; '.join(cells)} | {agree} |"
 
@@ -302,7 +302,7 @@ def cost_table() -> str:
 def local_exponents(sizes: list[dict], key: str) -> list[str]:
     """``d ln y / d ln N`` between successive sizes, as 'N1→N2: a ± e' strings."""
     out = []
-    for a, b in zip(sizes[:-1], sizes[1:]):
+    for a, b in zip(sizes[:-1], sizes[1:], strict=True):
         ya, yb, ea, eb = a[key], b[key], a[key + "_err"], b[key + "_err"]
         if not finite(ya, yb, ea, eb) or ya <= 0 or yb <= 0:
             continue

@@ -96,7 +96,8 @@ def transient_3d(seeds=(1, 2), shape=(12, 12, 12), avalanches=80_000) -> list[st
     from epframework.simulation import Simulation
 
     windows = [0, 10, 20, 40, 60, 80, 100, 120]
-    rows, fig = [], plt.figure(figsize=(6, 4))
+    rows = []
+    plt.figure(figsize=(6, 4))
     for seed in seeds:
         path = ROOT / "runs" / "transient3d" / f"L{shape[0]}_seed{seed}.h5"
         over = [f"lattice.shape={list(shape)}", "driver.transient_strain=0", f"driver.avalanches={avalanches}",
@@ -113,7 +114,7 @@ def transient_3d(seeds=(1, 2), shape=(12, 12, 12), avalanches=80_000) -> list[st
             x = f["observables/xmin/x_min"][()]
         strain = np.cumsum(x)
         means = []
-        for a, b in zip(windows[:-1], windows[1:]):
+        for a, b in zip(windows[:-1], windows[1:], strict=True):
             sel = (strain >= a) & (strain < b)
             means.append((x[sel].mean(), x[sel].std() / np.sqrt(max(sel.sum(), 1))) if sel.sum() > 10 else (np.nan, np.nan))
         rows.append((seed, means))
@@ -133,7 +134,7 @@ def transient_3d(seeds=(1, 2), shape=(12, 12, 12), avalanches=80_000) -> list[st
              "an underestimate since successive avalanches are correlated). The stress is flat after a strain of ~1; "
              "`<x_min>` is not. This is why the 3D sweeps discard a strain of 60–80.", "",
              "![transient](figures/transient_3d.png)", "",
-             "| seed | " + " | ".join(f"strain {a}–{b}" for a, b in zip(windows[:-1], windows[1:])) + " |",
+             "| seed | " + " | ".join(f"strain {a}–{b}" for a, b in zip(windows[:-1], windows[1:], strict=True)) + " |",
              "|---|" + "---|" * (len(windows) - 1)]
     for seed, means in rows:
         lines.append(f"| {seed} | " + " | ".join("–" if not np.isfinite(m) else fmt(m, e) for m, e in means) + " |")

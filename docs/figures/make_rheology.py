@@ -98,7 +98,7 @@ def flow_curve(qs_sizes, qs_avalanches, name="flow_curve2d", with_qs=True):
     out = {}
     for L in sorted(table):
         rates = np.array(sorted(table[L]))
-        pts = [combine(*zip(*table[L][g])) for g in rates]
+        pts = [combine(*zip(*table[L][g], strict=True)) for g in rates]
         y, e = np.array([p[0] for p in pts]), np.array([p[1] for p in pts])
         popt, pcov = curve_fit(hb, rates, y, p0=(y[0] - 0.01, 0.3, 0.5), sigma=e, absolute_sigma=True, maxfev=20000)
         perr = np.sqrt(np.diag(pcov))
@@ -150,7 +150,7 @@ def creep(seeds, L):
                   "arrested": [a for _, _, a, _ in curves],
                   "arrest_strain": [float(y[-1]) if a else None for _, y, a, _ in curves],
                   "arrest_time": [float(t[-1]) if a else None for t, _, a, _ in curves],
-                  "rate": [combine(*zip(*[(r.mean(), analysis.block_sem(r)) for *_, r in curves if r.size >= 2]))
+                  "rate": [combine(*zip(*[(r.mean(), analysis.block_sem(r)) for *_, r in curves if r.size >= 2], strict=True))
                            if all(r.size >= 2 for *_, r in curves) else None][0]}
     return out
 
@@ -165,7 +165,7 @@ def thermal(seeds, L):
                           [f"lattice.shape=[{L},{L}]", f"rule.temperature={T}", f"seed={seed}"])
             _, r = steady_flow(path)
             rs.append(r)
-        out[T] = combine(*zip(*rs))
+        out[T] = combine(*zip(*rs, strict=True))
     return out
 
 

@@ -146,7 +146,7 @@ def main() -> None:
         results = json.loads(out.read_text())
     else:
         results = [trace(L, s, a.every, scene_file=a.scene.resolve(), dim=a.dim, tag=a.tag)
-                   for L, s in zip(a.sizes, a.strain)]
+                   for L, s in zip(a.sizes, a.strain, strict=True)]
         out.write_text(json.dumps(results, indent=1))
     fill_doc(results, a.tag)
     from epframework.config import load_scene

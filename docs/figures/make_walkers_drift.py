@@ -169,12 +169,12 @@ def main() -> None:
             ax[1].loglog(m0["x"][ok] / s, p[ok] / s ** (MU / 2), ".-", ms=2, lw=0.5, label=f"A = {A}, N = {N:.0e}")
             print(json.dumps({k: v for k, v in rows[-1].items() if k not in ("xmin_halves", "xmin_halves_err")}),
                   flush=True)
-        for r0, r1 in zip(rows, rows[1:]):
+        for r0, r1 in zip(rows, rows[1:], strict=False):
             d = math.log(r1["sigma"] / r0["sigma"])
             r1["P0_local_exponent"] = math.log(r1["P0"] / r0["P0"]) / d
             r1["P0_local_exponent_err"] = math.hypot(r1["P0_err"] / r1["P0"], r0["P0_err"] / r0["P0"]) / abs(d)
         loc = [r for r in rows if "P0_local_exponent" in r]
-        ax[2].errorbar([math.sqrt(r["sigma"] * r0["sigma"]) for r0, r in zip(rows, rows[1:])],
+        ax[2].errorbar([math.sqrt(r["sigma"] * r0["sigma"]) for r0, r in zip(rows, rows[1:], strict=False)],
                        [r["P0_local_exponent"] for r in loc], [r["P0_local_exponent_err"] for r in loc],
                        fmt="o-", label=f"A = {A}")
         out["families"].append({"A": A, "rows": rows})

@@ -32,7 +32,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def points(sweep: dict) -> list[dict]:
     keys = list(sweep["grid"])
-    return [dict(zip(keys, v)) for v in itertools.product(*(sweep["grid"][k] for k in keys))]
+    return [dict(zip(keys, v, strict=True)) for v in itertools.product(*(sweep["grid"][k] for k in keys))]
 
 
 def measure(timed, shape: tuple, t1: float, n_av: int, name: str) -> tuple[int, float, float]:
@@ -71,7 +71,7 @@ def main() -> None:
         n_meas = int(sets.get("driver.avalanches", 0))
         t1 = min(full_trans, a.transient)
 
-        def timed(shape: tuple, n_av: int, strain: float) -> float:
+        def timed(shape: tuple, n_av: int, strain: float, scene: Path = scene, sets: dict = sets, f: Path = f) -> float:
             with tempfile.TemporaryDirectory() as tmp:
                 cmd = [sys.executable, "-m", "epframework.cli", "run", str(scene), "-q", "-o", str(Path(tmp) / "t.h5"),
                        "--set", f"lattice.shape={json.dumps(list(shape))}", "--set", "seed=1",

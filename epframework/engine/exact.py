@@ -475,7 +475,7 @@ class ExactAvalanche:
         ints, flts = self.ints, self.flts
         nt = int(ints[I_NT])
         self.tflag[self.touched[:nt]] = 0
-        for name, slot in zip(self.COUNTS, self._SLOTS):
+        for name, slot in zip(self.COUNTS, self._SLOTS, strict=True):
             self.counts[name] += int(ints[slot])
         return float(flts[F_SIZE]), int(ints[I_EVENTS]), float(flts[F_T]), nt
 

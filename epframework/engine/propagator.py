@@ -301,7 +301,7 @@ class Propagator:
 
     def apply_columns(self, sigma: np.ndarray, sites: np.ndarray, amounts: np.ndarray) -> None:
         """``sigma += Σ_k amounts[k] G(· − sites[k])`` in place, by real-space columns."""
-        for j, a in zip(np.asarray(sites), np.asarray(amounts)):
+        for j, a in zip(np.asarray(sites), np.asarray(amounts), strict=True):
             add_column(sigma, self.greal3, int(j), float(a))
 
     # ------------------------------------------------------------------ cost model

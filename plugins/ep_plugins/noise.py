@@ -243,7 +243,7 @@ class MechanicalNoise(Observable):
 
     def after_avalanche(self, state, load, event):
         """Record the noise on every test site and its lattice mean."""
-        for name, v in zip(self.names, self.values(state)):
+        for name, v in zip(self.names, self.values(state), strict=True):
             self.rec.append(name, float(v))
         # lattice average of the noise: mean_j (G ∗ ε)_j + g0 <ε> = (g0 − κ) <ε>
         self.rec.append("lattice_mean", (self.g0 - self.kappa) * float(np.mean(state["eps"])))
