@@ -202,6 +202,7 @@ def fit_tau_mle(sizes: np.ndarray, s_min: float | None = None, s_max: float = ma
             r = fit_at(data, float(c))
             if best is None or r[2] < best[3]:
                 best = (float(c), *r)
+        assert best is not None  # cands is never empty: data has at least min_tail sizes
         return best
 
     smin, tau, err, ks, n = choose(s)

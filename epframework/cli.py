@@ -117,7 +117,7 @@ def run(ctx: click.Context, scene_path: str | None, overrides: tuple[str, ...], 
             with read_run_checked(resume_path) as f:
                 scene = stored_scene(resume_path, f.attrs["scene"])
             prog = None if quiet else _progress_for(scene)
-            sim = resume_run(resume_path, progress=prog, heartbeat=prog and prog.heartbeat, **kw)
+            sim = resume_run(resume_path, progress=prog, heartbeat=prog.heartbeat if prog else None, **kw)
             if sim is None:
                 click.echo(f"{resume_path}: the run is complete; nothing to resume", err=True)
                 return
@@ -136,7 +136,7 @@ def run(ctx: click.Context, scene_path: str | None, overrides: tuple[str, ...], 
             scene = load_scene(scene_path, overrides, values=extra)
             sim = Simulation(scene)
             prog = None if quiet else _progress_for(scene)
-            path = sim.run(output=output, force=force, progress=prog, heartbeat=prog and prog.heartbeat)
+            path = sim.run(output=output, force=force, progress=prog, heartbeat=prog.heartbeat if prog else None)
         if prog is not None:
             prog.close()
             prog = None

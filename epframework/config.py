@@ -11,7 +11,7 @@ import json
 import math
 import re
 from pathlib import Path
-from typing import Annotated, Any, Literal, Union
+from typing import Annotated, Any, ClassVar, Literal, Union
 
 import yaml
 from pydantic import (
@@ -179,6 +179,8 @@ def build_scene_model(registry: Any) -> type[BaseModel]:
     obs_t = _family_type("observable", fam["observable"])
 
     class SceneBase(CoreConfig):
+        __single_plugin__: ClassVar[dict[str, str]] = {}  # set on the model below
+
         @model_validator(mode="before")
         @classmethod
         def _names(cls, data: Any) -> Any:
@@ -206,7 +208,7 @@ def build_scene_model(registry: Any) -> type[BaseModel]:
             return data
 
         @model_validator(mode="after")
-        def _runnable(self) -> Any:
+        def _runnable(self: Any) -> Any:  # Any: the fields are added by create_model below
             check_values(self)
             check_plugins_fit(self, classes)
             have = schemes.get(self.rule.name, ("euler",))
@@ -240,7 +242,7 @@ def build_scene_model(registry: Any) -> type[BaseModel]:
         kernel=(kernel_t, ...),
         rule=(rule_t, ...),
         driver=(driver_t, ...),
-        observables=(list[obs_t], Field(default_factory=list)),
+        observables=(list[obs_t], Field(default_factory=list)),  # type: ignore[valid-type]  # built at run time
         numerics=(NumericsConfig, Field(default_factory=NumericsConfig)),
         output=(OutputConfig, Field(default_factory=OutputConfig)),
         seed=(NonNegativeInt, 0),
@@ -320,7 +322,7 @@ def check_values(scene: BaseModel) -> None:
                     raise ValueError(f"{loc}: {problem}")
 
 
-def check_plugins_fit(scene: BaseModel, fam: dict[str, dict[str, type]]) -> None:
+def check_plugins_fit(scene: Any, fam: dict[str, dict[str, type]]) -> None:
     """Cross-plugin checks from what plugins declare: every counter the driver's config needs
     (``Driver.required_counters``) must be one the rule keeps (``ActivationRule.counters``)."""
     rule_cls = fam["rule"][scene.rule.name]
@@ -438,6 +440,7 @@ def set_dotted(data: dict, key: str, value: Any) -> None:
     if any(not p for p in parts):
         raise SceneError(f"--set {key!r}: empty part in the dotted key")
     obj: Any = data
+    part: str | int  # an index where obj is a list
     for i, part in enumerate(parts):
         here = ".".join(parts[:i]) or "the scene"
         if isinstance(obj, list):
@@ -497,7 +500,7 @@ def read_scene_dict(path: str | Path) -> dict:
     return data
 
 
-def validate_scene(data: dict, registry: Any = None) -> BaseModel:
+def validate_scene(data: dict, registry: Any = None) -> Any:
     """Validate a scene dict against the installed plugins; one-line errors naming the field."""
     from .registry import get_registry
 
@@ -516,7 +519,7 @@ def validate_scene(data: dict, registry: Any = None) -> BaseModel:
 
 
 def load_scene(path: str | Path, overrides: list[str] | tuple[str, ...] = (), registry: Any = None,
-               values: dict[str, Any] | None = None) -> BaseModel:
+               values: dict[str, Any] | None = None) -> Any:
     """Read, override (``--set`` strings, then ``values``: dotted keys to Python values) and validate a
     scene file; the result is checked to survive being stored (:func:`check_round_trip`)."""
     data = read_scene_dict(path)
@@ -530,7 +533,7 @@ def load_scene(path: str | Path, overrides: list[str] | tuple[str, ...] = (), re
     return scene
 
 
-def check_round_trip(scene: BaseModel, registry: Any = None) -> None:
+def check_round_trip(scene: Any, registry: Any = None) -> None:
     """Raise ``SceneError`` unless ``scene`` reads back from its stored JSON as the same scene (what a
     resumed run rebuilds from)."""
     text = scene.to_json()
@@ -542,7 +545,7 @@ def check_round_trip(scene: BaseModel, registry: Any = None) -> None:
         raise SceneError("scene: does not survive being stored in the run file (it reads back differently)")
 
 
-def scene_from_json(text: Any, registry: Any = None) -> BaseModel:
+def scene_from_json(text: Any, registry: Any = None) -> Any:
     """Validate a scene stored as JSON text (as run files store it)."""
     if isinstance(text, bytes):
         text = text.decode("utf-8", "replace")

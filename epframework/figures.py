@@ -74,8 +74,8 @@ def seed_spread(directory: str | Path, **kw: Any) -> dict[tuple[int, ...], dict[
         pooled = pooled[pooled > 0]
         if pooled.size:
             S, _, _ = size_distribution(pooled)  # log-uniform bins: edges from the centres
-            r = math.sqrt(S[1] / S[0]) if S.size > 1 else 1.0 + 1e-9
-            edges = np.append(S / r, S[-1] * r)
+            ratio = math.sqrt(S[1] / S[0]) if S.size > 1 else 1.0 + 1e-9
+            edges = np.append(S / ratio, S[-1] * ratio)
             PS = np.array([np.histogram(m["_sizes"], edges)[0] / (np.diff(edges) * max(m["_sizes"].size, 1))
                            for m in ms])
         if n >= 2:

@@ -30,7 +30,7 @@ hookimpl = pluggy.HookimplMarker(PROJECT)
 
 
 @hookspec
-def ep_register_plugins() -> list[type]:
+def ep_register_plugins() -> list[type]:  # type: ignore[empty-body]  # a spec: pluggy never calls this body
     """Return the plugin classes this package provides.
 
     Each class derives from one of :class:`~epframework.interfaces.Kernel`,

@@ -204,6 +204,8 @@ class Driver(Plugin, ABC):
     #: the driver's events are segments of physical time that end on their own (a time-driven
     #: protocol), not avalanches: the run's checks for avalanches that need not end do not apply
     timed: ClassVar[bool] = False
+    #: the driver's own ``Config`` instance (a subclass of PluginConfig that has ``avalanches``)
+    config: Any
 
     def setup(self, ctx: Context, rule: ActivationRule, op: Any) -> None:
         """Prepare the initial configuration (called once, after the rule's setup)."""

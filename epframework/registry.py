@@ -5,13 +5,16 @@ import importlib
 import os
 from dataclasses import dataclass
 from importlib import metadata
-from typing import Any
+from typing import TYPE_CHECKING, Any, Literal, cast, overload
 
 import pluggy
 
 from . import hookspecs
 from .errors import PluginError
-from .interfaces import FAMILIES, Plugin
+from .interfaces import FAMILIES, ActivationRule, Driver, Kernel, Observable, Plugin
+
+if TYPE_CHECKING:  # pragma: no cover
+    from pydantic import BaseModel
 
 DISABLE_ENV = "EPFRAMEWORK_DISABLE_PLUGIN_AUTOLOAD"
 EXPLICIT_ENV = "EPFRAMEWORK_PLUGINS"
@@ -36,7 +39,7 @@ class Registry:
         self.pm = pluggy.PluginManager(hookspecs.PROJECT)
         self.pm.add_hookspecs(hookspecs)
         self._info: dict[str, dict[str, PluginInfo]] = {f: {} for f in FAMILIES}
-        self._scene_model = None
+        self._scene_model: type[BaseModel] | None = None
         self._synced: list[Any] = []  # pluggy plugins whose classes are in _info
         self._origin: dict[int, tuple[str, str]] = {}  # id(plugin) -> (distribution, version)
 
@@ -62,7 +65,7 @@ class Registry:
                 continue
             source = self.pm.get_name(impl.plugin) or repr(impl.plugin)
             dist, version = self._origin.get(id(impl.plugin), ("", ""))
-            for cls in impl.function() or []:
+            for cls in cast(list[type], impl.function() or []):  # the hookspec's return type
                 self.add(cls, source=source, distribution=dist or source, version=version)
         self._synced.extend(plugins)
         self._scene_model = None
@@ -70,16 +73,15 @@ class Registry:
     def add(self, cls: type, source: str = "<direct>", distribution: str = "", version: str = "") -> None:
         """Register one plugin class (its family from its base class, its name from its config)."""
         family = next((f for f, base in FAMILIES.items() if isinstance(cls, type) and issubclass(cls, base)), None)
-        if family is None:
+        if family is None or not issubclass(cls, Plugin):  # (every family's base is a Plugin)
             raise PluginError(f"{source}: {cls!r} is not a Kernel, ActivationRule, Driver or Observable")
         try:
             name = cls.plugin_name()
         except (TypeError, AttributeError) as e:
             raise PluginError(f"{source}: {cls.__qualname__}: {e}") from None
-        if getattr(cls, "__abstractmethods__", None):
-            raise PluginError(
-                f"{source}: {family} plugin {name!r} leaves abstract methods: {', '.join(sorted(cls.__abstractmethods__))}"
-            )
+        abstract = getattr(cls, "__abstractmethods__", None)
+        if abstract:
+            raise PluginError(f"{source}: {family} plugin {name!r} leaves abstract methods: {', '.join(sorted(abstract))}")
         have = self._info[family].get(name)
         if have is not None and have.cls is not cls:
             raise PluginError(
@@ -112,7 +114,19 @@ class Registry:
             self.register_module(module, source=f"module {modname}", distribution=modname)
 
     # ------------------------------------------------------------------ lookup
-    def plugins(self, family: str) -> dict[str, type[Plugin]]:
+    # the family names the base class of what plugins, get and build return (for type checkers only)
+    @overload
+    def plugins(self, family: Literal["kernel"]) -> dict[str, type[Kernel]]: ...
+    @overload
+    def plugins(self, family: Literal["rule"]) -> dict[str, type[ActivationRule]]: ...
+    @overload
+    def plugins(self, family: Literal["driver"]) -> dict[str, type[Driver]]: ...
+    @overload
+    def plugins(self, family: Literal["observable"]) -> dict[str, type[Observable]]: ...
+    @overload
+    def plugins(self, family: str) -> dict[str, type[Plugin]]: ...
+
+    def plugins(self, family: str) -> dict[str, Any]:
         """The plugin classes of one family, by name."""
         self._sync()
         return {n: i.cls for n, i in sorted(self._info[family].items())}
@@ -131,9 +145,31 @@ class Registry:
             avail = ", ".join(sorted(self._info[family])) or "none"
             raise PluginError(f"unknown {family} plugin {name!r}; available: {avail}") from None
 
+    @overload
+    def get(self, family: Literal["kernel"], name: str) -> type[Kernel]: ...
+    @overload
+    def get(self, family: Literal["rule"], name: str) -> type[ActivationRule]: ...
+    @overload
+    def get(self, family: Literal["driver"], name: str) -> type[Driver]: ...
+    @overload
+    def get(self, family: Literal["observable"], name: str) -> type[Observable]: ...
+    @overload
+    def get(self, family: str, name: str) -> type[Plugin]: ...
+
     def get(self, family: str, name: str) -> type[Plugin]:
         """The class of one plugin."""
         return self.info(family, name).cls
+
+    @overload
+    def build(self, family: Literal["kernel"], config: Any) -> Kernel: ...
+    @overload
+    def build(self, family: Literal["rule"], config: Any) -> ActivationRule: ...
+    @overload
+    def build(self, family: Literal["driver"], config: Any) -> Driver: ...
+    @overload
+    def build(self, family: Literal["observable"], config: Any) -> Observable: ...
+    @overload
+    def build(self, family: str, config: Any) -> Plugin: ...
 
     def build(self, family: str, config: Any) -> Plugin:
         """Instantiate the plugin a validated config section names."""

@@ -108,6 +108,8 @@ class Result:
     def __init__(self, path: str | Path):
         self.path = Path(path)
         self._observables: dict[str, dict[str, np.ndarray]] | None = None
+        #: the sweep point's values (``{dotted.key: value}``) for results returned by a sweep; else None
+        self.values: dict[str, Any] | None = None
 
     def __repr__(self) -> str:
         return f"Result({str(self.path)!r})"
@@ -231,7 +233,7 @@ class Result:
             ds[INDEX].attrs = {"units": "1", "description": "avalanche number (0-based, transient included)"}
         if "resync_avalanche" in ds.coords:
             ds["resync_avalanche"].attrs = {"units": "1", "description": "avalanche count of each exact recomputation"}
-        for d in lattice_dims(shape, set(ds.data_vars)):
+        for d in lattice_dims(shape, {str(k) for k in ds.data_vars}):
             if d in ds.coords:
                 ds[d].attrs = {"units": "1", "description": f"lattice coordinate along {d} (site index)"}
         ds.attrs = attrs

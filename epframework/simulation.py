@@ -77,7 +77,7 @@ class Simulation:
         self.op = None
         self.wall_s = 0.0  # run time of this session
         self.wall_before = 0.0  # run time of earlier sessions (resumed runs)
-        self.writer = None
+        self.writer: Any = None  # the RunWriter while the run writes
         self._stop_signal: int | None = None
         self.drift_max = 0.0  # largest stress drift found by the exact recomputations
         self.resync_s = 0.0
@@ -404,6 +404,7 @@ class _Watch:
         self.thread: threading.Thread | None = None
 
     def _watch(self) -> None:
+        assert self.heartbeat is not None  # the thread is started only with a heartbeat
         while not self.done.wait(self.every):
             t0 = self.sim.avalanche_started
             if t0 is None:

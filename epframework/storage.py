@@ -192,7 +192,7 @@ def _pause_hook(dst: Path) -> float:
     return float(secs or 30) if int(k) == _publishes else 0.0
 
 
-def _write_all(fd: int, data: bytes) -> None:
+def _write_all(fd: int, data: bytes | memoryview) -> None:
     view = memoryview(data)
     while view:
         n = os.write(fd, view)
@@ -343,7 +343,7 @@ class RunWriter:
         self.path = Path(path)
         self.work = work_path(self.path)  # the name of the in-memory file (and of stale scratch files)
         self.tmp = tmp_path(self.path)
-        self.file: h5py.File | None = None
+        self.file: Any = None  # the in-memory h5py.File while the run writes; None once closed
         self.recorders: list[Recorder] = []
         self._names: set[str] = set()
         self.published_avalanches: int | None = None  # avalanche count of the checkpoint at self.path

@@ -168,6 +168,7 @@ def connect(mode: str, jobs: int, sweep: sw.SweepConfig, scheduler: str | None, 
                                        dashboard_address=":0", silence_logs=level)
                 client = Client(cluster)
             elif mode == "cluster":
+                assert sweep.cluster is not None  # the mode is "cluster" only with a cluster: section
                 cluster = jobqueue_cluster(sweep.cluster)
                 client = Client(cluster)
             elif scheduler and os.path.isfile(scheduler):  # a scheduler file (dask scheduler --scheduler-file)

@@ -153,6 +153,7 @@ def specialize(template: str, pieces: Mapping[str, Piece]) -> ModuleType:
             if os.path.exists(tmp):
                 os.unlink(tmp)
     spec = importlib.util.spec_from_file_location(name, path)
+    assert spec is not None and spec.loader is not None  # a .py path always has a source loader
     mod = importlib.util.module_from_spec(spec)
     sys.modules[name] = mod
     spec.loader.exec_module(mod)

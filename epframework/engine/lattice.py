@@ -313,6 +313,9 @@ def check_law(rule_name: str, scheme: type[Scheme] | Scheme, pieces: Mapping[str
             raise SceneError(f"rule.{rule_name}: law piece {slot!r} is not a Piece ({type(p).__name__})")
 
 
+_Scheme = Scheme  # for annotations inside LatticeRule, whose attribute Scheme shadows the class
+
+
 class LatticeRule(ActivationRule):
     """An activation rule made of a local law and a scheme; the engine does the rest.
 
@@ -354,7 +357,7 @@ class LatticeRule(ActivationRule):
             return "euler"
         return "exact"
 
-    def make_scheme(self) -> Scheme:
+    def make_scheme(self) -> _Scheme:
         """The scheme instance of this run (override to pass options, e.g. an order)."""
         return self.Scheme()
 

@@ -32,7 +32,8 @@ except ImportError:  # pragma: no cover - depends on the machine
 
 def pad3(shape: tuple[int, ...]) -> tuple[int, int, int]:
     """The lattice shape padded with leading 1s to three axes (``(L,)`` → ``(1, 1, L)``)."""
-    return (1,) * (3 - len(shape)) + tuple(int(s) for s in shape)
+    z, y, x = (1,) * (3 - len(shape)) + tuple(int(s) for s in shape)  # lattices have 1 to 3 axes
+    return z, y, x
 
 
 def reflect(gq: np.ndarray) -> np.ndarray:
@@ -218,7 +219,7 @@ def best_time(f, reps: int, repeats: int = 5) -> float:
 class Propagator:
     """Exact stress redistribution for a translation-invariant kernel given by ``G_q``."""
 
-    def __init__(self, gq: np.ndarray, dtype: np.dtype | str = np.float64, backend: str = "auto", name: str = "kernel"):
+    def __init__(self, gq: np.ndarray, dtype: np.dtype | type | str = np.float64, backend: str = "auto", name: str = "kernel"):
         gq = np.asarray(gq, dtype=np.float64)
         self.name = name
         self.shape = tuple(int(s) for s in gq.shape)
@@ -242,7 +243,7 @@ class Propagator:
         self.g0 = -float(self.greal.flat[0])
         self.greal3 = np.ascontiguousarray(self.greal.reshape(pad3(self.shape)).astype(self.dtype))
         self.backend = self._pick_backend(backend)
-        self._plan = None
+        self._plan: bool | None = None
         self.fft_calls = 0
 
     # ------------------------------------------------------------------ FFT path
