@@ -14,9 +14,14 @@ from __future__ import annotations
 
 import sys
 import types
+from importlib.metadata import PackageNotFoundError
+from importlib.metadata import version as _dist_version
 from typing import TYPE_CHECKING, Any
 
-__version__ = "0.1.0"
+try:  # the installed distribution's version (set from git at install: pyproject's [tool.setuptools_scm])
+    __version__ = _dist_version("epframework")
+except PackageNotFoundError:  # pragma: no cover - a source tree on sys.path that was never installed
+    __version__ = "0+unknown"
 __all__ = ["run", "open", "sweep", "fss", "Result", "__version__"]
 
 if TYPE_CHECKING:  # pragma: no cover

@@ -4,9 +4,8 @@ They register through the entry-point group ``epframework.plugins`` exactly as a
 would, and import only the public API (:mod:`epframework.api`, and the compiled engine primitives of
 :mod:`epframework.engine` inside the code paths that need them).
 """
+from epframework import __version__  # noqa: F401  (the built-ins are part of the epframework distribution)
 from epframework.api import hookimpl
-
-__version__ = "0.1.0"
 
 
 @hookimpl
