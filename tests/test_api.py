@@ -26,6 +26,7 @@ def result(tmp_path_factory):
     return ep.run(SCENE, overrides={"seed": 4}, output=tmp_path_factory.mktemp("api") / "r.h5")
 
 
+@pytest.mark.slow
 def test_run_on_a_dict(result):
     assert result.complete
     assert result.scene["seed"] == 4
@@ -34,12 +35,14 @@ def test_run_on_a_dict(result):
     assert result.summary()["observables"]["xmin"]["count"] == 150
 
 
+@pytest.mark.slow
 def test_summary_is_the_object_of_ep_show_json(result):
     out = subprocess.run([sys.executable, "-m", "epframework.cli", "show", str(result.path), "--json"],
                          capture_output=True, text=True, check=True).stdout
     assert json.loads(out) == json.loads(json.dumps(result.summary()))
 
 
+@pytest.mark.slow
 def test_to_xarray_has_named_dimensions_and_units(result):
     ds = result.to_xarray()
     assert ds["x_min"].dims == ("avalanche",) and ds["x_min"].attrs["units"] == "mu"
@@ -82,6 +85,7 @@ def test_bad_input_is_one_line(tmp_path):
         ep.open(tmp_path / "missing.h5")
 
 
+@pytest.mark.slow
 def test_sweep_and_fss(tmp_path):
     runs = ep.sweep({"scene": str(ROOT / "configs/picard2d.yaml"),
                      "set": {"driver.avalanches": 150, "driver.transient_strain": 0.3, "numerics.dt": 0.05},

@@ -4,6 +4,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).parent.parent
 PUBLIC = {"epframework", "epframework.api", "epframework.engine"}
 
@@ -18,6 +20,7 @@ def imports(path):
             yield node.module
 
 
+@pytest.mark.slow
 def test_core_imports_no_plugin():
     for p in (ROOT / "epframework").rglob("*.py"):
         for m in imports(p):
@@ -31,6 +34,7 @@ def test_plugins_use_only_the_public_api():
                 assert m in PUBLIC, f"{p} imports {m}; use epframework.api"
 
 
+@pytest.mark.slow
 def test_import_is_light():
     code = "import sys, epframework, epframework.api; print('numba' in sys.modules, 'h5py' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True).stdout.split()

@@ -63,12 +63,14 @@ def test_uninterrupted_file_is_complete(tmp_path):
 
 
 @pytest.mark.parametrize("at", [1, 37, 150, 299])
+@pytest.mark.slow
 def test_resume_is_bit_identical(tmp_path, reference, at):
     sim = crash_then_resume(tmp_path / "r.h5", at)
     assert sim.state.counters["measured"] == 300
     assert_identical(tmp_path / "r.h5", reference)
 
 
+@pytest.mark.slow
 def test_resume_is_bit_identical_on_the_fft_path(tmp_path):
     """Avalanches with more than 3 active sites propagate by FFT (pyfftw plans made again on resume)."""
     ref = tmp_path / "ref.h5"
@@ -79,6 +81,7 @@ def test_resume_is_bit_identical_on_the_fft_path(tmp_path):
     assert_identical(tmp_path / "r.h5", ref)
 
 
+@pytest.mark.slow
 def test_resume_twice_with_other_cadence_and_flush(tmp_path, reference):
     """Checkpoint cadence and flush size never change the results."""
     p = tmp_path / "r.h5"
@@ -97,6 +100,7 @@ def test_resume_twice_with_other_cadence_and_flush(tmp_path, reference):
         assert [s["from_avalanche"] for s in json.loads(f.attrs["sessions"])] == [0, 99, 199]
 
 
+@pytest.mark.slow
 def test_wall_time_checkpoints(tmp_path):
     p = tmp_path / "r.h5"
     d = small_scene(p, avalanches=200, every=0)
@@ -107,6 +111,7 @@ def test_wall_time_checkpoints(tmp_path):
 
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.slow
 def test_signal_ends_the_avalanche_and_checkpoints(tmp_path, reference, signum):
     p = tmp_path / "r.h5"
     sent = []
@@ -155,6 +160,7 @@ def _failing_copy(fail_on, exc, half=True):
     ],
     ids=["write-fails-midway", "disk-full", "permission"],
 )
+@pytest.mark.slow
 def test_failed_checkpoint_write_keeps_the_previous_one(tmp_path, reference, monkeypatch, exc, expect):
     p = tmp_path / "r.h5"
     monkeypatch.setattr(storage, "write_file", _failing_copy(4, exc))  # checkpoints: start, 25, 50, then 75 fails
@@ -169,6 +175,7 @@ def test_failed_checkpoint_write_keeps_the_previous_one(tmp_path, reference, mon
     assert_identical(p, reference)
 
 
+@pytest.mark.slow
 def test_disk_full_while_appending_data(tmp_path, reference, monkeypatch):
     """ENOSPC from the HDF5 layer (appending events to the work file) between checkpoints."""
     p = tmp_path / "r.h5"
@@ -248,6 +255,7 @@ def test_resume_refuses_what_it_cannot_resume(tmp_path):
 
 # --------------------------------------------------------------------------- guards
 @pytest.mark.parametrize("value", [float("nan"), float("inf"), float("-inf")])
+@pytest.mark.slow
 def test_nonfinite_stress_stops_the_run_and_is_never_written(tmp_path, value):
     reg = make_registry()
     p = tmp_path / "r.h5"
@@ -292,6 +300,7 @@ def test_endless_avalanche_names_max_steps(tmp_path):
     assert no_nonfinite(p)
 
 
+@pytest.mark.slow
 def test_frequent_checkpoints_do_not_grow_the_file(tmp_path):
     """Checkpoints overwrite the state in place (fixed-length attributes, same-shape datasets)."""
     sizes = []
@@ -302,6 +311,7 @@ def test_frequent_checkpoints_do_not_grow_the_file(tmp_path):
     assert sizes[0] < 1.05 * sizes[1], sizes
 
 
+@pytest.mark.slow
 def test_resume_is_bit_identical_with_exact_recomputations(tmp_path):
     """The exact stress recomputation (numerics.recompute_every) is scheduled by the avalanche counter,
     so a resumed run recomputes at the same avalanches; its drift records (/numerics) match too."""

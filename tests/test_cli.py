@@ -5,6 +5,9 @@ import sys
 from pathlib import Path
 
 import h5py
+import pytest
+
+pytestmark = pytest.mark.slow  # runs of the CLI in subprocesses
 
 ROOT = Path(__file__).parent.parent
 

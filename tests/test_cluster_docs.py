@@ -10,8 +10,11 @@ import time
 from pathlib import Path
 
 import h5py
+import pytest
 from reliability_helpers import cli_env
 from test_sweep_dask import SET, checkpoint_at, write_sweep
+
+pytestmark = pytest.mark.slow  # the array script, in subprocesses
 
 ROOT = Path(__file__).parent.parent
 

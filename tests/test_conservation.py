@@ -75,6 +75,7 @@ def zero_mode_mask(shape):
 
 
 @pytest.mark.parametrize("shape,initial", [((16, 12), "iid"), ((16, 16), "compatible"), ((6, 6, 5), "iid")])
+@pytest.mark.slow
 def test_zero_modes_never_change_during_a_run(make_scene, shape, initial):
     scene = make_scene(shape=shape, avalanches=300, transient=0.0, observables=[])
     scene = scene.model_copy(update={"lattice": scene.lattice.model_copy(update={"initial_stress": initial})})

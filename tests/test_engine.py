@@ -34,6 +34,7 @@ CASES = [
 
 
 @pytest.mark.parametrize("case", CASES, ids=lambda c: f"{c['shape']}-{c.get('fft_threshold', 'auto')}")
+@pytest.mark.slow
 def test_bit_identical_to_the_reference_loop(make_scene, tmp_path, monkeypatch, case):
     """Candidate tracking, fused column passes and the scalar threshold change no bit of the run:
     same additions per site in the same order, same random draws in the same order."""
@@ -107,6 +108,7 @@ print(json.dumps(out))
 """
 
 
+@pytest.mark.slow
 def test_a_second_process_loads_the_compiled_engine_from_cache(tmp_path):
     """numba cache=True: the first process may compile (and writes the cache), the second must not.
     (The foundation defined the loop inside a function; its closure made every process miss the cache.)"""

@@ -234,6 +234,7 @@ def ckpt_scene(path, order):
 
 
 @pytest.mark.parametrize("order,at", [("random", 37), ("extremal", 160), ("synchronous", 299)])
+@pytest.mark.slow
 def test_resume_is_bit_identical(tmp_path, order, at):
     ref = tmp_path / "ref.h5"
     Simulation(validate_scene(ckpt_scene(ref, order))).run()
@@ -264,6 +265,7 @@ print(json.dumps(out))
 """
 
 
+@pytest.mark.slow
 def test_a_second_process_loads_the_event_loop_from_cache(tmp_path):
     env = dict(os.environ)
     for i in range(2):

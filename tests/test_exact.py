@@ -159,6 +159,7 @@ def isolated_setup(shape=(16, 16), kappa=1.0):
     return op, sigma, k
 
 
+@pytest.mark.slow
 def test_isolated_site_decays_exponentially_and_relaxes_the_closed_form_amount():
     """One active site: Σ_k(t) = e^{−g0 t}, active time T ~ Exp(τoff), relaxed amount
     Δε = (1 − e^{−g0 T})/g0, whose law is P(Δε ≤ s) = 1 − (1 − g0 s)^{1/(g0 τoff)} on [0, 1/g0).
@@ -240,6 +241,7 @@ def test_two_coupled_active_sites_follow_the_matrix_exponential():
 
 
 # --------------------------------------------------------------------------- thinning
+@pytest.mark.slow
 def test_a_site_held_above_threshold_activates_after_an_exponential_time():
     """No coupling (G_q = −g0 for every q: G_ij = −g0 δ_ij) and a site b far above threshold: the first
     event is b's activation (rate 1/τon) or a's deactivation (rate 1/τoff), whichever comes first,
@@ -268,6 +270,7 @@ def test_a_site_held_above_threshold_activates_after_an_exponential_time():
 
 
 @pytest.mark.parametrize("tau_on", [1.0, 2.0])
+@pytest.mark.slow
 def test_a_site_above_threshold_for_a_known_time_activates_with_that_probability(tau_on):
     """Two sites on a ring (1D, L = 2) with G_q = (−1, −0.5): G(0) = −0.75, G(1) = −0.25 (a negative
     coupling). a is triggered and never turns off in the window (τoff huge); b starts above
@@ -330,6 +333,7 @@ def _benchmark(name):
     return mod
 
 
+@pytest.mark.slow
 def test_whole_model_equals_the_euler_dt_to_zero_limit():
     """2D Picard, Eshelby κ = 1, L = 32, seed 1, transient to strain 2: the exact scheme's <x_min>,
     flow stress and P(x < 0.05) against the dt → 0 limit that docs/performance.md fits to the Euler
@@ -409,6 +413,7 @@ HARD = {
 
 
 @pytest.mark.parametrize("case", list(HARD))
+@pytest.mark.slow
 def test_hard_cases_agree_with_euler_at_small_dt(case, tmp_path):
     """Hard cases (nearly conserved stress, long and short activity, 3D, float32): the exact scheme and
     Euler at a dt of 1 % of the shortest time scale give the same <x_min> and flow stress within 3
@@ -478,6 +483,7 @@ def test_columns_and_fft_syncs_give_the_same_run_to_round_off(tmp_path):
 
 
 @pytest.mark.parametrize("dtype", ["float64", "float32"])
+@pytest.mark.slow
 def test_resume_after_a_crash_is_bit_identical(tmp_path, dtype):
     """A run stopped at avalanche 137 (checkpoints every 25) and resumed gives the same file as the
     uninterrupted run: the exact scheme keeps nothing between avalanches outside State and Streams."""
@@ -518,6 +524,7 @@ def test_an_avalanche_that_does_not_end_is_stopped_in_one_line(tmp_path):
 
 # --------------------------------------------------------------------------- laws of the engine
 @pytest.mark.parametrize("case", ["random_thresholds", "lattice_law_redrawn", "lattice_law_residual_noise"])
+@pytest.mark.slow
 def test_engine_laws_run_under_the_exact_scheme(case, tmp_path):
     """Laws of the time-stepped family with a renewal at deactivation — example 1 (thresholds redrawn
     from a truncated normal), the same assembled in the scene, and a residual-stress kick — under the
@@ -624,6 +631,7 @@ AUTO_CASES = {  # scene changes → the scheme auto must pick
 
 
 @pytest.mark.parametrize("case", list(AUTO_CASES))
+@pytest.mark.slow
 def test_auto_resolves_to_exact_exactly_where_the_exact_scheme_applies(tmp_path, case):
     """The default scheme is exact for the quasistatic time-stepped family with the law it integrates and
     euler for everything else; /numerics records the scheme used, the stored scene keeps auto."""

@@ -117,6 +117,7 @@ def test_an_isolated_driven_site_crosses_at_the_closed_form_time_and_activates_a
 
 
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
+@pytest.mark.slow
 def test_an_active_driven_site_relaxes_to_the_closed_form_stress_and_strain(dtype):
     """One active site that never turns off (τoff huge), no coupling: dΣ/dt = γ̇ − g0 Σ, so
     Σ(D) = Σ_ss + (Σ(0) − Σ_ss) e^{−g0 D} with Σ_ss = γ̇/g0 and
@@ -167,6 +168,7 @@ def flow_summary(path):
 
 @pytest.mark.parametrize("shape,dtype,tol", [((16, 16), "float64", 1e-11), ((6, 6, 6), "float64", 1e-11),
                                              ((16, 16), "float32", 2e-4)])
+@pytest.mark.slow
 def test_stress_is_the_initial_stress_plus_the_drive_plus_the_kernel_on_the_plastic_strain(tmp_path, shape, dtype,
                                                                                              tol):
     """Σ = Σ0 + γ̇ t + G ∗ ε after an exact strain-rate run (the engine's resync, in float64): the drive
@@ -191,6 +193,7 @@ def test_segments_last_their_duration_exactly_not_rounded_to_dt(tmp_path):
     assert scheme_e == "euler" and np.allclose(np.diff(series_e["time"]), 0.65)
 
 
+@pytest.mark.slow
 def test_flow_stress_equals_the_euler_dt_to_zero_limit(tmp_path):
     """The steady flow stress at γ̇ = 0.01 (16², κ = 1, two seeds × strain 6 each): exact against Euler at
     dt = 0.002, whose bias (first order in dt, −0.2 dt as measured between dt = 0.05 and 0.01) is

@@ -152,6 +152,7 @@ def test_stress_conserving_kernel_needs_an_explicit_step_budget(tmp_path):
     assert not p.exists() and scratch_files(p) == []
 
 
+@pytest.mark.slow
 def test_checkpoint_every_inf_is_refused_and_small_values_round_trip(tmp_path):
     scene = tmp_path / "s.yaml"
     scene.write_text(yaml.safe_dump(small_scene(tmp_path / "r.h5", avalanches=20)))
@@ -209,6 +210,7 @@ def _drop_checksum(path):
     (_edit_scene, "does not match its checksum"),
     (_drop_checksum, "has no checksum"),
 ], ids=["byte-flipped-state", "edited-counter", "edited-scene", "no-checksum"])
+@pytest.mark.slow
 def test_a_changed_checkpoint_is_refused(tmp_path, interrupted, damage, expect):
     raw, ref = interrupted
     p = tmp_path / "r.h5"
@@ -221,6 +223,7 @@ def test_a_changed_checkpoint_is_refused(tmp_path, interrupted, damage, expect):
     assert p.read_bytes() == before and scratch_files(p) == []  # never resumed, nothing written
 
 
+@pytest.mark.slow
 def test_an_intact_checkpoint_resumes(tmp_path, interrupted):
     raw, ref = interrupted
     p = tmp_path / "r.h5"
@@ -264,6 +267,7 @@ def _crafted_files(d, good):
     return out
 
 
+@pytest.mark.slow
 def test_malformed_files_give_one_line_in_show_fss_and_resume(tmp_path, interrupted):
     raw, ref = interrupted
     good = tmp_path / "good.h5"
@@ -329,6 +333,7 @@ def test_a_second_writer_is_refused_in_process(tmp_path):
     assert scratch_files(p) == []
 
 
+@pytest.mark.slow
 def test_a_second_writer_is_refused_at_once_while_a_run_goes_on(tmp_path):
     """`ep run` paused in its 3rd checkpoint: a resume and a forced new run are refused, naming its pid."""
     d = small_scene(tmp_path / "r.h5", avalanches=400, every=20)
@@ -355,6 +360,7 @@ def test_a_second_writer_is_refused_at_once_while_a_run_goes_on(tmp_path):
 
 
 # --------------------------------------------------------------------------- --force
+@pytest.mark.slow
 def test_force_keeps_the_old_file_when_the_new_run_fails_at_once(tmp_path):
     p = tmp_path / "r.h5"
     Simulation(validate_scene(small_scene(p, avalanches=20))).run()
@@ -384,6 +390,7 @@ def test_force_write_failure_names_the_old_file(tmp_path, monkeypatch):
 
 
 # --------------------------------------------------------------------------- records
+@pytest.mark.slow
 def test_measured_fft_threshold_is_measured_once_and_kept_on_resume(tmp_path, monkeypatch):
     """Each measurement gives another value; the resumed run keeps the one of the first session, so it
     equals an uninterrupted run made with that value set explicitly."""
@@ -403,6 +410,7 @@ def test_measured_fft_threshold_is_measured_once_and_kept_on_resume(tmp_path, mo
     assert_identical(p, ref)
 
 
+@pytest.mark.slow
 def test_engine_counters_add_up_over_resumed_sessions(tmp_path):
     ref, p = tmp_path / "ref.h5", tmp_path / "r.h5"
     Simulation(validate_scene(small_scene(ref, fft_threshold=3, scheme="euler"))).run()
@@ -437,6 +445,7 @@ def _remount(mnt, opts):
     subprocess.run(["mount", "-o", f"remount,{opts}", str(mnt)], check=True, capture_output=True)
 
 
+@pytest.mark.slow
 def test_real_full_disk_then_read_only_disk(tmp_path, small_fs):
     d = small_scene(small_fs / "r.h5", avalanches=4000, every=250, flush_every=50, observables=[
         {"name": "xmin"}, {"name": "avalanches"}, {"name": "stress"}])
@@ -470,6 +479,7 @@ def test_real_full_disk_then_read_only_disk(tmp_path, small_fs):
 
 
 @pytest.mark.parametrize("code", [errno.EIO, errno.ENOSPC, errno.EROFS, errno.EACCES, errno.EDQUOT])
+@pytest.mark.slow
 def test_any_write_error_is_one_line_naming_the_kept_checkpoint(tmp_path, monkeypatch, code):
     p = tmp_path / "r.h5"
     real = storage.write_file

@@ -47,6 +47,7 @@ def _child_run(scene, path):
     return pid
 
 
+@pytest.mark.slow
 def test_sigkill_at_random_moments_then_resume(tmp_path):
     # 32×32, checkpoints every 20 avalanches and appends every 9: a run spends its time about evenly
     # between avalanches and checkpoint writes, so the kills land in both; fft_threshold = 4 makes
@@ -110,6 +111,7 @@ def cli_scene(tmp_path_factory):
     return d / "scene.yaml", datasets(d / "ref.h5")
 
 
+@pytest.mark.slow
 def test_sigkill_during_a_checkpoint_write(tmp_path, cli_scene):
     scene, ref = cli_scene
     out = tmp_path / "r.h5"
@@ -133,6 +135,7 @@ def test_sigkill_during_a_checkpoint_write(tmp_path, cli_scene):
 
 
 @pytest.mark.parametrize("sig,code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)], ids=["SIGTERM", "SIGINT"])
+@pytest.mark.slow
 def test_signal_through_the_cli(tmp_path, cli_scene, sig, code):
     scene, ref = cli_scene
     out = tmp_path / "r.h5"
@@ -161,6 +164,7 @@ def test_signal_through_the_cli(tmp_path, cli_scene, sig, code):
     assert r.returncode == 0 and "complete; nothing to resume" in r.stderr
 
 
+@pytest.mark.slow
 def test_cli_errors_are_one_line(tmp_path, cli_scene):
     scene, _ = cli_scene
     env = cli_env()
