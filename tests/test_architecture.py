@@ -20,7 +20,6 @@ def imports(path):
             yield node.module
 
 
-@pytest.mark.slow
 def test_core_imports_no_plugin():
     for p in (ROOT / "epframework").rglob("*.py"):
         for m in imports(p):

@@ -14,6 +14,8 @@ from reliability_helpers import assert_identical, datasets
 from epframework.analysis import block_sem
 from epframework.simulation import Simulation, resume_run
 
+pytestmark = pytest.mark.slow  # runs of every law, kills and statistics
+
 REG = registry()
 
 

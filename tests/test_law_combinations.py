@@ -37,6 +37,7 @@ def valid_combo(draw):
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(combo=valid_combo())
+@pytest.mark.slow
 def test_valid_combinations_run_with_exact_bookkeeping(tmp_path, combo):
     rule, shape, seed = combo
     kernel = {"name": "eshelby", "kappa": 1.0} if rule["scheme"] == "picard" else {"name": "eshelby_normalized"}

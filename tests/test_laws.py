@@ -43,6 +43,7 @@ PICARD_CASES = [
 
 
 @pytest.mark.parametrize("case", PICARD_CASES, ids=lambda c: "-".join(f"{k}={v}" for k, v in c.items()))
+@pytest.mark.slow
 def test_picard_is_bit_identical_to_the_frozen_loop(tmp_path, case):
     kw = dict(avalanches=300, transient=0.5, observables=[{"name": "xmin"}, {"name": "avalanches"}], scheme="euler")
     kw.update(case)
@@ -54,6 +55,7 @@ def test_picard_is_bit_identical_to_the_frozen_loop(tmp_path, case):
 
 @pytest.mark.parametrize("order", ["random", "extremal", "synchronous"])
 @pytest.mark.parametrize("dtype", ["float64", "float32"])
+@pytest.mark.slow
 def test_event_driven_is_bit_identical_to_the_frozen_loop(tmp_path, order, dtype):
     d = ed_scene(tmp_path / "new.h5", shape=(12, 10), order=order, avalanches=200)
     d["numerics"] = {"dtype": dtype}
@@ -83,6 +85,7 @@ print(json.dumps(out))
 """
 
 
+@pytest.mark.slow
 def test_generated_loops_load_from_cache_in_a_fresh_process(tmp_path):
     """Two fresh processes with an empty scheme cache: the first writes the specialized modules and
     compiles them; the second compiles nothing (numba's cache hits, no new cache file)."""

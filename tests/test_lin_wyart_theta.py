@@ -23,6 +23,7 @@ def power_law_sample(rng, theta, n, lo=1e-4, hi=0.2):
 
 
 @pytest.mark.parametrize("theta", [0.0, 0.1, 0.5])
+@pytest.mark.slow
 def test_pooled_theta_recovers_the_exponent_with_an_honest_jackknife_error(lw, theta):
     """16 'seeds' of 2000 values from P ∝ x^θ: the pooled ML θ on [1e-3, 0.1] is within 3 jackknife errors of the
     truth, and the jackknife error is within a factor 2 of the spread of θ over 20 repetitions."""

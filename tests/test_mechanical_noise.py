@@ -93,6 +93,7 @@ def stable(rng, alpha, size):
 
 
 @pytest.mark.parametrize("alpha", [2.0, 1.7, 1.5])
+@pytest.mark.slow
 def test_hurst_of_levy_flights_is_one_over_mu(alpha):
     """16 walks of 20 000 steps (α = 2: Brownian, H = 1/2). The median absolute displacement of a
     stable walk scales exactly as k^{1/α}: the estimator has no bias beyond sampling, so it must be
@@ -119,6 +120,7 @@ def skewed_stable(rng, alpha, size):
 
 
 @pytest.mark.parametrize("seed", [0, 1])
+@pytest.mark.slow
 def test_hurst_of_a_skewed_levy_flight(seed):
     """One-sided heavy tail compensated by a drift (like the noise: rare large kicks of one sign, the
     mean removed): still H = 1/α. The sample mean of skewed kicks converges more slowly, so the
@@ -142,6 +144,7 @@ def test_hurst_without_data():
 
 
 # --------------------------------------------------------------------------- a real run and resume
+@pytest.mark.slow
 def test_short_run_gives_a_superdiffusive_hurst_exponent(tmp_path):
     """2D Picard L = 32, 4000 avalanches: the walk is between Brownian and ballistic (the value at
     larger sizes and its dependence on the lag window: docs/mechanical_noise.md)."""
@@ -154,6 +157,7 @@ def test_short_run_gives_a_superdiffusive_hurst_exponent(tmp_path):
     assert 1.0 < s["kick_tail_mu"] < 2.5
 
 
+@pytest.mark.slow
 def test_resume_is_bit_identical(tmp_path):
     obs = [{"name": "xmin"}, NOISE, {"name": "avalanches"}]
     ref = tmp_path / "ref.h5"
@@ -176,6 +180,7 @@ PINNED = [3, 100, 201]
 
 
 @pytest.mark.parametrize("scheme,dtype", [("exact", "float64"), ("euler", "float64"), ("euler", "float32")])
+@pytest.mark.slow
 def test_pinned_sites_never_yield_and_feel_only_the_kicks(tmp_path, scheme, dtype):
     """A pinned site keeps ε = 0 and threshold +∞; its stress is Σ(0) + γ + Σ_{j≠i} G_ij ε_j exactly, and
     the recorded noise is that sum; the others yield as usual."""
@@ -216,6 +221,7 @@ def test_pinned_count_pins_the_spread_sites(tmp_path):
         assert f["observables/mechanical_noise/sites"][()].tolist() == sites.tolist()
 
 
+@pytest.mark.slow
 def test_pinned_run_resumes_bit_identically(tmp_path):
     obs = [{"name": "xmin"}, {"name": "mechanical_noise", "sites": "pinned"}, {"name": "distance_histogram"}]
     ref = tmp_path / "ref.h5"

@@ -73,6 +73,7 @@ def test_time_series_share_the_avalanche_index(run_file):
         assert idx_all.size == int(f["checkpoint"].attrs["avalanches"])
 
 
+@pytest.mark.slow
 def test_state_is_stored_in_the_lattice_shape_and_resumes(tmp_path):
     p = tmp_path / "p.h5"
     sc = load_scene(ROOT / "configs/picard2d.yaml", [*SMALL, "output.checkpoint_every_avalanches=40"])

@@ -1,9 +1,12 @@
 """Exact steady-state identity and reproducibility of whole runs."""
 import h5py
 import numpy as np
+import pytest
 
 from epframework.analysis import block_sem
 from epframework.simulation import Simulation
+
+pytestmark = pytest.mark.slow  # statistics of full runs
 
 
 def read(path):

@@ -68,6 +68,7 @@ def test_autoload_can_be_disabled(fake_dist):
     assert "eshelby" in reg.plugins("kernel")
 
 
+@pytest.mark.slow
 def test_env_var_disables_autoload_in_cli(fake_dist):
     env = dict(os.environ, PYTHONPATH=str(fake_dist) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     env.pop("EPFRAMEWORK_DISABLE_PLUGIN_AUTOLOAD", None)

@@ -2,11 +2,13 @@
 float32 against float64."""
 import h5py
 import numpy as np
+import pytest
 
 from epframework.analysis import block_sem
 from epframework.simulation import Simulation
 
 
+@pytest.mark.slow
 def test_drift_of_a_long_float64_run_at_L256_stays_below_1e_9(make_scene, tmp_path):
     """L = 256, no recomputation during the run (recompute_every = 0): the drift measured at the end
     is everything round-off accumulated over the transient and the steady-state avalanches.
@@ -51,6 +53,7 @@ def read_xmin(path):
         return f["observables/xmin/x_min"][()]
 
 
+@pytest.mark.slow
 def test_float32_against_float64_same_seed(make_scene, tmp_path):
     """Same scene and seed in both precisions: the trajectories part (a round-off difference flips a
     threshold comparison sooner or later), the steady state must not. The difference of <x_min> is

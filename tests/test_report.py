@@ -37,6 +37,7 @@ def test_first_sentence():
     assert first_sentence(None) == ""
 
 
+@pytest.mark.slow
 def test_show_gives_p0_and_theta_with_errors_and_no_number_twice(run_path):
     res = CliRunner().invoke(main, ["show", str(run_path)])
     assert res.exit_code == 0, res.output

@@ -107,6 +107,7 @@ def test_thermal_at_zero_temperature_is_the_athermal_rule_bit_for_bit(tmp_path):
     assert a.state.counters["failures"] > 100
 
 
+@pytest.mark.slow
 def test_thermal_at_small_temperature_has_the_athermal_statistics(tmp_path):
     """Below the flow stress: plastic strain until arrest (athermal) and at the end of the run
     (T = 1e-6) over 12 seeds: same distribution; at T = 0.05 it creeps clearly more."""
@@ -124,6 +125,7 @@ def test_thermal_at_small_temperature_has_the_athermal_statistics(tmp_path):
 
 # --------------------------------------------------------------------------- imposed stress
 @pytest.mark.parametrize("fam", list(FAMILIES))
+@pytest.mark.slow
 def test_mean_stress_stays_at_the_imposed_stress(tmp_path, fam):
     drv = {"name": "stress", "stress": 0.8, "duration": 40.0, "sample_time": 1.0}
     sim = run(scene(fam, tmp_path / "s.h5", drv, shape=(16, 32)))
@@ -134,6 +136,7 @@ def test_mean_stress_stays_at_the_imposed_stress(tmp_path, fam):
 
 
 @pytest.mark.parametrize("fam", list(FAMILIES))
+@pytest.mark.slow
 def test_arrest_below_and_flow_above_the_flow_stress(tmp_path, fam):
     """Records: below, ``arrested`` with its strain and time, the run stopped before ``duration``;
     above, no arrest, the run lasts ``duration``, a positive steady strain rate."""
@@ -150,6 +153,7 @@ def test_arrest_below_and_flow_above_the_flow_stress(tmp_path, fam):
     assert s["strain_rate"]["count"] == 40
 
 
+@pytest.mark.slow
 def test_show_json_gives_the_flow_summary(tmp_path):
     path = tmp_path / "low.h5"
     d = scene("picard", path, {"name": "stress", "stress": 0.4, "duration": 500.0})
@@ -163,6 +167,7 @@ def test_show_json_gives_the_flow_summary(tmp_path):
 
 
 # --------------------------------------------------------------------------- finite strain rate
+@pytest.mark.slow
 def test_finite_rate_stress_grows_with_the_rate_and_approaches_the_quasistatic_flow_stress(tmp_path):
     base = {"lattice": {"shape": [16, 16], "initial_stress": "compatible", "initial_std": 0.1},
             "kernel": {"name": "eshelby", "kappa": 1.0}, "rule": {"name": "picard"}, "numerics": {"dt": 0.05},
@@ -210,6 +215,7 @@ CASES = {
 
 
 @pytest.mark.parametrize("case", list(CASES))
+@pytest.mark.slow
 def test_interrupt_then_resume_is_bit_identical(tmp_path, case):
     fam, drv, rule, kernel = CASES[case]
     d = scene(fam, tmp_path / "ref.h5", drv, rule=rule, kernel=kernel, flush_every=3, checkpoint_every_avalanches=7,
@@ -244,6 +250,7 @@ def _child(scene, path):
 
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="needs fork and POSIX signals")
 @pytest.mark.parametrize("case", ["strain_rate/picard", "strain_rate/picard_exact", "stress/thermal"])
+@pytest.mark.slow
 def test_sigkill_then_resume_is_bit_identical(tmp_path, case):
     fam, drv, rule, kernel = CASES[case]
     drv = {**drv, **({"strain": 3.0} if "strain" in drv else {"duration": 120.0})}
@@ -317,6 +324,7 @@ def test_a_time_stepped_onset_below_threshold_never_arrests(tmp_path):
     assert not s["arrested"] and s["segments"] == 30 and series["plastic_strain"][-1] > 0.0
 
 
+@pytest.mark.slow
 def test_athermal_kinetic_monte_carlo_relaxes_as_the_random_order(tmp_path):
     """Under an imposed stress below the flow stress, the event-driven family's kinetic Monte Carlo
     (athermal rates: rate 1 above threshold) and the event scheme's random order (one unstable site

@@ -75,6 +75,7 @@ def names_a_field(msg, data):
 
 @FUZZ
 @given(bad_scenes())
+@pytest.mark.slow
 def test_fuzzed_scenes_give_one_line_naming_a_field(data):
     try:
         validate_scene(data)
@@ -82,6 +83,7 @@ def test_fuzzed_scenes_give_one_line_naming_a_field(data):
         assert names_a_field(str(e), data), str(e)
 
 
+@pytest.mark.slow
 def test_the_fuzzer_makes_invalid_scenes():
     """Guard against a fuzzer that only produces valid scenes (which would test nothing)."""
     errors = []
@@ -102,6 +104,7 @@ def test_the_fuzzer_makes_invalid_scenes():
 
 @FUZZ
 @given(st.one_of(junk, st.lists(junk), scalars))
+@pytest.mark.slow
 def test_non_mapping_scene(data):
     if isinstance(data, dict):
         return
@@ -116,6 +119,7 @@ YAML_BITS = ["lattice:", " {shape: [8, 8]}", "\n", "kernel: ", "{name: eshelby",
 
 @settings(max_examples=300, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
 @given(st.one_of(st.lists(st.sampled_from(YAML_BITS), max_size=12).map("".join), st.text(max_size=40)))
+@pytest.mark.slow
 def test_malformed_yaml_gives_one_line(tmp_path_factory, text):
     p = tmp_path_factory.mktemp("y") / "scene.yaml"
     p.write_text(text, encoding="utf-8", errors="surrogatepass")
@@ -141,6 +145,7 @@ def test_malformed_yaml_gives_one_line(tmp_path_factory, text):
      "lattice: {shape: &a [*a]}", "? [a]\n: b", "lattice: !!python/object:os.system {}"],
     ids=["bad-date", "bad-int", "bad-float", "deep", "recursive-alias", "unhashable-key", "python-tag"],
 )
+@pytest.mark.slow
 def test_yaml_edge_cases(tmp_path, text):
     p = tmp_path / "s.yaml"
     p.write_text(text)
@@ -151,6 +156,7 @@ def test_yaml_edge_cases(tmp_path, text):
 
 @FUZZ
 @given(st.lists(st.text(alphabet="abcdefghiklmnoprstuv_.0123456789-=[]{}: ", max_size=24), max_size=3))
+@pytest.mark.slow
 def test_fuzzed_overrides(tmp_path_factory, overrides):
     p = tmp_path_factory.mktemp("o") / "scene.yaml"
     p.write_text(yaml.safe_dump(picard_scene()))

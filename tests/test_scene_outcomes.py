@@ -6,6 +6,7 @@ import os
 import re
 import signal
 
+import pytest
 import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -15,6 +16,8 @@ from test_scene_fuzz import names_a_field
 from epframework.config import load_scene
 from epframework.errors import EPError, Interrupted, SceneError
 from epframework.simulation import Simulation, resume_run
+
+pytestmark = pytest.mark.slow  # runs of drawn scenes
 
 
 def interrupt_at(n):
