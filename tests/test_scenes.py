@@ -79,6 +79,7 @@ def test_malformed_yaml(tmp_path):
         load_scene(p)
 
 
+@pytest.mark.slow
 def test_cli_error_is_one_line_without_traceback(tmp_path):
     cfg = Path(__file__).parent.parent / "configs" / "picard2d.yaml"
     r = subprocess.run([sys.executable, "-m", "epframework.cli", "run", str(cfg), "--set", "numerics.dt=-1",
@@ -88,6 +89,7 @@ def test_cli_error_is_one_line_without_traceback(tmp_path):
     assert "Traceback" not in r.stderr
 
 
+@pytest.mark.slow
 def test_config_reference_is_current():
     root = Path(__file__).parent.parent
     r = subprocess.run([sys.executable, str(root / "tools" / "gen_config_reference.py"), "--check"],
@@ -96,6 +98,7 @@ def test_config_reference_is_current():
 
 
 @pytest.mark.parametrize("sigma_th", [1e-300, 1e-30, 1e-5])
+@pytest.mark.slow
 def test_a_transient_of_absurdly_many_thresholds_is_refused_in_one_line(tmp_path, sigma_th):
     """transient_strain is in the scene's stress units: 1 against thresholds of 1e-300 would need ~1e300 loads
     (the run went on for ever); refused before any file is written. A thousand thresholds still runs."""
@@ -113,6 +116,7 @@ def test_a_transient_of_absurdly_many_thresholds_is_refused_in_one_line(tmp_path
 
 
 @pytest.mark.parametrize("pinned", [0, 3])
+@pytest.mark.slow
 def test_transient_all_yielded_measures_only_once_every_free_site_has_yielded(tmp_path, pinned):
     """With transient_all_yielded (and no transient strain) the first measured load comes right after the
     first stable state in which every free site has a non-zero plastic strain; a resumed decision is the
