@@ -82,6 +82,7 @@ def wait_for_checkpoints(out: Path, proc=None, timeout=120.0) -> list[Path]:
     raise AssertionError("no point got under way")
 
 
+@pytest.mark.slow
 def test_a_worker_killed_mid_point_is_rerun_from_its_checkpoint(tmp_path, cluster, reference):
     lc, client = cluster
     p = write_sweep(tmp_path)
@@ -113,6 +114,7 @@ def test_a_worker_killed_mid_point_is_rerun_from_its_checkpoint(tmp_path, cluste
     assert not list(out.glob("*.partial"))
 
 
+@pytest.mark.slow
 def test_sweep_through_scheduler_flag(tmp_path, reference):
     """`dask scheduler` and `dask worker` started here, as docs/cluster.md says; `ep sweep --scheduler FILE`."""
     p = write_sweep(tmp_path, grid=GRID4)
@@ -154,6 +156,7 @@ def descendants(pid: int):
 
 @pytest.mark.parametrize("sig,group", [(signal.SIGINT, True), (signal.SIGTERM, True), (signal.SIGTERM, False)],
                          ids=["SIGINT-group", "SIGTERM-group", "SIGTERM-alone"])
+@pytest.mark.slow
 def test_signal_to_the_process_group_checkpoints_and_exits(tmp_path, sig, group, reference):
     """To the whole process group (Ctrl-C, a batch system), and to ep sweep alone (then it stops its workers)."""
     import psutil
@@ -192,6 +195,7 @@ def test_signal_to_the_process_group_checkpoints_and_exits(tmp_path, sig, group,
     same_as_reference(runs, reference)
 
 
+@pytest.mark.slow
 def test_sigkill_of_ep_sweep_leaves_no_worker_and_the_rerun_finishes(tmp_path):
     import psutil
 
@@ -217,6 +221,7 @@ def test_sigkill_of_ep_sweep_leaves_no_worker_and_the_rerun_finishes(tmp_path):
     assert all(Path(r["path"]).exists() for r in runs)
 
 
+@pytest.mark.slow
 def test_a_second_sweep_on_the_directory_is_refused_naming_the_holder(tmp_path):
     p = write_sweep(tmp_path, grid={"seed": [1]}, set_={**SET, "lattice.shape": [12, 12], "driver.avalanches": 100})
     (tmp_path / "out").mkdir()
@@ -250,6 +255,7 @@ def test_interrupted_pickles():
     assert str(e) == str(Interrupted(2, "x", 5))
 
 
+@pytest.mark.slow
 def test_interrupted_during_a_resumed_point_is_not_swallowed(tmp_path):
     """A stop during the resume of a point raises Interrupted and keeps the resumed progress (the point
     is never restarted from scratch)."""
@@ -300,6 +306,7 @@ BOMB = "a: &a [x, x, x, x, x, x, x, x, x, x]\n" + "".join(
 
 
 @pytest.mark.parametrize("where", ["set", "grid", "scene", "cli"])
+@pytest.mark.slow
 def test_yaml_alias_bombs_are_refused_before_anything_is_serialized(tmp_path, where):
     scene = (ROOT / "configs" / "picard2d.yaml").read_text()
     scene_path = tmp_path / "scene.yaml"
@@ -332,6 +339,7 @@ def cli(*args):
     return CliRunner().invoke(main, [str(a) for a in args])
 
 
+@pytest.mark.slow
 def test_list_index_and_dry_run(tmp_path):
     from epframework.config import load_scene
 
@@ -373,6 +381,7 @@ def test_failed_points_are_listed_and_do_not_stop_the_others(tmp_path):
     assert (tmp_path / "out" / "max_steps10000000.h5").exists()
 
 
+@pytest.mark.slow
 def test_failed_points_on_dask_are_listed_and_do_not_stop_the_others(tmp_path, cluster):
     lc, _ = cluster
     p = write_sweep(tmp_path, grid={"numerics.max_steps": [1, 10_000_000], "seed": [1, 2]},
@@ -387,6 +396,7 @@ def test_failed_points_on_dask_are_listed_and_do_not_stop_the_others(tmp_path, c
     assert all((tmp_path / "out" / f"max_steps10000000_seed{s}.h5").exists() for s in (1, 2))
 
 
+@pytest.mark.slow
 def test_cluster_section_builds_a_slurm_job_script(tmp_path):
     """Without a SLURM scheduler: the cluster section becomes a SLURMCluster whose job script carries
     the section's keys; scaling refuses in one line where sbatch is missing."""

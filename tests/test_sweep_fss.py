@@ -27,6 +27,7 @@ def write_sweep(tmp_path, grid, **extra):
     return p
 
 
+@pytest.mark.slow
 def test_sweep_runs_resumes_and_analyses(tmp_path):
     p = write_sweep(tmp_path, {"lattice.shape": [[8, 8], [16, 16]], "seed": [1, 2]})
     msgs = []
@@ -89,6 +90,7 @@ def test_sweep_runs_resumes_and_analyses(tmp_path):
     assert "fits" in json.loads(r.stdout)
 
 
+@pytest.mark.slow
 def test_never_yielded_is_the_fraction_of_sites_with_zero_plastic_strain(tmp_path):
     """A run stopped early keeps sites that never yielded; a long one has none; the table takes the largest."""
     import h5py
@@ -187,6 +189,7 @@ def test_sweep_errors_name_the_run(tmp_path):
         plan(p)
 
 
+@pytest.mark.slow
 def test_avalanche_exponents_recover_a_known_distribution():
     """Synthetic sizes with P(S) ∝ S^-τ up to a cutoff ∝ L^d_f: τ, d_f and d α = d − d_f(2 − τ) come back."""
     from epframework.fss import avalanche_exponents
@@ -240,6 +243,7 @@ def kappa_dir(tmp_path_factory):
     return tmp / "out", runs
 
 
+@pytest.mark.slow
 def test_fss_refuses_to_pool_different_kappa_in_one_line(kappa_dir):
     out, _ = kappa_dir
     with pytest.raises(Exception, match=r"runs differ in kernel.kappa \(kernel.kappa = 0.5, 2.0\): refusing to pool"):
@@ -251,6 +255,7 @@ def test_fss_refuses_to_pool_different_kappa_in_one_line(kappa_dir):
     assert "Traceback" not in r.stderr
 
 
+@pytest.mark.slow
 def test_fss_by_key_separates_series_with_strict_json(kappa_dir):
     out, runs = kappa_dir
     r = subprocess.run([sys.executable, "-m", "epframework.cli", "fss", str(out), "--by", "kernel.kappa", "--json"],
@@ -278,6 +283,7 @@ def test_fss_by_key_separates_series_with_strict_json(kappa_dir):
     assert r.returncode == 2 and r.stderr.strip() == "error: --plot /no/such/dir/f.png: the directory /no/such/dir does not exist"
 
 
+@pytest.mark.slow
 def test_fss_strict_json_writes_null_for_missing_numbers(tmp_path):
     p = write_sweep(tmp_path, {"lattice.shape": [[8, 8]], "seed": [1]})
     run_sweep(p, jobs=1, echo=lambda m: None)
@@ -289,6 +295,7 @@ def test_fss_strict_json_writes_null_for_missing_numbers(tmp_path):
     assert "NaN" not in r.stdout
 
 
+@pytest.mark.slow
 def test_fss_refuses_to_pool_different_dt(tmp_path):
     p = write_sweep(tmp_path, {"numerics.dt": [0.01, 0.05], "seed": [1, 2]},
                     set={"driver.avalanches": 200, "driver.transient_strain": 0.3})
@@ -343,6 +350,7 @@ def test_histograms_whose_edges_differ_by_round_off_merge_and_other_bins_are_ref
         DistanceHistogram.merge([group(edges), group(edges, np.linspace(0.0, 1.0, 12))])
 
 
+@pytest.mark.slow
 def test_a_campaign_summary_extended_by_a_later_part_fits_as_one_table(tmp_path):
     """collect_paper_summary.py --extend: joining the stored summary of the smaller sizes with that of a later
     part gives the per-size rows and the fits in N of the table made from all the runs at once."""
@@ -385,6 +393,7 @@ def _numbers(table):
                       sort_keys=True, allow_nan=False)
 
 
+@pytest.mark.slow
 def test_run_records_give_the_table_of_the_run_files(tmp_path):
     """A campaign kept as run records (``*.run.json``) tabulates exactly as its ``.h5`` files: every number of
     the table equal, also with some seeds as records and the others as run files; a record next to its own
@@ -432,6 +441,7 @@ def test_run_records_give_the_table_of_the_run_files(tmp_path):
     ('{"format": "epframework-run-record-1"}', "malformed run record"),
     ("\udcff", "not a readable run record"),
 ])
+@pytest.mark.slow
 def test_a_damaged_run_record_is_skipped_in_one_line(tmp_path, text, why):
     """A truncated, foreign or incomplete record is left out with one line naming it; the other runs still
     count; a directory of damaged records only is refused in one line."""
@@ -487,6 +497,7 @@ def test_a_run_record_with_mistyped_fields_is_skipped(tmp_path):
         assert "\n" not in str(e.value)
 
 
+@pytest.mark.slow
 def test_ep_fss_saves_records_and_tabulates_them(tmp_path):
     """``ep fss DIR --save-records OUT`` writes one record per complete run, and ``ep fss OUT`` prints the same
     table; the runs' own directory is refused as OUT in one line."""
@@ -508,6 +519,7 @@ def test_ep_fss_saves_records_and_tabulates_them(tmp_path):
     assert c.returncode == 2 and c.stderr.count("\n") == 1 and "another directory" in c.stderr
 
 
+@pytest.mark.slow
 def test_a_campaign_kept_as_records_is_summarized_across_sessions(tmp_path, monkeypatch):
     """collect_paper_summary.py --records: seeds run in different sessions (each session starts without the
     earlier ``.h5`` files) are summarized together from their committed records, as one table of all the run
