@@ -58,6 +58,7 @@ def bin_avg(f, e, n=101):
 
 
 # --------------------------------------------------------------------------- structure
+@pytest.mark.slow
 def test_walker_scene_builds_no_lattice_and_no_fft(tmp_path, monkeypatch):
     """A walker scene allocates one array of N values and never builds a Propagator or an FFT plan."""
     import epframework.engine.propagator as prop
@@ -85,6 +86,7 @@ def test_walker_scene_builds_no_lattice_and_no_fft(tmp_path, monkeypatch):
             assert np.all(sim.state["x"] > 0)
 
 
+@pytest.mark.slow
 def test_show_json_reports_the_histogram(tmp_path):
     import json
     import subprocess
@@ -158,6 +160,7 @@ def gaussian_runs(tmp_path, sigma, walkers, steps, transient, runs, hist):
     return out
 
 
+@pytest.mark.slow
 def test_gaussian_walk_finite_step_formula(tmp_path):
     """σ = 0.05: in the bulk [4σ, 1−4σ] P(x) = a (x+ℓ)(1+ℓ−x); the fitted ℓ/σ agrees with the
     Milne length 0.5826 within 3 error bars (error: spread over 4 independent runs of 10⁴ walkers ×
@@ -185,6 +188,7 @@ def test_gaussian_walk_finite_step_formula(tmp_path):
     assert np.max(np.abs(p[sel] / fin[sel] - 1)) < 0.006
 
 
+@pytest.mark.slow
 def test_gaussian_walk_continuum_limit(tmp_path):
     """σ = 0.01 (ℓ = 0.0058): P(x) in the bulk is within 2.5 % of 6x(1−x) (the finite-step shift is
     1.1 %; 20 000 walkers × 4000 steps after 10 000 ≈ 5 relaxation times: the spread of a bin over seeds
@@ -202,6 +206,7 @@ def test_gaussian_walk_continuum_limit(tmp_path):
     assert dev[0.1] > 0.06 and dev[0.1] > 3 * dev[0.01], dev
 
 
+@pytest.mark.slow
 def test_gaussian_walk_p0_over_sigma_is_constant(tmp_path):
     """P0 = density in x < σ/4 over a decade of σ (0.01, 0.03, 0.1). Near the wall P(x) = A σ m(x/σ)
     (the Milne problem), A the bulk slope at the wall, A = 6(1+ℓ)/(1+6ℓ+6ℓ²) from the finite-step
@@ -220,6 +225,7 @@ def test_gaussian_walk_p0_over_sigma_is_constant(tmp_path):
     assert 0.6 < mean < 0.85, r
 
 
+@pytest.mark.slow
 def test_gaussian_walk_sigma_1e4_plateau_resolved(tmp_path):
     """Hard case σ = 1e-4: bins of 5e-6 (linear, 20 below σ) resolve the plateau: the density in
     [0, σ/4] and in [σ/4, σ/2] agree within 4 Poisson errors. The bulk would need ~10⁸ steps to relax
@@ -243,6 +249,7 @@ def heavy_run(tmp_path, xi0, walkers, steps, transient, hist, hurst=2 / 3):
     return run_hist(sc)[1]
 
 
+@pytest.mark.slow
 def test_heavy_tailed_walk_p0_exponent(tmp_path):
     """H = 2/3: P0 (density in x < σ/2) against σ = ξ0/(1−H) = 0.002, 0.0063, 0.02 (a decade); the
     weighted fit of log(P0/a) against log σ gives 0.75 = 1/(2H) within 3 errors. ``a`` is the bulk
@@ -268,6 +275,7 @@ def test_heavy_tailed_walk_p0_exponent(tmp_path):
     assert err < 0.05
 
 
+@pytest.mark.slow
 def test_heavy_tailed_walk_continuum_shape(tmp_path):
     """ξ0 → 0: P(x) approaches [x(1−x)]^{μ/2}/B(1+μ/2,1+μ/2) in the bulk: max relative deviation on
     [0.2, 0.8] shrinks with ξ0 and is < 3 % at ξ0 = 0.002 (σ = 0.006)."""
@@ -333,6 +341,7 @@ def theta_fit(e, c, p, sigma, mu, lo=0.3, hi=0.5):
     return float(popt[2]), math.sqrt(pcov[2, 2]), float(popt[1] / sigma), chi2
 
 
+@pytest.mark.slow
 def test_theta_is_mu_over_2_without_drift(tmp_path):
     """N walkers without drift, A = 0.75 (ξup = 1: no truncation inside the relevant range), M_N = 1/x_min,
     N = 2·10⁴, 2·10⁴ events after 10⁴ (σ ≈ 0.03: the walk relaxes in ~(1/σ)^μ ≈ 200 events). Raw
@@ -354,6 +363,7 @@ def test_theta_is_mu_over_2_without_drift(tmp_path):
     assert abs((th[1.5][0] - th[1.2][0]) - 0.15) < 0.04, th
 
 
+@pytest.mark.slow
 def test_plateau_scales_as_sigma_theta_without_drift(tmp_path):
     """Same system (μ = 3/2, A = 0.75, no drift) at N = 2000, 5000, 20 000 (σ = <|ξ|> at M_N = 1/<x_min>:
     0.090, 0.062, 0.034, σ ∝ M_N^{-1/μ}): the plateau P0 = density of x below 0.1σ (flat there) scales
@@ -376,6 +386,7 @@ def test_plateau_scales_as_sigma_theta_without_drift(tmp_path):
     assert abs(a - 0.75) < 3 * da and da < 0.04, (a, da, pts)
 
 
+@pytest.mark.slow
 def test_belly_with_drift_only(tmp_path):
     """N = 1000, μ = 3/2, A = 0.1, M_N = 1/x_min. With the drift P(x) bends over between x = 0.03 and
     0.3 (the log-log slope falls: the "belly" of figure 5b); without it the slope keeps rising up to the
@@ -392,6 +403,7 @@ def test_belly_with_drift_only(tmp_path):
 
 
 @pytest.mark.parametrize("mu", [1.05, 1.95])
+@pytest.mark.slow
 def test_mu_close_to_1_and_2(tmp_path, mu):
     """Hard cases μ → 1 and μ → 2: the runs are stationary (x_min of the two halves agree within
     4 block errors) and P(x) has its plateau at small x: the log-log slope between the decades
@@ -409,6 +421,7 @@ def test_mu_close_to_1_and_2(tmp_path, mu):
     assert slope < mu / 4 - 3 * err, (slope, err, xm.mean())
 
 
+@pytest.mark.slow
 def test_hebraud_lequeux_gaussian_kicks(tmp_path):
     """μ = 2 Hébraud–Lequeux-like noise: Gaussian kicks of variance σ²/M_N, M_N = N, runs with the reset rule."""
     sim, e, c, p, xm = nwalkers(tmp_path, 2000, True, 2000, 2000, name="hl",
@@ -417,6 +430,7 @@ def test_hebraud_lequeux_gaussian_kicks(tmp_path):
     assert np.all(np.isfinite(xm)) and xm.mean() > 0
 
 
+@pytest.mark.slow
 def test_one_million_walkers(tmp_path):
     """Hard case N = 10⁶: a few events run; every walker stays in (0, 2); x_min ~ 1/N."""
     sim, e, c, p, xm = nwalkers(tmp_path, 1_000_000, True, 5, 5, every=1, name="n1e6")
@@ -426,6 +440,7 @@ def test_one_million_walkers(tmp_path):
 
 
 # --------------------------------------------------------------------------- Lin–Wyart
+@pytest.mark.slow
 def test_lin_wyart_conserves_sum_of_x(tmp_path):
     """Eq. 8 conserves Σ x_i up to the zero-mean kicks: with tiny kicks (A = 1e-6) the mean x stays at
     its initial value (≈ 1) to 1e-3 through 300 events with avalanches; the stress observable reads
@@ -447,6 +462,7 @@ def test_lin_wyart_conserves_sum_of_x(tmp_path):
     assert np.allclose(stress, 1 - x0, atol=1e-3)
 
 
+@pytest.mark.slow
 def test_lin_wyart_zero_sum_kicks_conserve_sum_exactly(tmp_path):
     """With ``zero_sum`` (the default) the kicks of each yield are re-centred to zero sum, so eq. 8
     conserves Σ x exactly: through 300 events of the flowing state (A = 0.1, 300 yields each, ~10⁵
@@ -472,6 +488,7 @@ def test_lin_wyart_zero_sum_kicks_conserve_sum_exactly(tmp_path):
     assert abs(out[False][0]) > 1.0, out
 
 
+@pytest.mark.slow
 def test_lin_wyart_flowing_state_is_stationary(tmp_path):
     """The scene's state: fixed stress above the yield stress (x uniform in (0, 1) at the start, Σ ≈ 0.5;
     Σ x exactly conserved), events of N yields. The flow never stops (every event is a full window),
@@ -492,6 +509,7 @@ def test_lin_wyart_flowing_state_is_stationary(tmp_path):
     assert abs(a.mean() - b.mean()) < 4 * math.hypot(block_sem(a), block_sem(b)), (a.mean(), b.mean())
 
 
+@pytest.mark.slow
 def test_lin_wyart_quench_relaxes_to_an_arrested_state_at_the_same_stress(tmp_path):
     """The quench of ``docs/figures/make_lin_wyart_theta.py``: x uniform in (initial_min, initial_max) with
     initial_min < 0 starts with unstable sites (here about a fifth); with ``window: null`` the first event
@@ -524,6 +542,7 @@ def test_lin_wyart_initial_min_is_refused_above_zero():
     load_scene("configs/lin_wyart.yaml", ["rule.initial_min=-1000", "rule.initial_max=1000"])
 
 
+@pytest.mark.slow
 def test_lin_wyart_forced_yields_end_arrested_and_open_the_gap_one_minus_two_sigma():
     """The forced-yield ensemble (``window: null``, extremal without shift: the weakest site is forced to
     yield when none is unstable) ends every event with no x ≤ 0 (the next event's x_min > 0) at a constant
@@ -576,6 +595,7 @@ print(json.dumps({k: [sum(f.stats.cache_hits.values()), sum(f.stats.cache_misses
 """
 
 
+@pytest.mark.slow
 def test_a_second_process_loads_the_walker_loops_from_cache(tmp_path):
     """The walker loops live at module level (``ep_plugins/_walker_loops.py``): the first process may
     compile them (and writes numba's cache), a second fresh process compiles none of them."""
