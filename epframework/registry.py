@@ -116,15 +116,20 @@ class Registry:
     # ------------------------------------------------------------------ lookup
     # the family names the base class of what plugins, get and build return (for type checkers only)
     @overload
-    def plugins(self, family: Literal["kernel"]) -> dict[str, type[Kernel]]: ...
+    def plugins(self, family: Literal["kernel"]) -> dict[str, type[Kernel]]:
+        """The kernel plugin classes, by name."""
     @overload
-    def plugins(self, family: Literal["rule"]) -> dict[str, type[ActivationRule]]: ...
+    def plugins(self, family: Literal["rule"]) -> dict[str, type[ActivationRule]]:
+        """The rule plugin classes, by name."""
     @overload
-    def plugins(self, family: Literal["driver"]) -> dict[str, type[Driver]]: ...
+    def plugins(self, family: Literal["driver"]) -> dict[str, type[Driver]]:
+        """The driver plugin classes, by name."""
     @overload
-    def plugins(self, family: Literal["observable"]) -> dict[str, type[Observable]]: ...
+    def plugins(self, family: Literal["observable"]) -> dict[str, type[Observable]]:
+        """The observable plugin classes, by name."""
     @overload
-    def plugins(self, family: str) -> dict[str, type[Plugin]]: ...
+    def plugins(self, family: str) -> dict[str, type[Plugin]]:
+        """The plugin classes, by name."""
 
     def plugins(self, family: str) -> dict[str, Any]:
         """The plugin classes of one family, by name."""
@@ -146,30 +151,40 @@ class Registry:
             raise PluginError(f"unknown {family} plugin {name!r}; available: {avail}") from None
 
     @overload
-    def get(self, family: Literal["kernel"], name: str) -> type[Kernel]: ...
+    def get(self, family: Literal["kernel"], name: str) -> type[Kernel]:
+        """The class of one kernel plugin."""
     @overload
-    def get(self, family: Literal["rule"], name: str) -> type[ActivationRule]: ...
+    def get(self, family: Literal["rule"], name: str) -> type[ActivationRule]:
+        """The class of one rule plugin."""
     @overload
-    def get(self, family: Literal["driver"], name: str) -> type[Driver]: ...
+    def get(self, family: Literal["driver"], name: str) -> type[Driver]:
+        """The class of one driver plugin."""
     @overload
-    def get(self, family: Literal["observable"], name: str) -> type[Observable]: ...
+    def get(self, family: Literal["observable"], name: str) -> type[Observable]:
+        """The class of one observable plugin."""
     @overload
-    def get(self, family: str, name: str) -> type[Plugin]: ...
+    def get(self, family: str, name: str) -> type[Plugin]:
+        """The class of one plugin."""
 
     def get(self, family: str, name: str) -> type[Plugin]:
         """The class of one plugin."""
         return self.info(family, name).cls
 
     @overload
-    def build(self, family: Literal["kernel"], config: Any) -> Kernel: ...
+    def build(self, family: Literal["kernel"], config: Any) -> Kernel:
+        """A kernel plugin built from its config section."""
     @overload
-    def build(self, family: Literal["rule"], config: Any) -> ActivationRule: ...
+    def build(self, family: Literal["rule"], config: Any) -> ActivationRule:
+        """A rule plugin built from its config section."""
     @overload
-    def build(self, family: Literal["driver"], config: Any) -> Driver: ...
+    def build(self, family: Literal["driver"], config: Any) -> Driver:
+        """A driver plugin built from its config section."""
     @overload
-    def build(self, family: Literal["observable"], config: Any) -> Observable: ...
+    def build(self, family: Literal["observable"], config: Any) -> Observable:
+        """A observable plugin built from its config section."""
     @overload
-    def build(self, family: str, config: Any) -> Plugin: ...
+    def build(self, family: str, config: Any) -> Plugin:
+        """A plugin built from its config section."""
 
     def build(self, family: str, config: Any) -> Plugin:
         """Instantiate the plugin a validated config section names."""
