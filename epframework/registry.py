@@ -6,13 +6,16 @@ import os
 import sys
 from dataclasses import dataclass
 from importlib import metadata
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable, Literal, cast, overload
 
 import pluggy
 
 from . import hookspecs
 from .errors import PluginError
-from .interfaces import FAMILIES, Plugin
+from .interfaces import FAMILIES, ActivationRule, Driver, Kernel, Observable, Plugin
+
+if TYPE_CHECKING:  # pragma: no cover
+    pass
 
 DISABLE_ENV = "EPFRAMEWORK_DISABLE_PLUGIN_AUTOLOAD"
 EXPLICIT_ENV = "EPFRAMEWORK_PLUGINS"
@@ -64,7 +67,7 @@ class Registry:
                 continue
             source = self.pm.get_name(impl.plugin) or repr(impl.plugin)
             dist, version = self._origin.get(id(impl.plugin), ("", ""))
-            for cls in impl.function() or []:
+            for cls in cast(list[type], impl.function() or []):  # the hookspec's return type
                 self.add(cls, source=source, distribution=dist or source, version=version)
         self._synced.extend(plugins)
         self._derived.clear()
@@ -72,16 +75,15 @@ class Registry:
     def add(self, cls: type, source: str = "<direct>", distribution: str = "", version: str = "") -> None:
         """Register one plugin class (its family from its base class, its name from its config)."""
         family = next((f for f, base in FAMILIES.items() if isinstance(cls, type) and issubclass(cls, base)), None)
-        if family is None:
+        if family is None or not issubclass(cls, Plugin):  # (every family's base is a Plugin)
             raise PluginError(f"{source}: {cls!r} is not a Kernel, ActivationRule, Driver or Observable")
         try:
             name = cls.plugin_name()
         except (TypeError, AttributeError) as e:
             raise PluginError(f"{source}: {cls.__qualname__}: {e}") from None
-        if getattr(cls, "__abstractmethods__", None):
-            raise PluginError(
-                f"{source}: {family} plugin {name!r} leaves abstract methods: {', '.join(sorted(cls.__abstractmethods__))}"
-            )
+        abstract = getattr(cls, "__abstractmethods__", None)
+        if abstract:
+            raise PluginError(f"{source}: {family} plugin {name!r} leaves abstract methods: {', '.join(sorted(abstract))}")
         have = self._info[family].get(name)
         if have is not None and have.cls is not cls:
             raise PluginError(
@@ -121,7 +123,24 @@ class Registry:
             self.register_module(module, source=f"module {modname}", distribution=modname)
 
     # ------------------------------------------------------------------ lookup
+    # the family names the base class of what plugins, get and build return (for type checkers only)
+    @overload
+    def plugins(self, family: Literal["kernel"]) -> dict[str, type[Kernel]]:
+        """The kernel plugin classes, by name."""
+    @overload
+    def plugins(self, family: Literal["rule"]) -> dict[str, type[ActivationRule]]:
+        """The rule plugin classes, by name."""
+    @overload
+    def plugins(self, family: Literal["driver"]) -> dict[str, type[Driver]]:
+        """The driver plugin classes, by name."""
+    @overload
+    def plugins(self, family: Literal["observable"]) -> dict[str, type[Observable]]:
+        """The observable plugin classes, by name."""
+    @overload
     def plugins(self, family: str) -> dict[str, type[Plugin]]:
+        """The plugin classes, by name."""
+
+    def plugins(self, family: str) -> dict[str, Any]:
         """The plugin classes of one family, by name."""
         self._sync()
         return {n: i.cls for n, i in sorted(self._info[family].items())}
@@ -141,9 +160,41 @@ class Registry:
             broken = f" (left out, failed to load: {', '.join(sorted(self.broken))})" if self.broken else ""
             raise PluginError(f"unknown {family} plugin {name!r}; available: {avail}{broken}") from None
 
+    @overload
+    def get(self, family: Literal["kernel"], name: str) -> type[Kernel]:
+        """The class of one kernel plugin."""
+    @overload
+    def get(self, family: Literal["rule"], name: str) -> type[ActivationRule]:
+        """The class of one rule plugin."""
+    @overload
+    def get(self, family: Literal["driver"], name: str) -> type[Driver]:
+        """The class of one driver plugin."""
+    @overload
+    def get(self, family: Literal["observable"], name: str) -> type[Observable]:
+        """The class of one observable plugin."""
+    @overload
+    def get(self, family: str, name: str) -> type[Plugin]:
+        """The class of one plugin."""
+
     def get(self, family: str, name: str) -> type[Plugin]:
         """The class of one plugin."""
         return self.info(family, name).cls
+
+    @overload
+    def build(self, family: Literal["kernel"], config: Any) -> Kernel:
+        """A kernel plugin built from its config section."""
+    @overload
+    def build(self, family: Literal["rule"], config: Any) -> ActivationRule:
+        """A rule plugin built from its config section."""
+    @overload
+    def build(self, family: Literal["driver"], config: Any) -> Driver:
+        """A driver plugin built from its config section."""
+    @overload
+    def build(self, family: Literal["observable"], config: Any) -> Observable:
+        """A observable plugin built from its config section."""
+    @overload
+    def build(self, family: str, config: Any) -> Plugin:
+        """A plugin built from its config section."""
 
     def build(self, family: str, config: Any) -> Plugin:
         """Instantiate the plugin a validated config section names."""

@@ -158,14 +158,14 @@ def test_the_three_orders_agree_when_one_site_is_unstable():
         assert ev.size == 1 and stable(s)
         states.append((s["sigma"].copy(), s["eps"].copy(), s["threshold"].copy()))
     for other in states[1:]:
-        for a, b in zip(states[0], other):
+        for a, b in zip(states[0], other, strict=True):
             assert np.array_equal(a, b)
 
 
 def test_transient_is_two_failures_per_site_and_steady_identity():
     """Imposed strain: load added = stress relaxed, <x_min> = <Σ dσ>/N (κ = 1) in the steady state."""
     sim = built(shape=(16, 16), transient=2.0, seed=2)
-    s, drv = sim.state, sim.driver
+    s = sim.state
     n = s["sigma"].size
     xmin, ps = [], []
     mean0 = None
@@ -234,6 +234,7 @@ def ckpt_scene(path, order):
 
 
 @pytest.mark.parametrize("order,at", [("random", 37), ("extremal", 160), ("synchronous", 299)])
+@pytest.mark.slow
 def test_resume_is_bit_identical(tmp_path, order, at):
     ref = tmp_path / "ref.h5"
     Simulation(validate_scene(ckpt_scene(ref, order))).run()
@@ -264,6 +265,7 @@ print(json.dumps(out))
 """
 
 
+@pytest.mark.slow
 def test_a_second_process_loads_the_event_loop_from_cache(tmp_path):
     env = dict(os.environ)
     for i in range(2):

@@ -15,6 +15,8 @@ from epframework.analysis import block_sem
 from epframework.config import scene_model
 from epframework.simulation import Simulation, resume_run
 
+pytestmark = pytest.mark.slow  # runs of every law, kills and statistics
+
 REG = registry()
 
 

@@ -1,10 +1,10 @@
 """Law pieces are probed when a rule is built: what they write and return must be what their slot and
 flags declare, and a mistake is one line naming the rule and the piece (it ran silently wrong, or ended
 in 'internal error' with a numba typing dump)."""
+import law_mistakes as m
 import numpy as np
 import pytest
 
-import law_mistakes as m
 from epframework.engine import laws
 from epframework.engine.laws import Piece, probe_law
 from epframework.errors import SceneError

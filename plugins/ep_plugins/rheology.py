@@ -16,7 +16,6 @@ from epframework.api import Driver, Observable, PluginConfig, SceneError, analys
 
 from .event_driven import EventDriven, EventDrivenConfig
 
-
 MAX_SEGMENTS = 10**8  # recorded segments per run (each is a row of every time series: 10^8 is ~1 GB per series)
 
 
