@@ -172,7 +172,6 @@ def build_scene_model(registry: Any) -> type[BaseModel]:
     """The ``Scene`` model for the plugins in ``registry``."""
     classes = {f: registry.plugins(f) for f in FAMILY_KEYS}
     fam = {f: {n: cls.Config for n, cls in c.items()} for f, c in classes.items()}
-    schemes = {n: tuple(getattr(cls, "schemes", ("euler",))) for n, cls in classes["rule"].items()}
     kernel_t = _family_type("kernel", fam["kernel"])
     rule_t = _family_type("rule", fam["rule"])
     driver_t = _family_type("driver", fam["driver"])
@@ -209,10 +208,10 @@ def build_scene_model(registry: Any) -> type[BaseModel]:
         def _runnable(self) -> Any:
             check_values(self)
             check_plugins_fit(self, classes)
-            have = schemes.get(self.rule.name, ("euler",))
-            if self.numerics.scheme != "auto" and self.numerics.scheme not in have:
-                raise ValueError(f"numerics.scheme: {self.numerics.scheme!r} is not available for rule "
-                                 f"{self.rule.name!r} (it has: {', '.join(have)})")
+            try:  # the scheme: the rule decides (lattice rules: engine/resolve.py, one table)
+                classes["rule"][self.rule.name].check_scheme(self, classes["driver"][self.driver.name])
+            except SceneError as e:
+                raise ValueError(str(e)) from None
             from .state import check_fit  # declared state: every array a part needs, another provides
 
             parts = [(f"{f}.{c.name}", classes[f][c.name]) for f, c in

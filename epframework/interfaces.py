@@ -29,6 +29,8 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
+from .errors import SceneError
+
 if TYPE_CHECKING:  # pragma: no cover
     from .state import Context, State
     from .storage import Recorder
@@ -160,9 +162,20 @@ class ActivationRule(Plugin, ABC):
     #: under a rule that does not is refused at validation)
     pins_sites: ClassVar[bool] = False
 
+    @classmethod
+    def check_scheme(cls, scene: Any, driver_cls: type) -> str:
+        """Validation of a scene: raise, in one line naming the field, if ``numerics.scheme`` cannot run
+        with this rule (and driver); return the scheme's name. Default: ``numerics.scheme`` must be
+        ``auto`` or one of :attr:`schemes`. Lattice rules decide in ``engine/resolve.py``."""
+        have = cls.schemes
+        if scene.numerics.scheme != "auto" and scene.numerics.scheme not in have:
+            raise SceneError(f"numerics.scheme: {scene.numerics.scheme!r} is not available for rule "
+                             f"{scene.rule.name!r} (it has: {', '.join(have)})")
+        return scene.numerics.scheme
+
     def auto_scheme(self, ctx: Context) -> str:
-        """The scheme that ``numerics.scheme: auto`` runs with this rule under a quasistatic driver
-        (called before ``setup``; a time-driven driver always gets ``euler``); default: ``euler``."""
+        """The scheme that ``numerics.scheme: auto`` runs with this rule (called before ``setup``;
+        ``ctx.driver`` is the run's driver); default: ``euler``."""
         return "euler" if "euler" in self.schemes else self.schemes[0]
 
     def setup(self, ctx: Context, op: Any) -> None:
@@ -204,6 +217,9 @@ class Driver(Plugin, ABC):
     #: the driver's events are segments of physical time that end on their own (a time-driven
     #: protocol), not avalanches: the run's checks for avalanches that need not end do not apply
     timed: ClassVar[bool] = False
+    #: a time-driven driver's mode, ``rate`` (finite strain rate) or ``stress`` (imposed stress), so that
+    #: validation refuses a rule that cannot run it; empty: not declared (the rule's setup checks it)
+    timed_mode: ClassVar[str] = ""
 
     def setup(self, ctx: Context, rule: ActivationRule, op: Any) -> None:
         """Prepare the initial configuration (called once, after the rule's setup)."""

@@ -116,8 +116,9 @@ class Simulation:
         ctx.op = self.op
         ctx.rule = self.rule
         ctx.fft_threshold = self.resolve_fft_threshold()
+        ctx.driver = self.driver
         if ctx.numerics.scheme == "auto":  # the scheme used is the same on resume: same scene, same rule
-            scheme = "euler" if self.driver.timed else _built(f"rule.{sc.rule.name}", self.rule.auto_scheme, ctx)
+            scheme = _built(f"rule.{sc.rule.name}", self.rule.auto_scheme, ctx)
             ctx.numerics = ctx.numerics.model_copy(update={"scheme": scheme})
         _built(f"rule.{sc.rule.name}", self.rule.setup, ctx, self.op)
         missing = [c for c in getattr(self.rule, "counters", ()) if c not in self.state.counters]

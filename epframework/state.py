@@ -143,6 +143,7 @@ class Context:
     scene: Any = None
     lattice: Any = None
     rule: Any = None  # set by the Simulation before observables start
+    driver: Any = None  # idem (the rule's setup reads whether it is time-driven)
     op: Any = None  # the kernel's operator, idem
     #: numerics.fft_threshold resolved once per run (auto / measured / a number) before the rule's
     #: setup, and stored with the run so a resume uses the same value; None: no FFT path

@@ -93,3 +93,69 @@ def test_lattice_law_with_the_picard_pieces_is_bit_identical_to_picard(tmp_path)
         runs.append(sim.state)
     for k in ("sigma", "eps", "active", "threshold"):
         assert np.array_equal(runs[0][k], runs[1][k])
+
+
+# --------------------------------------------------------------------------- schemes and drivers
+DRIVERS = {
+    "quasistatic": {"name": "quasistatic", "avalanches": 3, "transient_strain": 0.0},
+    "strain_rate": {"name": "strain_rate", "rate": 0.01, "sample_strain": 0.01, "strain": 0.02,
+                    "transient_strain": 0.0},
+    "stress": {"name": "stress", "stress": 0.3, "duration": 1.0, "sample_time": 0.5},
+}
+
+
+def runnable(rule, numerics_scheme, driver):
+    """Which field refuses a combination (None: it runs), stated from the physics of the schemes: the
+    exact scheme integrates time-stepped laws with the delayed onset only; a finite strain rate needs
+    a time-stepped law (the kinetic Monte Carlo of event-driven laws runs under imposed stress only)."""
+    ts = SCHEMES[rule["scheme"]] == "time_stepped"
+    if numerics_scheme == "exact" and (not ts or rule["onset"] != "delayed"):
+        return "numerics.scheme"
+    if driver == "strain_rate" and not ts:
+        return "driver.strain_rate"
+    return None
+
+
+@st.composite
+def scheme_combo(draw):
+    scheme = draw(st.sampled_from(sorted(SCHEMES)))
+    rule = {"scheme": scheme, "onset": draw(st.sampled_from(fits(scheme, ONSETS))),
+            "relaxation": draw(st.sampled_from(fits(scheme, RELAXATIONS))),
+            "renewal": draw(st.sampled_from(fits(scheme, RENEWALS))), "threshold_std": draw(st.floats(0.0, 0.3))}
+    shape = [draw(st.integers(3, 8)) for _ in range(2)]
+    return rule, draw(st.sampled_from(["auto", "euler", "exact"])), draw(st.sampled_from(sorted(DRIVERS))), shape
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(combo=scheme_combo())
+def test_schemes_and_drivers_run_or_are_refused_at_validation(tmp_path, combo):
+    """Every numerics.scheme × time-driven or quasistatic driver × law of lattice_law either runs (a few
+    avalanches or segments, Σ = Σ(0) + γ + G ∗ ε) or is refused at validation in one line naming the field."""
+    rule, numerics_scheme, driver, shape = combo
+    ts = SCHEMES[rule["scheme"]] == "time_stepped"
+    if driver == "stress":  # imposed stress needs a stress-conserving kernel
+        kernel = {"name": "eshelby", "kappa": 0.0} if ts else {"name": "eshelby_normalized", "mode": "stress"}
+    else:
+        kernel = {"name": "eshelby", "kappa": 1.0} if ts else {"name": "eshelby_normalized"}
+    d = scene(tmp_path / "s.h5", shape, rule, kernel)
+    d["driver"] = DRIVERS[driver]
+    d["numerics"]["scheme"] = numerics_scheme
+    d["numerics"]["max_steps"] = 100_000
+    if driver != "quasistatic":
+        d["observables"] = [{"name": "flow"}]
+    field = runnable(rule, numerics_scheme, driver)
+    if field is not None:
+        with pytest.raises(SceneError) as e:
+            validate_scene(d)
+        msg = str(e.value)
+        assert "\n" not in msg and msg.startswith(f"{field}:"), msg
+        return
+    sim = Simulation(validate_scene(d))
+    sim.build()
+    s = sim.state
+    for _ in range(3):
+        ev = sim.rule.relax(s, sim.op, sim.driver.load(s, sim.rule))
+        s.counters["avalanches"] += 1
+        assert np.isfinite(ev.size)
+    assert np.all(np.isfinite(s["sigma"]))
+    assert sim.rule.resync(s, sim.op, apply=False) < 1e-9

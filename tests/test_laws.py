@@ -138,7 +138,7 @@ def test_a_law_that_does_not_fit_the_scheme_is_refused_in_one_line(tmp_path):
     sim.rule = Bad(sim.rule.config)
     with pytest.raises(SceneError) as e:
         sim.build()
-    assert str(e.value) == ("rule.picard: scheme picard needs law pieces ['offset', 'onset', 'relax', 'renew'], "
+    assert str(e.value) == ("rule.picard: scheme euler needs law pieces ['offset', 'onset', 'relax', 'renew'], "
                             "got ['onset', 'relax', 'renew']")
 
 
@@ -224,7 +224,7 @@ def test_a_scheme_from_outside_the_engine_plugs_in(tmp_path):
 
     class Deterministic(Scheme):
         name = "deterministic"
-        family = "deterministic"
+        law_family = "deterministic"
         template = "probe_scheme_template"
 
         def setup(self, rule, ctx):
@@ -232,14 +232,15 @@ def test_a_scheme_from_outside_the_engine_plugs_in(tmp_path):
             self.dt, self.max_steps = ctx.numerics.dt, ctx.numerics.max_steps
 
         def run(self, rule, state, op, load):
-            steps = rule.loop.avalanche(state["sigma"], state["threshold"], state["eps"], op.greal3, self.dt,
-                                        rule.params["relax"], load.trigger, self.max_steps, self.out)
-            return Event(size=float(self.out[0]), steps=int(steps))
+            w = rule.loop.ProbeWork(sigma=state["sigma"], thr=state["threshold"], eps=state["eps"], greal3=op.greal3,
+                                    size=self.out)
+            steps = rule.loop.avalanche(w, rule.params["relax"], self.dt, load.trigger, self.max_steps)
+            return Event(size=float(w.size[0]), steps=int(steps))
 
     from ep_plugins.rules import Picard
 
     class Rule(Picard):
-        family = "deterministic"
+        law_family = "deterministic"
         Scheme = Deterministic
 
         def law(self, ctx):
@@ -256,7 +257,7 @@ def test_a_scheme_from_outside_the_engine_plugs_in(tmp_path):
         assert ev.steps >= 1 and np.all(s["sigma"] <= s["threshold"])
     assert sim.rule.resync(s, sim.op, apply=False) < 1e-10
     other = Simulation(validate_scene(picard_scene(path=tmp_path / "e.h5", shape=(10, 10), avalanches=2)))
-    wrong = type("Wrong", (Rule,), {"family": "time_stepped"})
+    wrong = type("Wrong", (Rule,), {"law_family": "time_stepped"})
     other.rule = wrong(other.rule.config)
     with pytest.raises(SceneError, match="a time_stepped law cannot run under the deterministic scheme"):
         other.build()

@@ -5,7 +5,7 @@ dynamics for ``duration`` units of physical time, with every stress driven at ``
 imposed stress). :class:`~epframework.engine.LatticeRule` passes it to the *timed scheme* of its
 family, which the driver asks for at setup (:meth:`LatticeRule.prepare_timed`):
 
-- time-stepped family (:class:`TimedPicard`): forward Euler of ``dΣ_i/dt = γ̇ + Σ_j G_ij ε̇_j`` with
+- time-stepped family (:class:`TimedEuler`): forward Euler of ``dΣ_i/dt = γ̇ + Σ_j G_ij ε̇_j`` with
   the rule's own law (``drive`` in ``engine/schemes/picard_template.py``), no separation into
   avalanches; under imposed stress (γ̇ = 0) a step that finds no site active or unstable means the
   system has arrested.
@@ -26,15 +26,20 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
 from ..errors import RunError, SceneError
 from ..interfaces import Event, Load
+from .avalanche import euler_credit
 from .codegen import specialize
-from .lattice import NEED_FFT, LatticeRule, Scheme
 from .laws import Piece
+from .scheme import DONE, Scheme, compared_threshold, run_with_fft
+from .schemes.work import KMC_COUNTERS, KMC_SUMS, KmcLaw, KmcWork, counters
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .lattice import LatticeRule
 
 ARRESTED, LIMIT = 3, 4
 
@@ -62,75 +67,57 @@ class TimedScheme(Scheme):
     def prepare(self, rule: LatticeRule, ctx: Any, mode: str, driver: str) -> None:
         """Check that the scheme runs ``mode``, build its loop and buffers."""
         if mode not in self.modes:
-            raise SceneError(f"driver.{driver}: the {rule.family} family ({rule.plugin_name()}) cannot run under "
+            raise SceneError(f"driver.{driver}: the {rule.law_family} family ({rule.plugin_name()}) cannot run under "
                              f"{'a finite strain rate' if mode == 'rate' else 'imposed stress'}; it runs "
                              f"{' and '.join(self.modes)} driving")
         timed_counters(ctx.state)
         self.setup(rule, ctx)
 
 
-class TimedPicard(TimedScheme):
+class TimedEuler(TimedScheme):
     """Segments of the time-stepped family: ``nsteps = round(duration/dt)`` steps of ``drive``."""
 
-    name = "picard_driven"
-    family = "time_stepped"
+    name = "euler_driven"
+    law_family = "time_stepped"
     template = "epframework.engine.schemes.picard_template"
     modes = ("rate", "stress")
 
     def setup(self, rule, ctx):
-        """Share the avalanche scheme's buffers (free between segments) and allocate the segment counters."""
-        base = rule.scheme  # the avalanche scheme's buffers are free between segments: share them
-        self.base = base
-        self.dt = base.dt
-        self.ints = np.zeros(9, dtype=np.int64)
-        self.acc = np.zeros(2, dtype=np.float64)
+        """Share the avalanche scheme's buffers and counters (free between segments)."""
+        self.base = rule.scheme
+        self.dt = self.base.dt
 
     def run(self, rule, state, op, load):
         """Integrate one segment of ``round(duration/dt)`` steps at the load's strain rate and return its Event."""
-        b, ints, acc, p = self.base, self.ints, self.acc, rule.params
-        sigma, eps, active, thr_arr = state["sigma"], state["eps"], state["active"], state["threshold"]
-        thr = thr_arr
-        if rule.keeps_thresholds and rule.thresholds_uniform(state):  # as the avalanche scheme: a scalar threshold
-            thr = thr_arr.dtype.type(thr_arr[0])
+        b = self.base
+        w = b.work(rule, state, op)  # as the avalanche scheme: a scalar threshold when uniform
         nsteps = max(1, int(round(load.duration / self.dt)))
-        sites = np.flatnonzero(active)
+        sites = np.flatnonzero(w.active)
         na = sites.size
-        b.alist[:na] = sites
-        ints[:] = 0
-        ints[0] = na
-        acc[:] = 0.0
-        entry = 0
-        loop = rule.loop.drive
+        w.alist[:na] = sites
+        b.reset_counters()
+        w.n_active[0] = na
+        loop, law, rng = rule.loop.drive, b.law, rule.rng
         inc = float(load.rate) * self.dt
-        while True:
-            status = loop(sigma, thr, thr_arr, active, eps, b.deps, b.alist, b.aold, b.amt, b.cand, b.touched, b.tflag,
-                          b.kick_i, b.kick_a, op.greal3, self.dt, p["onset"], p["offset"], p["relax"], p["renew"],
-                          rule.rng, b.fft_threshold, inc, nsteps, entry, ints, acc)
-            if status != NEED_FFT:
-                break
-            act = b.alist[: ints[0]]
-            op.apply_fft(sigma, b.deps)
-            amounts = b.deps[act]
-            eps[act] += amounts
-            acc[0] += float(amounts.sum(dtype=np.float64))
-            b.deps[act] = 0.0
-            entry = 1
-        b.columns += int(ints[4])
-        b.fft_steps += int(ints[5])
-        nt = int(ints[1])
-        b.tflag[b.touched[:nt]] = 0
-        steps = int(ints[6])
+
+        def call(entry):
+            return loop(w, law, rng, self.dt, b.fft_threshold, inc, nsteps, entry)
+
+        status = run_with_fft(call, op, w.sigma, w.deps, lambda: w.alist[: w.n_active[0]], euler_credit(w))
+        nt = b.book(w)
+        steps = int(w.done[0])
         c = state.counters
-        c["strain"] += float(acc[1])
+        loaded = float(w.loaded[0])
+        c["strain"] += loaded
         c["time"] += steps * self.dt
         arrested = status == ARRESTED
         if arrested:
             c["arrested"] = 1
-        size = float(acc[0])
+        size = float(w.size[0])
         if not math.isfinite(size):
             raise RunError(f"segment {int(c['avalanches'])}: non-finite stress (plastic strain {size})")
         return Event(size=size, steps=steps, duration=steps * self.dt, n_sites=nt,
-                     extra={"arrested": float(arrested), "loaded_strain": float(acc[1])})
+                     extra={"arrested": float(arrested), "loaded_strain": loaded})
 
 
 class TimedExact(TimedScheme):
@@ -146,7 +133,7 @@ class TimedExact(TimedScheme):
     ``duration`` = the segment's time, not rounded to any dt."""
 
     name = "exact_driven"
-    family = "time_stepped"
+    law_family = "time_stepped"
     modes = ("rate", "stress")
     drive_margin = 0.1  # × the budget's stress scale: the drive's largest stress increase between syncs
 
@@ -158,12 +145,8 @@ class TimedExact(TimedScheme):
 
     def run(self, rule, state, op, load):
         """Integrate one segment exactly at the load's strain rate and return its Event."""
-        from .exact import DONE
-
         thr_arr = state["threshold"]
-        thr = thr_arr
-        if rule.keeps_thresholds and rule.thresholds_uniform(state):
-            thr = thr_arr.dtype.type(thr_arr[0])
+        thr = compared_threshold(rule, state)
         rate, duration = float(load.rate), float(load.duration)
         tspan = self.margin / rate if rate > 0.0 else math.inf
         status, size, events, t, nt, loaded = self.av.segment(state["sigma"], thr, state["active"], state["eps"],
@@ -194,7 +177,7 @@ class KineticMonteCarlo(TimedScheme):
     message: shorten the segment)."""
 
     name = "kmc"
-    family = "event_driven"
+    law_family = "event_driven"
     template = "epframework.engine.schemes.kmc_template"
     modes = ("stress",)
 
@@ -206,15 +189,12 @@ class KineticMonteCarlo(TimedScheme):
         if not isinstance(pieces["rate"], Piece):
             raise SceneError(f"rule.{rule.plugin_name()}: rate_piece must return a Piece")
         self.loop = specialize(self.template, pieces)
-        self.p_rate = pieces["rate"].array()
+        self.law = KmcLaw(rate=pieces["rate"].array(), drop=rule.params["drop"], renew=rule.params["renew"])
         n = ctx.n_sites
-        self.L2 = rule.op.greal3.shape[2]
-        self.rate = np.zeros(n, dtype=np.float64)
-        self.rowsum = np.zeros(n // self.L2, dtype=np.float64)
-        self.touched = np.zeros(n, dtype=np.int64)
-        self.tflag = np.zeros(n, dtype=np.uint8)
-        self.ints = np.zeros(2, dtype=np.int64)
-        self.acc = np.zeros(2, dtype=np.float64)
+        L2 = rule.op.greal3.shape[2]
+        self.buffers = dict(rate=np.zeros(n, np.float64), rowsum=np.zeros(n // L2, np.float64),
+                            touched=np.zeros(n, np.int64), tflag=np.zeros(n, np.uint8),
+                            **counters(KMC_COUNTERS, KMC_SUMS))
         self.max_failures = int(ctx.numerics.max_steps)
         ctx.state.counters.setdefault("failures", 0)
 
@@ -223,31 +203,27 @@ class KineticMonteCarlo(TimedScheme):
         and return its Event."""
         if load.rate != 0.0:
             raise RunError("the kinetic Monte Carlo scheme runs under imposed stress only (rate 0)")
-        c, ints, acc, p = state.counters, self.ints, self.acc, rule.params
+        c = state.counters
         t0 = float(c["time"])
-        ints[:] = 0
-        acc[0] = t0
-        acc[1] = 0.0
-        status = self.loop.run(state["sigma"], state["threshold"], state["eps"], op.greal3, self.rate, self.rowsum,
-                               self.touched, self.tflag, rule.rng, self.p_rate, p["drop"], p["renew"],
-                               t0 + float(load.duration), self.max_failures, ints, acc)
-        failures, nt = int(ints[0]), int(ints[1])
-        self.loop.clear_flags(self.tflag, self.touched, nt)
+        w = KmcWork(sigma=state["sigma"], thr=state["threshold"], eps=state["eps"], greal3=op.greal3, **self.buffers)
+        w.failures[0] = w.n_touched[0] = 0
+        w.time[0] = t0
+        w.size[0] = 0.0
+        status = self.loop.run(w, self.law, rule.rng, t0 + float(load.duration), self.max_failures)
+        failures, nt = int(w.failures[0]), int(w.n_touched[0])
+        self.loop.clear_flags(w.tflag, w.touched, nt)
         c["failures"] += failures
         n = int(c["avalanches"])
         if status == LIMIT:
             raise RunError(f"segment {n}: more than numerics.max_steps = {self.max_failures} failures within one "
                            "segment; shorten the segment (driver.sample_time) or raise numerics.max_steps")
-        c["time"] = float(acc[0])
+        c["time"] = float(w.time[0])
         arrested = status == ARRESTED
         if arrested:
             c["arrested"] = 1
-        size = float(acc[1])
+        size = float(w.size[0])
         if not math.isfinite(size):
             raise RunError(f"segment {n}: non-finite stress (plastic strain {size})")
-        return Event(size=size, steps=failures, duration=float(acc[0]) - t0, n_sites=nt,
+        return Event(size=size, steps=failures, duration=float(w.time[0]) - t0, n_sites=nt,
                      extra={"arrested": float(arrested), "failures": float(failures), "plastic_strain": size})
 
-
-TIMED_SCHEMES: dict[str, type[TimedScheme]] = {"time_stepped": TimedPicard, "event_driven": KineticMonteCarlo}
-EXACT_TIMED_SCHEMES: dict[str, type[TimedScheme]] = {"time_stepped": TimedExact}

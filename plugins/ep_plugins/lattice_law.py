@@ -6,7 +6,7 @@ from typing import Literal
 from pydantic import Field, NonNegativeFloat, PositiveFloat, model_validator
 
 from epframework.api import PluginConfig
-from epframework.engine import EventScheme, LatticeRule, PicardScheme, laws
+from epframework.engine import EulerScheme, EventScheme, LatticeRule, laws
 
 TS, ED = "time_stepped", "event_driven"
 SCHEMES = {"picard": TS, "event_random": ED, "event_extremal": ED, "event_synchronous": ED}
@@ -64,13 +64,17 @@ class LatticeLaw(LatticeRule):
 
     def __init__(self, config=None, **kw):
         super().__init__(config, **kw)
-        self.family = SCHEMES[self.config.scheme]
-        self.euler_dt = self.family == TS  # the forward-Euler dt check only for the time-stepped scheme
+        self.euler_dt = self.law_family == TS  # the forward-Euler dt check only for the time-stepped scheme
+
+    @classmethod
+    def law_family_of(cls, config):
+        """The law family of the config's ``scheme``: time-stepped (picard) or event-driven (event_*)."""
+        return SCHEMES[config.scheme]
 
     def make_scheme(self):
-        """The picard scheme or the event scheme in the chosen order."""
+        """The Euler scheme (``picard``) or the event scheme in the chosen order."""
         s = self.config.scheme
-        return PicardScheme() if s == "picard" else EventScheme(s.split("_", 1)[1])
+        return EulerScheme() if s == "picard" else EventScheme(s.split("_", 1)[1])
 
     def law(self, ctx):
         """The law's pieces chosen in the scene: onset, offset, relaxation and renewal (picard scheme), or onset, drop
@@ -79,7 +83,7 @@ class LatticeLaw(LatticeRule):
         renew = {"fixed": laws.fixed(c.sigma_th),
                  "redrawn": laws.redrawn(c.threshold_mean, c.threshold_std, c.threshold_floor),
                  "residual_noise": laws.noisy_residual(c.noise_std, c.sigma_th)}[c.renewal]
-        if self.family == TS:
+        if self.law_family == TS:
             onset = {"delayed": lambda: laws.delayed(c.tau_on, dt), "immediate": laws.immediate,
                      "thermal": lambda: laws.thermal(c.tau_on, c.temperature)}[c.onset]()
             return {"onset": onset, "offset": laws.stops_at_rate(c.tau_off, dt), "relax": laws.continuous(),

@@ -52,6 +52,7 @@ class StrainRate(Driver):
     Config = StrainRateConfig
     needs = ("sigma", "eps")
     timed = True
+    timed_mode = "rate"
 
     def setup(self, ctx, rule, op):
         """Prepare the rule's timed scheme for a finite strain rate and count the transient and total segments."""
@@ -111,6 +112,7 @@ class ImposedStress(Driver):
     Config = ImposedStressConfig
     needs = ("sigma", "eps")
     timed = True
+    timed_mode = "stress"
 
     def setup(self, ctx, rule, op):
         """Refuse a kernel with ``G_{q=0} ≠ 0``, prepare the timed scheme and shift every stress so that the mean is

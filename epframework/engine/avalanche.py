@@ -1,0 +1,257 @@
+"""The avalanche schemes of the lattice engine (quasistatic drivers): one avalanche from a trigger site to a
+stable state.
+
+- :class:`EulerScheme` (``numerics.scheme: euler``, time-stepped laws): forward Euler in steps dt with
+  stochastic switching, the fused column pass and candidate merge of ``engine/schemes/picard_template.py``;
+- :class:`ExactScheme` (``numerics.scheme: exact``, time-stepped laws it integrates): continuous time, no
+  dt (:mod:`epframework.engine.exact`);
+- :class:`EventScheme` (event-driven laws): one failure at a time, random or extremal, or synchronous sweeps.
+
+Which one runs a scene: :func:`epframework.engine.resolve.resolve_scheme`.
+"""
+from __future__ import annotations
+
+import math
+from typing import Mapping
+
+import numpy as np
+
+from ..errors import RunError, SceneError
+from ..interfaces import Event
+from . import laws
+from .laws import Piece
+from .scheme import DONE, TOO_MANY_STEPS, Scheme, compared_threshold, resolve_fft_threshold, run_with_fft
+from .schemes.work import (
+    EULER_COUNTERS,
+    EULER_SUMS,
+    EVENT_COUNTERS,
+    EVENT_SUMS,
+    EulerLaw,
+    EulerWork,
+    EventLaw,
+    EventWork,
+    counters,
+    law_bundle,
+)
+
+
+def euler_credit(w):
+    """What an FFT step of the Euler loops books for the sites it propagated (the loop left their
+    amounts in ``w.deps``): their plastic strain, and the size ``w.size`` (numpy's sum in float64)."""
+
+    def credit(sites):
+        amounts = w.deps[sites]
+        w.eps[sites] += amounts
+        w.size[0] += float(amounts.sum(dtype=np.float64))
+    return credit
+
+
+class EulerScheme(Scheme):
+    """Time-stepped scheme: forward Euler with stochastic switching (dt steps)."""
+
+    name = "euler"
+    law_family = "time_stepped"
+    template = "epframework.engine.schemes.picard_template"
+    arrays = ("active",)
+
+    def setup(self, rule, ctx):
+        """Allocate the scheme's work buffers, resolve its FFT threshold and add the ``active`` array to the state."""
+        n, dtype = ctx.n_sites, ctx.dtype
+        self.dt = ctx.numerics.dt
+        self.max_steps = ctx.numerics.max_steps
+        self.fft_threshold = resolve_fft_threshold(ctx, rule.op)
+        i64 = np.int64
+        self.buffers = dict(deps=np.zeros(n, dtype), alist=np.zeros(n, i64), aold=np.zeros(n, i64),
+                            amt=np.zeros(n, dtype), cand=np.zeros(n, i64), touched=np.zeros(n, i64),
+                            tflag=np.zeros(n, np.uint8), kick_i=np.zeros(n, i64), kick_a=np.zeros(n, np.float64),
+                            **counters(EULER_COUNTERS, EULER_SUMS))
+        self.law = law_bundle(EulerLaw, rule.params)
+        self.columns = 0  # kernel columns added in real space, all avalanches
+        self.fft_steps = 0  # integration steps propagated by FFT
+        ctx.state.add("active", np.zeros(n, dtype=np.uint8))
+
+    def work(self, rule, state, op) -> EulerWork:
+        """The loops' bundle: the state arrays now (a restored checkpoint may have replaced them), the
+        threshold the loop compares with, the kernel, the buffers and counters of this scheme."""
+        return EulerWork(sigma=state["sigma"], thr=compared_threshold(rule, state), thr_arr=state["threshold"],
+                         active=state["active"], eps=state["eps"], greal3=op.greal3, **self.buffers)
+
+    def reset_counters(self) -> None:
+        """Every counter of the bundle to 0 (at the start of an avalanche or segment)."""
+        for c in EULER_COUNTERS + EULER_SUMS:
+            self.buffers[c][0] = 0
+
+    def book(self, w: EulerWork) -> int:
+        """After a loop: add its kernel columns and FFT steps to the run's, clear the touched flags;
+        return the number of touched sites."""
+        self.columns += int(w.columns[0])
+        self.fft_steps += int(w.fft_steps[0])
+        nt = int(w.n_touched[0])
+        w.tflag[w.touched[:nt]] = 0
+        return nt
+
+    def stats(self):
+        """Engine statistics for ``/numerics``: the FFT threshold, kernel columns added in real space and steps
+        propagated by FFT."""
+        return {"fft_threshold": self.fft_threshold, "columns": self.columns, "fft_steps": self.fft_steps}
+
+    def run(self, rule, state, op, load):
+        """Integrate one avalanche from the load's trigger site in dt steps until no site is active, and return its
+        Event."""
+        w = self.work(rule, state, op)
+        k = load.trigger
+        w.active[k] = 1  # the weakest site is activated at once, no stochastic delay
+        w.alist[0] = k
+        w.touched[0] = k
+        w.tflag[k] = 1
+        self.reset_counters()
+        w.n_active[0] = w.n_touched[0] = 1
+        loop, law, rng = rule.loop.avalanche, self.law, rule.rng
+
+        def call(entry):
+            return loop(w, law, rng, self.dt, self.fft_threshold, self.max_steps, entry)
+
+        status = run_with_fft(call, op, w.sigma, w.deps, lambda: w.alist[: w.n_active[0]], euler_credit(w))
+        nt = self.book(w)
+        steps = int(w.steps[0])
+        n_av = int(state.counters["avalanches"])
+        if status == TOO_MANY_STEPS:
+            raise RunError(
+                f"avalanche {n_av} did not stop within numerics.max_steps = {self.max_steps} steps "
+                f"({int(w.n_active[0])} sites still active); "
+                + ("with κ = 0 stress is conserved and avalanches need not end — raise numerics.max_steps "
+                   "or use κ > 0" if op.kappa <= 0.0 else
+                   f"κ = {op.kappa:g}: raise numerics.max_steps if avalanches this long are expected")
+            )
+        size = float(w.size[0])
+        if not math.isfinite(size):
+            raise RunError(f"avalanche {n_av}: non-finite stress (avalanche size {size})")
+        return Event(size=size, steps=steps, duration=steps * self.dt, n_sites=nt)
+
+
+class ExactScheme(Scheme):
+    """Exact continuous-time scheme of the time-stepped family: no time step, the dt → 0 limit of
+    :class:`EulerScheme` (``numerics.scheme: exact``; how and why: docs/architecture.md, The exact scheme).
+
+    It integrates the onset, relaxation and offset itself, so it runs the laws whose onset is
+    ``delayed`` (rate 1/τon above threshold), relaxation ``continuous`` (``ε̇ = Σ``) and offset
+    ``stops_at_rate`` (rate 1/τoff), with any renewal (thresholds redrawn, kicks); other laws are refused
+    in one line. Event: ``steps`` = its events (switches and stress syncs), ``duration`` = physical time.
+    """
+
+    name = "exact"
+    law_family = "time_stepped"
+    template = "epframework.engine.schemes.exact_template"
+    arrays = ("active",)
+    integrated = ("onset", "offset", "relax")  # slots the scheme solves itself (never called)
+
+    @staticmethod
+    def rates(rule_name: str, pieces: Mapping[str, Piece]) -> tuple[float, float]:
+        """Return (τon, τoff) of a law the scheme can integrate, or raise SceneError naming the piece."""
+        want = {"onset": laws.delayed_onset, "offset": laws.rate_offset, "relax": laws.linear_relax}
+        for slot, fn in want.items():
+            p = pieces[slot]
+            if p.fn is not fn or (slot != "relax" and not p.rate > 0.0):
+                raise SceneError(f"numerics.scheme: exact integrates only delayed onset, continuous relaxation and "
+                                 f"rate offset; rule.{rule_name} has {slot} {p.name!r} (use scheme euler)")
+        return 1.0 / pieces["onset"].rate, 1.0 / pieces["offset"].rate
+
+    @classmethod
+    def fits(cls, rule_name, pieces):
+        """Refuse a law the scheme does not integrate (see :meth:`rates`)."""
+        cls.rates(rule_name, pieces)
+
+    def setup(self, rule, ctx):
+        """Build the avalanche's buffers for the rule's law and add the ``active`` state array."""
+        from .exact import ExactAvalanche
+
+        tau_on, tau_off = self.rates(rule.plugin_name(), rule.pieces)
+        self.fft_threshold = resolve_fft_threshold(ctx, rule.op)
+        self.max_steps = ctx.numerics.max_steps
+        # the strain budget between syncs sets only how many syncs and candidates there are, not the
+        # result; it scales with the stress (strain accrues at a rate ~ Σ), so that a scene in other
+        # stress units (σ_th = 1e18) costs as many events as one with σ_th = 1
+        st = ctx.state
+        scale = max([1.0] + [float(np.max(np.abs(a), where=np.isfinite(a), initial=0.0))
+                             for a in (st["threshold"], st["sigma"])])
+        self.av = ExactAvalanche(rule.op, tau_on, tau_off, rule.rng, self.fft_threshold, self.max_steps,
+                                 loop=rule.loop, p_renew=rule.params["renew"], budget=2.0 * scale)
+        ctx.state.add("active", np.zeros(ctx.n_sites, dtype=np.uint8))
+
+    @property
+    def columns(self) -> int:
+        """Kernel columns added (σ and the squared-kernel sums) so far."""
+        return self.av.counts["columns"]
+
+    def stats(self):
+        """The scheme's counters (numbers only: a run resumed in several sessions sums them)."""
+        return {"fft_threshold": self.fft_threshold, **self.av.counts}
+
+    def run(self, rule, state, op, load):
+        """Relax one avalanche exactly, from the load's trigger site to a stable state."""
+        thr_arr = state["threshold"]
+        thr = compared_threshold(rule, state)
+        status, size, events, duration, nt = self.av.run(state["sigma"], thr, state["active"], state["eps"],
+                                                         int(load.trigger), thr_arr)
+        n_av = int(state.counters["avalanches"])
+        if status != DONE:
+            raise RunError(f"avalanche {n_av} did not stop within numerics.max_steps = {self.max_steps} events; "
+                           + ("with κ = 0 stress is conserved and avalanches need not end — raise numerics.max_steps "
+                              "or use κ > 0" if op.kappa <= 0.0 else
+                              f"κ = {op.kappa:g}: raise numerics.max_steps if avalanches this long are expected"))
+        if not math.isfinite(size):
+            raise RunError(f"avalanche {n_av}: non-finite stress (avalanche size {size})")
+        return Event(size=size, steps=events, duration=duration, n_sites=nt)
+
+
+EVENT_ORDERS = {"random": 0, "extremal": 1, "synchronous": 2}
+
+
+class EventScheme(Scheme):
+    """One-failure-at-a-time scheme of the event-driven family, in one of three orders.
+
+    ``random``: one unstable site chosen uniformly; ``extremal``: the most unstable first;
+    ``synchronous``: every unstable site at once. Counter ``failures``. Event: ``size`` = failures,
+    ``n_sites`` = distinct sites that failed, ``steps`` = failures (random, extremal) or sweeps
+    (synchronous), ``duration`` = steps, ``extra["plastic_strain"]`` = Σ dσ.
+    """
+
+    name = "event"
+    law_family = "event_driven"
+    template = "epframework.engine.schemes.event_template"
+    counters = ("failures",)
+
+    def __init__(self, order: str = "random"):
+        if order not in EVENT_ORDERS:
+            raise SceneError(f"scheme event: order must be one of {sorted(EVENT_ORDERS)}, got {order!r}")
+        self.order = EVENT_ORDERS[order]
+
+    def setup(self, rule, ctx):
+        """Allocate the scheme's work buffers, add the counter ``failures`` and take the law's parameters."""
+        n, dtype = ctx.n_sites, ctx.dtype
+        self.max_steps = ctx.numerics.max_steps
+        self.buffers = dict(cand=np.zeros(n, np.int64), amt=np.zeros(n, dtype), touched=np.zeros(n, np.int64),
+                            tflag=np.zeros(n, np.uint8), **counters(EVENT_COUNTERS, EVENT_SUMS))
+        ctx.state.counters.setdefault("failures", 0)
+        self.law = law_bundle(EventLaw, rule.params)
+
+    def run(self, rule, state, op, load):
+        """Relax one avalanche by successive failures from the load's trigger site until every site is stable, and
+        return its Event."""
+        m = rule.loop
+        w = EventWork(sigma=state["sigma"], thr=state["threshold"], eps=state["eps"], greal3=op.greal3, **self.buffers)
+        status = m.avalanche(w, self.law, rule.rng, self.order, int(load.trigger), self.max_steps)
+        failures, nt, steps = int(w.failures[0]), int(w.n_touched[0]), int(w.steps[0])
+        m.clear_flags(w.tflag, w.touched, nt)
+        state.counters["failures"] += failures
+        n_av = int(state.counters["avalanches"])
+        if status != DONE:
+            raise RunError(
+                f"avalanche {n_av} did not stop within numerics.max_steps = {self.max_steps} steps; under "
+                "imposed stress (mode: stress) the loading cannot pass the flow stress"
+            )
+        s = float(w.size[0])
+        if not math.isfinite(s):
+            raise RunError(f"avalanche {n_av}: non-finite stress (plastic strain {s})")
+        return Event(size=float(failures), steps=steps, duration=float(steps), n_sites=nt,
+                     extra={"plastic_strain": s})
