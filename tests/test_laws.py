@@ -107,7 +107,7 @@ def test_generated_loops_load_from_cache_in_a_fresh_process(tmp_path):
 def test_an_edited_piece_gets_a_new_module(tmp_path, monkeypatch):
     pieces = {"onset": laws.delayed(1.0, 0.1), "offset": laws.stops_at_rate(1.0, 0.1), "relax": laws.continuous(),
               "renew": laws.fixed(1.0)}
-    t = "epframework.engine.schemes.picard_template"
+    t = "epframework.engine.schemes.euler_template"
     src = codegen.generate(t, {**pieces, "initial": pieces["renew"].initial})
     assert "from epframework.engine.laws import delayed_onset as law_onset  # law" in src
     a = codegen._fingerprint(src, pieces)
@@ -269,7 +269,7 @@ def test_generated_name_changes_when_an_imported_module_changes(tmp_path, monkey
     pieces = {"onset": laws.delayed(1.0, 0.01), "offset": laws.stops_at_rate(1.0, 0.01),
               "relax": laws.continuous(), "renew": laws.fixed(1.0)}
     pieces["initial"] = pieces["renew"].initial or pieces["renew"]  # as LatticeRule.setup does
-    src = codegen.generate("epframework.engine.schemes.picard_template", pieces)
+    src = codegen.generate("epframework.engine.schemes.euler_template", pieces)
     before = codegen._fingerprint(src, pieces)
     import epframework.engine.propagator as prop
 

@@ -2,7 +2,7 @@
 stable state.
 
 - :class:`EulerScheme` (``numerics.scheme: euler``, time-stepped laws): forward Euler in steps dt with
-  stochastic switching, the fused column pass and candidate merge of ``engine/schemes/picard_template.py``;
+  stochastic switching, the fused column pass and candidate merge of ``engine/schemes/euler_template.py``;
 - :class:`ExactScheme` (``numerics.scheme: exact``, time-stepped laws it integrates): continuous time, no
   dt (:mod:`epframework.engine.exact`);
 - :class:`EventScheme` (event-driven laws): one failure at a time, random or extremal, or synchronous sweeps.
@@ -51,7 +51,7 @@ class EulerScheme(Scheme):
 
     name = "euler"
     law_family = "time_stepped"
-    template = "epframework.engine.schemes.picard_template"
+    template = "epframework.engine.schemes.euler_template"
     arrays = ("active",)
 
     def setup(self, rule, ctx):

@@ -6,7 +6,7 @@ imposed stress). :class:`~epframework.engine.LatticeRule` passes it to the *time
 family, which the driver asks for at setup (:meth:`LatticeRule.prepare_timed`):
 
 - time-stepped family (:class:`TimedEuler`): forward Euler of ``dΣ_i/dt = γ̇ + Σ_j G_ij ε̇_j`` with
-  the rule's own law (``drive`` in ``engine/schemes/picard_template.py``), no separation into
+  the rule's own law (``drive`` in ``engine/schemes/euler_template.py``), no separation into
   avalanches; under imposed stress (γ̇ = 0) a step that finds no site active or unstable means the
   system has arrested.
   With ``numerics.scheme: exact`` (:class:`TimedExact`): the same dynamics in continuous time, no dt.
@@ -79,7 +79,7 @@ class TimedEuler(TimedScheme):
 
     name = "euler_driven"
     law_family = "time_stepped"
-    template = "epframework.engine.schemes.picard_template"
+    template = "epframework.engine.schemes.euler_template"
     modes = ("rate", "stress")
 
     def setup(self, rule, ctx):

@@ -17,7 +17,7 @@ from collections import namedtuple
 
 import numpy as np
 
-#: the Euler scheme (``picard_template.avalanche`` and ``drive``): state, kernel, work buffers, counters
+#: the Euler scheme (``euler_template.avalanche`` and ``drive``): state, kernel, work buffers, counters
 EulerWork = namedtuple("EulerWork", [
     "sigma", "thr", "thr_arr", "active", "eps", "greal3",  # state (thr: the array or its uniform value), kernel
     "deps", "alist", "aold", "amt", "cand", "touched", "tflag", "kick_i", "kick_a",  # work buffers
