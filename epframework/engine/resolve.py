@@ -66,8 +66,8 @@ class SchemeChoice:
 
 def scheme_names(law_family: str) -> tuple[str, ...]:
     """The values of ``numerics.scheme`` a law family runs (``euler`` for a family with no row)."""
-    names = tuple(dict.fromkeys(r.name for r in SCHEMES if r.law_family == law_family))
-    return names if "euler" in names else ("euler", *names)
+    names = dict.fromkeys(r.name for r in SCHEMES if r.law_family == law_family)
+    return ("euler", *(n for n in names if n != "euler"))
 
 
 def _row(name: str, law_family: str) -> SchemeRow | None:
