@@ -55,13 +55,12 @@ def start(i, active, alist, na, tflag, touched, nt):
 
 
 @njit(inline="always", cache=True)
-def switch_merge(w, law, rng, dt, nold, nc):
+def switch_merge(sigma, thr, thr_arr, active, alist, aold, cand, touched, tflag, kick_i, kick_a, p_onset, p_offset,
+                 p_renew, rng, dt, nold, nc, nt):
     """The switching pass over the (sorted) active list ``aold[:nold]`` merged with the (sorted) unstable
     list ``cand[:nc]``, in increasing site order: an active site stops if ``offset`` says so and is
     renewed, an unstable inactive site starts if ``onset`` says so. Returns (na, nt, nk, renewed)."""
-    sigma, thr, aold, cand, alist = w.sigma, w.thr, w.aold, w.cand, w.alist
     na = 0
-    nt = w.n_touched[0]
     nk = 0
     renewed = 0
     ka = 0
@@ -74,8 +73,8 @@ def switch_merge(w, law, rng, dt, nold, nc):
             ka += 1
             if ic == ia:
                 kc += 1
-            if law_offset(law.offset, rng, sigma[i], threshold_at(thr, i), dt):
-                nk = stop(i, w.active, law.renew, rng, sigma, w.thr_arr, w.kick_i, w.kick_a, nk)
+            if law_offset(p_offset, rng, sigma[i], threshold_at(thr, i), dt):
+                nk = stop(i, active, p_renew, rng, sigma, thr_arr, kick_i, kick_a, nk)
                 renewed += 1
             else:
                 alist[na] = i
@@ -83,18 +82,17 @@ def switch_merge(w, law, rng, dt, nold, nc):
         else:
             i = ic
             kc += 1
-            if law_onset(law.onset, rng, sigma[i], threshold_at(thr, i), dt):
-                na, nt = start(i, w.active, alist, na, w.tflag, w.touched, nt)
+            if law_onset(p_onset, rng, sigma[i], threshold_at(thr, i), dt):
+                na, nt = start(i, active, alist, na, tflag, touched, nt)
     return na, nt, nk, renewed
 
 
 @njit(inline="always", cache=True)
-def switch_every_site(w, law, rng, dt, nold):
+def switch_every_site(sigma, thr, thr_arr, active, alist, aold, touched, tflag, kick_i, kick_a, p_onset, p_offset,
+                      p_renew, rng, dt, nold, nt):
     """The switching pass over every site (``ONSET_EVERY_SITE``: the onset is offered to every inactive
     site), counting the sites above threshold. Returns (na, nt, nk, renewed, nc)."""
-    sigma, thr, aold, alist = w.sigma, w.thr, w.aold, w.alist
     na = 0
-    nt = w.n_touched[0]
     nk = 0
     renewed = 0
     ka = 0
@@ -102,8 +100,8 @@ def switch_every_site(w, law, rng, dt, nold):
     for i in range(sigma.size):
         if ka < nold and aold[ka] == i:
             ka += 1
-            if law_offset(law.offset, rng, sigma[i], threshold_at(thr, i), dt):
-                nk = stop(i, w.active, law.renew, rng, sigma, w.thr_arr, w.kick_i, w.kick_a, nk)
+            if law_offset(p_offset, rng, sigma[i], threshold_at(thr, i), dt):
+                nk = stop(i, active, p_renew, rng, sigma, thr_arr, kick_i, kick_a, nk)
                 renewed += 1
                 if sigma[i] > threshold_at(thr, i):
                     nc += 1
@@ -113,19 +111,18 @@ def switch_every_site(w, law, rng, dt, nold):
         else:
             if sigma[i] > threshold_at(thr, i):
                 nc += 1
-            if law_onset(law.onset, rng, sigma[i], threshold_at(thr, i), dt):
-                na, nt = start(i, w.active, alist, na, w.tflag, w.touched, nt)
+            if law_onset(p_onset, rng, sigma[i], threshold_at(thr, i), dt):
+                na, nt = start(i, active, alist, na, tflag, touched, nt)
     return na, nt, nk, renewed, nc
 
 
 @njit(inline="always", cache=True)
-def apply_kicks(w, nk, nt, size):
+def apply_kicks(sigma, greal3, eps, tflag, touched, kick_i, kick_a, nk, nt, size):
     """The renewals' extra plastic strains queued in ``kick_*[:nk]``: ``ε_i += a``, ``Σ += a G(· − i)``,
     site order of the queue. Returns (nt, size)."""
-    sigma, greal3, eps, tflag, touched = w.sigma, w.greal3, w.eps, w.tflag, w.touched
     for k in range(nk):
-        i = w.kick_i[k]
-        a = greal3.dtype.type(w.kick_a[k])
+        i = kick_i[k]
+        a = greal3.dtype.type(kick_a[k])
         eps[i] += a
         size += a
         add_column(sigma, greal3, i, a)
@@ -167,8 +164,13 @@ def avalanche(w, law, rng, dt, fft_threshold, max_steps, entry):
     start of the avalanche; one memory stream less in the column passes, same comparisons).
     Counters of ``w``: n_active, n_touched, steps, n_cand, columns, fft_steps, size. Returns 0 (done),
     1 (propagate ``w.deps`` by FFT, then re-enter) or 2 (max_steps reached).
+    The bundle's fields are read once, here: the step loop works on plain arrays (a field read inside
+    it would cost a reference count per read).
     """
-    sigma, thr, eps, alist, amt = w.sigma, w.thr, w.eps, w.alist, w.amt
+    sigma, thr, thr_arr, active, eps, greal3 = w.sigma, w.thr, w.thr_arr, w.active, w.eps, w.greal3
+    deps, alist, aold, amt, cand, touched, tflag = w.deps, w.alist, w.aold, w.amt, w.cand, w.touched, w.tflag
+    kick_i, kick_a = w.kick_i, w.kick_a
+    p_onset, p_offset, p_relax, p_renew = law.onset, law.offset, law.relax, law.renew
     na = w.n_active[0]
     nt = w.n_touched[0]
     steps = w.steps[0]
@@ -177,14 +179,14 @@ def avalanche(w, law, rng, dt, fft_threshold, max_steps, entry):
     size = w.size[0]
     skip_prop = entry == 1
     if skip_prop:
-        nc = scan_unstable(sigma, thr, w.cand)
+        nc = scan_unstable(sigma, thr, cand)
     while True:
         if not skip_prop and na > 0:
             for k in range(na):
-                amt[k] = law_relax(law.relax, sigma[alist[k]], dt)
+                amt[k] = law_relax(p_relax, sigma[alist[k]], dt)
             if na > fft_threshold:
                 for k in range(na):
-                    w.deps[alist[k]] = amt[k]
+                    deps[alist[k]] = amt[k]
                 save(w, na, nt, steps, nc, cols, size)
                 w.fft_steps[0] += 1
                 return 1
@@ -193,23 +195,24 @@ def avalanche(w, law, rng, dt, fft_threshold, max_steps, entry):
                 a = amt[k]
                 eps[j] += a
                 size += a
-            nc = add_columns_scan(sigma, w.greal3, alist, amt, na, thr, w.cand)
+            nc = add_columns_scan(sigma, greal3, alist, amt, na, thr, cand)
             cols += na
         skip_prop = False
         steps += 1
         nold = na
         for k in range(nold):
-            w.aold[k] = alist[k]
-        w.n_touched[0] = nt
+            aold[k] = alist[k]
         if ONSET_EVERY_SITE:
-            na, nt, nk, renewed, nc = switch_every_site(w, law, rng, dt, nold)
+            na, nt, nk, renewed, nc = switch_every_site(sigma, thr, thr_arr, active, alist, aold, touched, tflag,
+                                                        kick_i, kick_a, p_onset, p_offset, p_renew, rng, dt, nold, nt)
         else:
-            na, nt, nk, renewed = switch_merge(w, law, rng, dt, nold, nc)
+            na, nt, nk, renewed = switch_merge(sigma, thr, thr_arr, active, alist, aold, cand, touched, tflag, kick_i,
+                                               kick_a, p_onset, p_offset, p_renew, rng, dt, nold, nc, nt)
         if RENEW_KICKS and nk > 0:
-            nt, size = apply_kicks(w, nk, nt, size)
+            nt, size = apply_kicks(sigma, greal3, eps, tflag, touched, kick_i, kick_a, nk, nt, size)
             cols += nk
         if na == 0 and ((RENEW_KICKS and nk > 0) or (RENEW_CHANGES_THRESHOLD and renewed > 0)):
-            nc = scan_unstable(sigma, thr, w.cand)  # cand must list the sites above their new thresholds
+            nc = scan_unstable(sigma, thr, cand)  # cand must list the sites above their new thresholds
         if na == 0 and nc == 0:
             status = 0
             break
