@@ -41,7 +41,6 @@ from common import ROOT, Driven, fit_power, scene  # noqa: E402
 
 from epframework.engine import stream_pass  # noqa: E402
 from epframework.engine.propagator import best_time  # noqa: E402
-from epframework.engine.schemes.work import EULER_COUNTERS, EULER_SUMS, EulerLaw, EulerWork, counters  # noqa: E402
 
 # (dim, L, transient strain, measured avalanches, baseline avalanches)
 SIZES = [
@@ -63,7 +62,6 @@ def one_site_step_us(d, nsteps):
     n = st["sigma"].size
     thr = st["threshold"]
     off = np.zeros(1)
-    law = EulerLaw(onset=off, offset=off, relax=r.params["relax"], renew=r.params["renew"])
 
     def go():
         sigma = st["sigma"].copy()
@@ -74,16 +72,15 @@ def one_site_step_us(d, nsteps):
         active[k] = 1
         alist = np.zeros(n, np.int64)
         alist[0] = k
-        c = counters(EULER_COUNTERS, EULER_SUMS)
-        c["n_active"][0] = c["n_touched"][0] = 1
+        ints = np.array([1, 1, 0, 0, 0, 0], np.int64)
+        acc = np.zeros(1)
         eps = np.zeros(n)
         rng = np.array([1, 2, 3, 4], np.uint64)
         tflag = np.zeros(n, np.uint8)
-        buf = {k: sc.buffers[k] for k in ("deps", "aold", "amt", "cand", "touched", "kick_i", "kick_a")}
-        w = EulerWork(sigma=sigma, thr=thr.dtype.type(thr[0]), thr_arr=thr, active=active, eps=eps,
-                      greal3=d.sim.op.greal3, alist=alist, tflag=tflag, **buf, **c)
         t0 = time.perf_counter()
-        r.loop.avalanche(w, law, rng, sc.dt, 10**9, nsteps, 0)
+        r.loop.avalanche(sigma, thr.dtype.type(thr[0]), thr, active, eps, sc.deps, alist, sc.aold, sc.amt, sc.cand, sc.touched, tflag,
+                         sc.kick_i, sc.kick_a, d.sim.op.greal3, sc.dt, off, off, r.params["relax"],
+                         r.params["renew"], rng, 10**9, nsteps, 0, ints, acc)
         return time.perf_counter() - t0
 
     go()

@@ -1,16 +1,10 @@
 """A scheme template written outside the engine (tests/test_laws.py plugs it in): deterministic
-relaxation, every site above threshold relaxes with the law's ``relax`` piece until none is left.
-Laid out as the engine's templates: the loop takes one bundle of arrays with named counters
-(:data:`ProbeWork`, defined here at module level so that numba caches the loop)."""
-from collections import namedtuple
-
+relaxation, every site above threshold relaxes with the law's ``relax`` piece until none is left."""
 from numba import njit
 
 from epframework.engine.laws import linear_relax as law_relax  # law
 from epframework.engine.laws import uniform_threshold as law_initial  # law
 from epframework.engine.propagator import add_column
-
-ProbeWork = namedtuple("ProbeWork", ["sigma", "thr", "eps", "greal3", "size"])  # size: a one-element counter
 
 
 @njit(cache=True)
@@ -21,10 +15,9 @@ def initial_thresholds(p, rng, sigma, thr):
 
 
 @njit(cache=True)
-def avalanche(w, p_relax, dt, trigger, max_steps):
+def avalanche(sigma, thr, eps, greal3, dt, p_relax, trigger, max_steps, out):
     """Relax the trigger once, then every site above threshold by ``relax(Σ_i, dt)`` per step
-    (sequentially) until none is left; returns the steps (the plastic strain in ``w.size``)."""
-    sigma, thr, eps, greal3 = w.sigma, w.thr, w.eps, w.greal3
+    (sequentially) until none is left."""
     a = greal3.dtype.type(law_relax(p_relax, sigma[trigger], dt))
     eps[trigger] += a
     size = a + 0.0
@@ -42,5 +35,5 @@ def avalanche(w, p_relax, dt, trigger, max_steps):
         if not moved:
             break
         steps += 1
-    w.size[0] = size
+    out[0] = size
     return steps

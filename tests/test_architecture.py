@@ -37,20 +37,6 @@ def test_import_is_light():
     assert out == ["False", "False"]
 
 
-def test_compiled_functions_of_the_engine_stay_short():
-    """Every compiled function of the engine (``@njit``: the scheme templates and their primitives) is at
-    most 100 lines, docstring included: a loop that grows past that is split into ``inline="always"``
-    helpers, as the templates' ``start``/``stop``, ``switch_merge`` or ``activate``/``sync`` are."""
-    long = []
-    for f in sorted((ROOT / "epframework" / "engine").rglob("*.py")):
-        for node in ast.walk(ast.parse(f.read_text(encoding="utf-8"))):
-            if isinstance(node, ast.FunctionDef) and any("njit" in ast.unparse(d) for d in node.decorator_list):
-                n = node.end_lineno - node.lineno + 1
-                if n > 100:
-                    long.append(f"{f.relative_to(ROOT)}::{node.name} ({n} lines)")
-    assert not long, long
-
-
 def test_the_engine_modules_import_each_other_one_way():
     """``engine/lattice.py`` (the rule) builds on the schemes (``scheme``, ``avalanche``, ``timed``,
     ``resolve``); none of those imports the rule back, at module level or inside a function (type

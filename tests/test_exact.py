@@ -215,10 +215,10 @@ def test_two_coupled_active_sites_follow_the_matrix_exponential():
 
     for e1 in range(1, 50):  # the event at which b activates (budget syncs of a alone may come first)
         s1, _, act1 = go(e1)
-        if s1.c["activations"][0]:
+        if s1.ints[ex.I_ACT]:
             break
-    assert s1.c["activations"][0] == 1 and s1.c["m"][0] == 2 and act1[b]
-    tb = s1.c["t"][0]
+    assert s1.ints[ex.I_ACT] == 1 and s1.ints[ex.I_M] == 2 and act1[b]
+    tb = s1.flts[ex.F_T]
     order = list(s1.alist[:2])
     assert order == [a, b]
     sa_b = s1.sa[:2].copy()
@@ -226,8 +226,8 @@ def test_two_coupled_active_sites_follow_the_matrix_exponential():
     assert math.isclose(sa_b[1], 3.0 + gab * (1 - math.exp(-g0 * tb)) / g0, rel_tol=1e-12)
     ea_tb = (1 - math.exp(-g0 * tb)) / g0  # a's strain at t_b
     s2, eps2, _ = go(e1 + 6)
-    assert s2.c["budget_syncs"][0] - s1.c["budget_syncs"][0] >= 3  # several syncs happened between t_b and t
-    t = s2.c["t"][0]
+    assert s2.ints[ex.I_BUDGET] - s1.ints[ex.I_BUDGET] >= 3  # several syncs happened between t_b and t
+    t = s2.flts[ex.F_T]
     block = np.array([[-g0, gab], [gab, -g0]])
     aug = np.zeros((4, 4))
     aug[:2, :2] = block
@@ -256,8 +256,8 @@ def test_a_site_held_above_threshold_activates_after_an_exponential_time():
     for _ in range(n):
         sigma, eps, active = sigma0.copy(), np.zeros(op.n), np.zeros(op.n, np.uint8)
         sch.run(sigma, 1.0, active, eps, a)
-        first.append(sch.c["t"][0])
-        act += int(sch.c["activations"][0])
+        first.append(sch.flts[ex.F_T])
+        act += int(sch.ints[ex.I_ACT])
         sch.kpos[:] = -1  # the run was stopped midway: clear its work arrays
         sch.cpos[:] = -1
         sch.q[:] = 0.0

@@ -106,8 +106,8 @@ def test_an_isolated_driven_site_crosses_at_the_closed_form_time_and_activates_a
     for _ in range(3000):
         sigma, eps, active = sigma0.copy(), np.zeros(op.n), np.zeros(op.n, np.uint8)
         status = sch.segment(sigma, 1.0, active, eps, rate, 1e3, 30.0 / rate)[0]
-        assert status == ex.TOO_MANY_EVENTS and sch.c["activations"][0] == 1
-        t = sch.c["t"][0]
+        assert status == ex.TOO_MANY_EVENTS and sch.ints[ex.I_ACT] == 1
+        t = sch.flts[ex.F_T]
         delays.append(t - tstar)
         assert math.isclose(sch.sa[0], 0.5 + rate * t, rel_tol=1e-12)
         sch.kpos[:] = -1  # the segment was stopped midway: clear its work arrays
@@ -143,7 +143,7 @@ def test_an_active_driven_site_relaxes_to_the_closed_form_stress_and_strain(dtyp
     assert math.isclose(loaded, rate * dur, rel_tol=tol)
     others = np.delete(sigma, a).astype(np.float64)
     assert np.allclose(others, -50.0 + loaded, rtol=0, atol=tol * 50)
-    assert sch.c["budget_syncs"][0] >= 8  # syncs on the way: ⌈17/2⌉ drive syncs at least
+    assert sch.ints[ex.I_BUDGET] >= 8  # syncs on the way: ⌈17/2⌉ drive syncs at least
     assert np.all(sch.kpos == -1) and np.all(sch.cpos == -1)  # the lookups are left clean
 
 

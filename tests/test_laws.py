@@ -232,10 +232,9 @@ def test_a_scheme_from_outside_the_engine_plugs_in(tmp_path):
             self.dt, self.max_steps = ctx.numerics.dt, ctx.numerics.max_steps
 
         def run(self, rule, state, op, load):
-            w = rule.loop.ProbeWork(sigma=state["sigma"], thr=state["threshold"], eps=state["eps"], greal3=op.greal3,
-                                    size=self.out)
-            steps = rule.loop.avalanche(w, rule.params["relax"], self.dt, load.trigger, self.max_steps)
-            return Event(size=float(w.size[0]), steps=int(steps))
+            steps = rule.loop.avalanche(state["sigma"], state["threshold"], state["eps"], op.greal3, self.dt,
+                                        rule.params["relax"], load.trigger, self.max_steps, self.out)
+            return Event(size=float(self.out[0]), steps=int(steps))
 
     from ep_plugins.rules import Picard
 

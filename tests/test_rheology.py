@@ -58,7 +58,6 @@ def flow(path):
 @pytest.mark.parametrize("alpha", [1.5, 2.0])
 def test_isolated_site_fails_after_an_exponential_time_with_the_arrhenius_mean(alpha):
     from epframework.engine import codegen, laws
-    from epframework.engine.schemes.work import KMC_COUNTERS, KMC_SUMS, KmcLaw, KmcWork, counters
     from epframework.state import Streams
 
     f0, T, x = 2.0, 0.1, 0.3
@@ -69,19 +68,17 @@ def test_isolated_site_fails_after_an_exponential_time_with_the_arrhenius_mean(a
     rng = Streams(12345).compiled("rule")
     rate, rowsum = np.zeros(1), np.zeros(1)
     touched, tflag = np.zeros(1, np.int64), np.zeros(1, np.uint8)
-    c = counters(KMC_COUNTERS, KMC_SUMS)
-    law = KmcLaw(rate=pieces["rate"].array(), drop=pieces["drop"].array(), renew=pieces["renew"].array())
+    ints, acc = np.zeros(2, np.int64), np.zeros(2)
     waits = []
     for _ in range(3000):
         sigma, thr, eps = np.array([1.0 - x]), np.array([1.0]), np.zeros(1)
-        for a in c.values():
-            a[0] = 0
-        w = KmcWork(sigma=sigma, thr=thr, eps=eps, greal3=g, rate=rate, rowsum=rowsum, touched=touched, tflag=tflag,
-                    **c)
-        st = loop.run(w, law, rng, math.inf, 1)
-        loop.clear_flags(tflag, touched, int(c["n_touched"][0]))
-        assert st == 4 and c["failures"][0] == 1 and sigma[0] == 0.0 and eps[0] == 1.0 - x
-        waits.append(c["time"][0])
+        ints[:] = 0
+        acc[:] = 0.0
+        st = loop.run(sigma, thr, eps, g, rate, rowsum, touched, tflag, rng, pieces["rate"].array(),
+                      pieces["drop"].array(), pieces["renew"].array(), math.inf, 1, ints, acc)
+        loop.clear_flags(tflag, touched, int(ints[1]))
+        assert st == 4 and ints[0] == 1 and sigma[0] == 0.0 and eps[0] == 1.0 - x
+        waits.append(acc[0])
     mean = 1.0 / (f0 * math.exp(-x ** alpha / T))
     assert stats.kstest(waits, "expon", args=(0.0, mean)).pvalue > 1e-3
     # and not with a mean 10 % off (the test can tell)

@@ -21,28 +21,16 @@ from ..interfaces import Event
 from . import laws
 from .laws import Piece
 from .scheme import DONE, TOO_MANY_STEPS, Scheme, compared_threshold, resolve_fft_threshold, run_with_fft
-from .schemes.work import (
-    EULER_COUNTERS,
-    EULER_SUMS,
-    EVENT_COUNTERS,
-    EVENT_SUMS,
-    EulerLaw,
-    EulerWork,
-    EventLaw,
-    EventWork,
-    counters,
-    law_bundle,
-)
 
 
-def euler_credit(w):
+def euler_credit(eps, deps, acc):
     """What an FFT step of the Euler loops books for the sites it propagated (the loop left their
-    amounts in ``w.deps``): their plastic strain, and the size ``w.size`` (numpy's sum in float64)."""
+    amounts in ``deps``): their plastic strain, and the size ``acc[0]`` (numpy's sum in float64)."""
 
     def credit(sites):
-        amounts = w.deps[sites]
-        w.eps[sites] += amounts
-        w.size[0] += float(amounts.sum(dtype=np.float64))
+        amounts = deps[sites]
+        eps[sites] += amounts
+        acc[0] += float(amounts.sum(dtype=np.float64))
     return credit
 
 
@@ -60,35 +48,20 @@ class EulerScheme(Scheme):
         self.dt = ctx.numerics.dt
         self.max_steps = ctx.numerics.max_steps
         self.fft_threshold = resolve_fft_threshold(ctx, rule.op)
-        i64 = np.int64
-        self.buffers = dict(deps=np.zeros(n, dtype), alist=np.zeros(n, i64), aold=np.zeros(n, i64),
-                            amt=np.zeros(n, dtype), cand=np.zeros(n, i64), touched=np.zeros(n, i64),
-                            tflag=np.zeros(n, np.uint8), kick_i=np.zeros(n, i64), kick_a=np.zeros(n, np.float64),
-                            **counters(EULER_COUNTERS, EULER_SUMS))
-        self.law = law_bundle(EulerLaw, rule.params)
+        self.deps = np.zeros(n, dtype=dtype)
+        self.alist = np.zeros(n, dtype=np.int64)
+        self.aold = np.zeros(n, dtype=np.int64)
+        self.cand = np.zeros(n, dtype=np.int64)
+        self.amt = np.zeros(n, dtype=dtype)
+        self.touched = np.zeros(n, dtype=np.int64)
+        self.tflag = np.zeros(n, dtype=np.uint8)
+        self.kick_i = np.zeros(n, dtype=np.int64)
+        self.kick_a = np.zeros(n, dtype=np.float64)
+        self.ints = np.zeros(6, dtype=np.int64)
+        self.acc = np.zeros(1, dtype=np.float64)
         self.columns = 0  # kernel columns added in real space, all avalanches
         self.fft_steps = 0  # integration steps propagated by FFT
         ctx.state.add("active", np.zeros(n, dtype=np.uint8))
-
-    def work(self, rule, state, op) -> EulerWork:
-        """The loops' bundle: the state arrays now (a restored checkpoint may have replaced them), the
-        threshold the loop compares with, the kernel, the buffers and counters of this scheme."""
-        return EulerWork(sigma=state["sigma"], thr=compared_threshold(rule, state), thr_arr=state["threshold"],
-                         active=state["active"], eps=state["eps"], greal3=op.greal3, **self.buffers)
-
-    def reset_counters(self) -> None:
-        """Every counter of the bundle to 0 (at the start of an avalanche or segment)."""
-        for c in EULER_COUNTERS + EULER_SUMS:
-            self.buffers[c][0] = 0
-
-    def book(self, w: EulerWork) -> int:
-        """After a loop: add its kernel columns and FFT steps to the run's, clear the touched flags;
-        return the number of touched sites."""
-        self.columns += int(w.columns[0])
-        self.fft_steps += int(w.fft_steps[0])
-        nt = int(w.n_touched[0])
-        w.tflag[w.touched[:nt]] = 0
-        return nt
 
     def stats(self):
         """Engine statistics for ``/numerics``: the FFT threshold, kernel columns added in real space and steps
@@ -98,32 +71,40 @@ class EulerScheme(Scheme):
     def run(self, rule, state, op, load):
         """Integrate one avalanche from the load's trigger site in dt steps until no site is active, and return its
         Event."""
-        w = self.work(rule, state, op)
+        sigma, eps, active, thr_arr = state["sigma"], state["eps"], state["active"], state["threshold"]
+        thr = compared_threshold(rule, state)
         k = load.trigger
-        w.active[k] = 1  # the weakest site is activated at once, no stochastic delay
-        w.alist[0] = k
-        w.touched[0] = k
-        w.tflag[k] = 1
-        self.reset_counters()
-        w.n_active[0] = w.n_touched[0] = 1
-        loop, law, rng = rule.loop.avalanche, self.law, rule.rng
+        ints, acc, alist, deps = self.ints, self.acc, self.alist, self.deps
+        p = rule.params
+        active[k] = 1  # the weakest site is activated at once, no stochastic delay
+        alist[0] = k
+        self.touched[0] = k
+        self.tflag[k] = 1
+        ints[:] = (1, 1, 0, 0, 0, 0)
+        acc[0] = 0.0
+        loop = rule.loop.avalanche
 
         def call(entry):
-            return loop(w, law, rng, self.dt, self.fft_threshold, self.max_steps, entry)
+            return loop(sigma, thr, thr_arr, active, eps, deps, alist, self.aold, self.amt, self.cand, self.touched,
+                        self.tflag, self.kick_i, self.kick_a, op.greal3, self.dt, p["onset"], p["offset"],
+                        p["relax"], p["renew"], rule.rng, self.fft_threshold, self.max_steps, entry, ints, acc)
 
-        status = run_with_fft(call, op, w.sigma, w.deps, lambda: w.alist[: w.n_active[0]], euler_credit(w))
-        nt = self.book(w)
-        steps = int(w.steps[0])
+        status = run_with_fft(call, op, sigma, deps, lambda: alist[: ints[0]], euler_credit(eps, deps, acc))
+        self.columns += int(ints[4])
+        self.fft_steps += int(ints[5])
+        nt = int(ints[1])
+        self.tflag[self.touched[:nt]] = 0
+        steps = int(ints[2])
         n_av = int(state.counters["avalanches"])
         if status == TOO_MANY_STEPS:
             raise RunError(
                 f"avalanche {n_av} did not stop within numerics.max_steps = {self.max_steps} steps "
-                f"({int(w.n_active[0])} sites still active); "
+                f"({int(ints[0])} sites still active); "
                 + ("with κ = 0 stress is conserved and avalanches need not end — raise numerics.max_steps "
                    "or use κ > 0" if op.kappa <= 0.0 else
                    f"κ = {op.kappa:g}: raise numerics.max_steps if avalanches this long are expected")
             )
-        size = float(w.size[0])
+        size = float(acc[0])
         if not math.isfinite(size):
             raise RunError(f"avalanche {n_av}: non-finite stress (avalanche size {size})")
         return Event(size=size, steps=steps, duration=steps * self.dt, n_sites=nt)
@@ -230,19 +211,25 @@ class EventScheme(Scheme):
         """Allocate the scheme's work buffers, add the counter ``failures`` and take the law's parameters."""
         n, dtype = ctx.n_sites, ctx.dtype
         self.max_steps = ctx.numerics.max_steps
-        self.buffers = dict(cand=np.zeros(n, np.int64), amt=np.zeros(n, dtype), touched=np.zeros(n, np.int64),
-                            tflag=np.zeros(n, np.uint8), **counters(EVENT_COUNTERS, EVENT_SUMS))
+        self.cand = np.zeros(n, dtype=np.int64)
+        self.amt = np.zeros(n, dtype=dtype)
+        self.touched = np.zeros(n, dtype=np.int64)
+        self.tflag = np.zeros(n, dtype=np.uint8)
+        self.ints = np.zeros(3, dtype=np.int64)
+        self.acc = np.zeros(1, dtype=np.float64)
         ctx.state.counters.setdefault("failures", 0)
-        self.law = law_bundle(EventLaw, rule.params)
+        p = rule.params
+        self.p = (p["unstable"], p["excess"], p["drop"], p["renew"])
 
     def run(self, rule, state, op, load):
         """Relax one avalanche by successive failures from the load's trigger site until every site is stable, and
         return its Event."""
-        m = rule.loop
-        w = EventWork(sigma=state["sigma"], thr=state["threshold"], eps=state["eps"], greal3=op.greal3, **self.buffers)
-        status = m.avalanche(w, self.law, rule.rng, self.order, int(load.trigger), self.max_steps)
-        failures, nt, steps = int(w.failures[0]), int(w.n_touched[0]), int(w.steps[0])
-        m.clear_flags(w.tflag, w.touched, nt)
+        ints, acc, m = self.ints, self.acc, rule.loop
+        status = m.avalanche(state["sigma"], state["threshold"], state["eps"], op.greal3, self.cand, self.amt,
+                             self.touched, self.tflag, rule.rng, self.order, int(load.trigger), *self.p,
+                             self.max_steps, ints, acc)
+        failures, nt, steps = int(ints[0]), int(ints[1]), int(ints[2])
+        m.clear_flags(self.tflag, self.touched, nt)
         state.counters["failures"] += failures
         n_av = int(state.counters["avalanches"])
         if status != DONE:
@@ -250,7 +237,7 @@ class EventScheme(Scheme):
                 f"avalanche {n_av} did not stop within numerics.max_steps = {self.max_steps} steps; under "
                 "imposed stress (mode: stress) the loading cannot pass the flow stress"
             )
-        s = float(w.size[0])
+        s = float(acc[0])
         if not math.isfinite(s):
             raise RunError(f"avalanche {n_av}: non-finite stress (plastic strain {s})")
         return Event(size=float(failures), steps=steps, duration=float(steps), n_sites=nt,

@@ -23,9 +23,8 @@ the law's renewal by :mod:`epframework.engine.codegen`). The argument that this 
 site that can be above threshold before the next event is in ``docs/architecture.md`` (section "The exact
 scheme").
 
-State kept between calls in the loop's bundle (:data:`~epframework.engine.schemes.work.ExactWork`, so
-the caller can leave for an FFT and re-enter): named counters (``m``, ``nk``, ``nc``, ``nt``, the event
-counts; ``t``, ``size``, ``pnorm``, ``t_last_sync``, ``loaded``); the active sites ``alist[:m]`` with their stresses
+State kept between calls in small arrays (so the caller can leave for an FFT and re-enter):
+``ints`` (see ``I_*``), ``flts`` (see ``F_*``); the active sites ``alist[:m]`` with their stresses
 ``sa[:m]`` at the current time; ``K`` in ``klist[:nk]`` with ``P[:nk]``, ``kpos[i]`` = position of site i
 in K or −1; the candidates ``cand[:nc]`` with ``cpos[i]`` = position of site i in it or −1 (an activated
 site leaves the list at once, so no proposal is wasted on an active site).
@@ -52,10 +51,15 @@ from numba import njit
 from .propagator import _row_add, threshold_at
 from .rng import uniform
 from .scheme import run_with_fft
-from .schemes.work import EXACT_COUNTERS, EXACT_SUMS, ExactLaw, ExactWork, counters
 
 # status codes
 DONE, NEED_FFT, TOO_MANY_EVENTS = 0, 1, 2
+# ints[...]
+I_M, I_NK, I_NC, I_NT, I_EVENTS, I_PROPOSALS, I_ACT, I_DEACT, I_SYNCS, I_COLUMNS, I_FFT, I_BUDGET = range(12)
+N_INTS = 12
+# flts[...]: time, plastic strain, ‖P_K‖₂, time of the last sync, strain loaded by the drive (γ̇ t)
+F_T, F_SIZE, F_PNORM, F_TS, F_LOADED = range(5)
+N_FLTS = 5
 
 _SLACK = 1e-6  # relative safety margin of the candidate bound (covers round-off, float32 kernel values)
 
@@ -321,18 +325,17 @@ def _k_candidate(j, sigma, thr, q, g00, P, kpos, bound2, shift=0.0):
 
 
 @njit(cache=True)
-def _relist(w, qsites, nq, bound2, nc_old, g00, shift=0.0):
+def _relist(sigma, greal3, q, g2_3, qsites, nq, thr, kpos, bound2, cand, cpos, nc_old, klist, nk, active, g00, P,
+            shift=0.0):
     """Add the ``G²`` columns of ``qsites[:nq]`` to ``q`` and rebuild the candidate list: the pass's
-    sites outside K (``w.nk`` sites), then the inactive sites of K that can be above threshold
-    (``shift``: the drive's margin until the next sync). Returns the number of candidates."""
-    sigma, thr, q, kpos, cand, cpos, P = w.sigma, w.thr, w.q, w.kpos, w.cand, w.cpos, w.P
+    sites outside K, then the inactive sites of K that can be above threshold (``shift``: the drive's
+    margin until the next sync)."""
     for k in range(nc_old):
         cpos[cand[k]] = -1
-    nc = sync_pass(sigma, w.greal3, qsites, q, 0, q, w.g2_3, qsites, nq, False, thr, kpos, bound2, cand, cpos, 0.0,
-                   shift)
-    for k in range(w.nk[0]):
-        j = w.klist[k]
-        if w.active[j] == 0 and _k_candidate(j, sigma, thr, q, g00, P, kpos, bound2, shift):
+    nc = sync_pass(sigma, greal3, qsites, q, 0, q, g2_3, qsites, nq, False, thr, kpos, bound2, cand, cpos, 0.0, shift)
+    for k in range(nk):
+        j = klist[k]
+        if active[j] == 0 and _k_candidate(j, sigma, thr, q, g00, P, kpos, bound2, shift):
             cand[nc] = j
             cpos[j] = nc
             nc += 1
@@ -340,35 +343,35 @@ def _relist(w, qsites, nq, bound2, nc_old, g00, shift=0.0):
 
 
 @njit(cache=True)
-def _finish_sync(w, csites, ncol, budget, rate=0.0, shift=0.0):
-    """The sync's sweep: ``σ`` gets the pending strain ``w.amt`` of the sites ``csites[:ncol]`` (none
+def _finish_sync(sigma, greal3, csites, camt, ncol, q, g2_3, thr, kpos, cpos, klist, kc, P, alist, m, budget,
+                 cand, ints, flts, rate=0.0, shift=0.0):
+    """The sync's sweep: ``σ`` gets the pending strain ``camt`` of the sites ``csites[:ncol]`` (none
     when the caller did it by FFT) and the drive ``γ̇ (t − t_s)`` since the last sync (``rate`` = γ̇);
     K becomes the active set; ``q`` is rebuilt from it (a sum of
     non-negative terms, no cancellation); the candidates are listed anew (``shift``: the drive's margin
     until the next sync)."""
-    kpos, cpos, klist, alist, kc = w.kpos, w.cpos, w.klist, w.alist, w.kc
     drift = 0.0
     if rate != 0.0:
-        drift = float(w.sigma.dtype.type(rate * (w.t[0] - w.t_last_sync[0])))
-        w.loaded[0] += drift
-    w.t_last_sync[0] = w.t[0]
-    for k in range(w.nk[0]):
+        drift = float(sigma.dtype.type(rate * (flts[F_T] - flts[F_TS])))
+        flts[F_LOADED] += drift
+    flts[F_TS] = flts[F_T]
+    nk = ints[I_NK]
+    for k in range(nk):
         kpos[klist[k]] = -1
-    for k in range(w.nc[0]):
-        cpos[w.cand[k]] = -1
-    _, L1, L2 = w.greal3.shape
-    m = w.m[0]
+    for k in range(ints[I_NC]):
+        cpos[cand[k]] = -1
+    _, L1, L2 = greal3.shape
     for a in range(m):
         klist[a] = alist[a]
         kpos[alist[a]] = a
         kc[a, 0], kc[a, 1], kc[a, 2] = _coords(alist[a], L1, L2)
-        w.P[a] = 0.0
-    w.nk[0] = m
-    w.pnorm[0] = 0.0
+        P[a] = 0.0
+    ints[I_NK] = m
+    flts[F_PNORM] = 0.0
     b2 = (budget * (1.0 + _SLACK)) ** 2 if m > 0 else 0.0
-    w.nc[0] = sync_pass(w.sigma, w.greal3, csites, w.amt, ncol, w.q, w.g2_3, alist, m, True, w.thr, kpos, b2, w.cand,
-                        cpos, drift, shift)
-    w.columns[0] += ncol + m
+    ints[I_NC] = sync_pass(sigma, greal3, csites, camt, ncol, q, g2_3, alist, m, True, thr, kpos, b2, cand, cpos,
+                           drift, shift)
+    ints[I_COLUMNS] += ncol + m
 
 
 # --------------------------------------------------------------------------- Python side
@@ -385,6 +388,7 @@ class ExactAvalanche:
 
     COUNTS = ("events", "proposals", "activations", "deactivations", "syncs", "budget_syncs", "fft_syncs",
               "columns")
+    _SLOTS = (I_EVENTS, I_PROPOSALS, I_ACT, I_DEACT, I_SYNCS, I_BUDGET, I_FFT, I_COLUMNS)
 
     def __init__(self, op, tau_on: float, tau_off: float, rng: np.ndarray, fft_threshold: int, max_events: int,
                  loop=None, p_renew=(), budget: float = 2.0):
@@ -428,20 +432,9 @@ class ExactAvalanche:
         self.tflag = np.zeros(n, np.uint8)
         self.amt = np.zeros(n, op.dtype)
         self.deps = np.zeros(n, op.dtype)
-        self.c = counters(EXACT_COUNTERS, EXACT_SUMS)  # the loop's named counters (one-element arrays)
-        self.law = ExactLaw(self.tau_on, self.tau_off, self.p_renew)
+        self.ints = np.zeros(N_INTS, np.int64)
+        self.flts = np.zeros(N_FLTS, np.float64)
         self.counts = dict.fromkeys(self.COUNTS, 0)
-
-    def work(self, sigma, thr, thr_arr, active, eps) -> ExactWork:
-        """The loop's bundle: the state arrays of this call, the kernels, the buffers and counters."""
-        return ExactWork(sigma=sigma, thr=thr, thr_arr=thr_arr, active=active, eps=eps, greal3=self.op.greal3,
-                         g64=self.g64, g2_3=self.g2, q=self.q, alist=self.alist, sa=self.sa, klist=self.klist,
-                         kpos=self.kpos, kc=self.kc, P=self.P, cand=self.cand, cpos=self.cpos,
-                         touched=self.touched, tflag=self.tflag, amt=self.amt, deps=self.deps, **self.c)
-
-    def _reset(self) -> None:
-        for a in self.c.values():
-            a[0] = 0
 
     def run(self, sigma, thr, active, eps, trigger: int, thr_arr=None):
         """Relax the avalanche started by activating ``trigger`` (at once) to its end; ``thr`` is the
@@ -453,38 +446,42 @@ class ExactAvalanche:
         physical duration and the number of distinct sites that were active."""
         if thr_arr is None:
             thr_arr = thr if np.ndim(thr) else np.full(1, thr, dtype=sigma.dtype)
-        c = self.c
-        self._reset()
-        c["m"][0] = c["nt"][0] = 1
+        ints, flts = self.ints, self.flts
+        ints[:] = 0
+        flts[:] = 0.0
+        ints[I_M] = 1
+        ints[I_NT] = 1
         self.alist[0] = trigger
         active[trigger] = 1
         self.touched[0] = trigger
         self.tflag[trigger] = 1
-        status = run_with_fft(self._call(self.work(sigma, thr, thr_arr, active, eps)), self.op, sigma, self.deps,
-                              self._pending)
+        status = run_with_fft(self._call(sigma, thr, thr_arr, active, eps), self.op, sigma, self.deps, self._pending)
         return (status, *self._finish())
 
-    def _call(self, w, *drive):
+    def _call(self, sigma, thr, thr_arr, active, eps, *drive):
         """The compiled loop as a function of its entry (``drive``: rate, end time, time span of a segment)."""
-        loop, law, rng = self.loop.avalanche, self.law, self.rng
+        loop = self.loop.avalanche
 
         def call(entry):
-            return loop(w, law, rng, self.budget, self.fft_threshold, self.max_events, entry, *drive)
+            return loop(sigma, thr, thr_arr, active, eps, self.op.greal3, self.g64, self.g2, self.q, self.alist,
+                        self.sa, self.klist, self.kpos, self.kc, self.P, self.cand, self.cpos, self.touched,
+                        self.tflag, self.amt, self.deps, self.tau_on, self.tau_off, self.budget, self.p_renew,
+                        self.rng, self.fft_threshold, self.max_events, entry, self.ints, self.flts, *drive)
         return call
 
     def _pending(self):
         """The sites whose pending strain a sync left in ``deps`` for the FFT (K; already in ``eps``)."""
-        return self.klist[: self.c["nk"][0]]
+        return self.klist[: self.ints[I_NK]]
 
     def _finish(self):
         """Clear the touched flags, add this call's counters to :attr:`counts`; return (size, events, time,
         touched sites)."""
-        c = self.c
-        nt = int(c["nt"][0])
+        ints, flts = self.ints, self.flts
+        nt = int(ints[I_NT])
         self.tflag[self.touched[:nt]] = 0
-        for name in self.COUNTS:
-            self.counts[name] += int(c[name][0])
-        return float(c["size"][0]), int(c["events"][0]), float(c["t"][0]), nt
+        for name, slot in zip(self.COUNTS, self._SLOTS, strict=True):
+            self.counts[name] += int(ints[slot])
+        return float(flts[F_SIZE]), int(ints[I_EVENTS]), float(flts[F_T]), nt
 
     def segment(self, sigma, thr, active, eps, rate: float, duration: float, tspan: float, thr_arr=None):
         """Run the dynamics exactly for ``duration`` units of time from the current active sites, with every
@@ -496,20 +493,22 @@ class ExactAvalanche:
         as added in the run's dtype)."""
         if thr_arr is None:
             thr_arr = thr if np.ndim(thr) else np.full(1, thr, dtype=sigma.dtype)
-        c = self.c
-        self._reset()
+        ints, flts = self.ints, self.flts
+        ints[:] = 0
+        flts[:] = 0.0
         sites = np.flatnonzero(active)
         m = sites.size
-        c["m"][0] = c["nt"][0] = m
+        ints[I_M] = m
+        ints[I_NT] = m
         self.alist[:m] = sites
         self.sa[:m] = sigma[sites]
         self.touched[:m] = sites
         self.tflag[sites] = 1
         # entry 1: a sync with nothing pending: K = A, q and the candidates from the current state
-        call = self._call(self.work(sigma, thr, thr_arr, active, eps), float(rate), float(duration), float(tspan))
+        call = self._call(sigma, thr, thr_arr, active, eps, float(rate), float(duration), float(tspan))
         status = run_with_fft(call, self.op, sigma, self.deps, self._pending, entry=1)
         # the sites still active stay in K and some sites in the candidate list: leave the lookups clean
-        self.kpos[self.klist[: c["nk"][0]]] = -1
-        self.cpos[self.cand[: c["nc"][0]]] = -1
-        loaded = float(c["loaded"][0])
+        self.kpos[self.klist[: ints[I_NK]]] = -1
+        self.cpos[self.cand[: ints[I_NC]]] = -1
+        loaded = float(flts[F_LOADED])
         return (status, *self._finish(), loaded)

@@ -4,8 +4,8 @@ the compiled loops, the FFT hand-off and the threshold a loop compares with.
 A scheme integrates one avalanche (or, a timed scheme, one segment of physical time) for every law of
 one *law family* (``time_stepped``, ``event_driven``). Its compiled loop lives in a template module
 (:mod:`epframework.engine.schemes`), specialized for the law by :mod:`epframework.engine.codegen`;
-the loop takes one bundle of work arrays (a namedtuple, see :mod:`epframework.engine.schemes.work`)
-and returns a status code. Which scheme runs a scene is decided in one place,
+the loop returns a status code (``NEED_FFT``: the caller propagates by FFT and re-enters, see
+:func:`run_with_fft`). Which scheme runs a scene is decided in one place,
 :func:`epframework.engine.resolve.resolve_scheme`.
 """
 from __future__ import annotations

@@ -36,7 +36,6 @@ from .avalanche import euler_credit
 from .codegen import specialize
 from .laws import Piece
 from .scheme import DONE, Scheme, compared_threshold, run_with_fft
-from .schemes.work import KMC_COUNTERS, KMC_SUMS, KmcLaw, KmcWork, counters
 
 if TYPE_CHECKING:  # pragma: no cover
     from .lattice import LatticeRule
@@ -83,41 +82,50 @@ class TimedEuler(TimedScheme):
     modes = ("rate", "stress")
 
     def setup(self, rule, ctx):
-        """Share the avalanche scheme's buffers and counters (free between segments)."""
-        self.base = rule.scheme
-        self.dt = self.base.dt
+        """Share the avalanche scheme's buffers (free between segments) and allocate the segment counters."""
+        base = rule.scheme  # the avalanche scheme's buffers are free between segments: share them
+        self.base = base
+        self.dt = base.dt
+        self.ints = np.zeros(9, dtype=np.int64)
+        self.acc = np.zeros(2, dtype=np.float64)
 
     def run(self, rule, state, op, load):
         """Integrate one segment of ``round(duration/dt)`` steps at the load's strain rate and return its Event."""
-        b = self.base
-        w = b.work(rule, state, op)  # as the avalanche scheme: a scalar threshold when uniform
+        b, ints, acc, p = self.base, self.ints, self.acc, rule.params
+        sigma, eps, active, thr_arr = state["sigma"], state["eps"], state["active"], state["threshold"]
+        thr = compared_threshold(rule, state)  # as the avalanche scheme: a scalar threshold when uniform
         nsteps = max(1, int(round(load.duration / self.dt)))
-        sites = np.flatnonzero(w.active)
+        sites = np.flatnonzero(active)
         na = sites.size
-        w.alist[:na] = sites
-        b.reset_counters()
-        w.n_active[0] = na
-        loop, law, rng = rule.loop.drive, b.law, rule.rng
+        b.alist[:na] = sites
+        ints[:] = 0
+        ints[0] = na
+        acc[:] = 0.0
+        loop = rule.loop.drive
         inc = float(load.rate) * self.dt
 
         def call(entry):
-            return loop(w, law, rng, self.dt, b.fft_threshold, inc, nsteps, entry)
+            return loop(sigma, thr, thr_arr, active, eps, b.deps, b.alist, b.aold, b.amt, b.cand, b.touched, b.tflag,
+                        b.kick_i, b.kick_a, op.greal3, self.dt, p["onset"], p["offset"], p["relax"], p["renew"],
+                        rule.rng, b.fft_threshold, inc, nsteps, entry, ints, acc)
 
-        status = run_with_fft(call, op, w.sigma, w.deps, lambda: w.alist[: w.n_active[0]], euler_credit(w))
-        nt = b.book(w)
-        steps = int(w.done[0])
+        status = run_with_fft(call, op, sigma, b.deps, lambda: b.alist[: ints[0]], euler_credit(eps, b.deps, acc))
+        b.columns += int(ints[4])
+        b.fft_steps += int(ints[5])
+        nt = int(ints[1])
+        b.tflag[b.touched[:nt]] = 0
+        steps = int(ints[6])
         c = state.counters
-        loaded = float(w.loaded[0])
-        c["strain"] += loaded
+        c["strain"] += float(acc[1])
         c["time"] += steps * self.dt
         arrested = status == ARRESTED
         if arrested:
             c["arrested"] = 1
-        size = float(w.size[0])
+        size = float(acc[0])
         if not math.isfinite(size):
             raise RunError(f"segment {int(c['avalanches'])}: non-finite stress (plastic strain {size})")
         return Event(size=size, steps=steps, duration=steps * self.dt, n_sites=nt,
-                     extra={"arrested": float(arrested), "loaded_strain": loaded})
+                     extra={"arrested": float(arrested), "loaded_strain": float(acc[1])})
 
 
 class TimedExact(TimedScheme):
@@ -189,12 +197,15 @@ class KineticMonteCarlo(TimedScheme):
         if not isinstance(pieces["rate"], Piece):
             raise SceneError(f"rule.{rule.plugin_name()}: rate_piece must return a Piece")
         self.loop = specialize(self.template, pieces)
-        self.law = KmcLaw(rate=pieces["rate"].array(), drop=rule.params["drop"], renew=rule.params["renew"])
+        self.p_rate = pieces["rate"].array()
         n = ctx.n_sites
-        L2 = rule.op.greal3.shape[2]
-        self.buffers = dict(rate=np.zeros(n, np.float64), rowsum=np.zeros(n // L2, np.float64),
-                            touched=np.zeros(n, np.int64), tflag=np.zeros(n, np.uint8),
-                            **counters(KMC_COUNTERS, KMC_SUMS))
+        self.L2 = rule.op.greal3.shape[2]
+        self.rate = np.zeros(n, dtype=np.float64)
+        self.rowsum = np.zeros(n // self.L2, dtype=np.float64)
+        self.touched = np.zeros(n, dtype=np.int64)
+        self.tflag = np.zeros(n, dtype=np.uint8)
+        self.ints = np.zeros(2, dtype=np.int64)
+        self.acc = np.zeros(2, dtype=np.float64)
         self.max_failures = int(ctx.numerics.max_steps)
         ctx.state.counters.setdefault("failures", 0)
 
@@ -203,27 +214,28 @@ class KineticMonteCarlo(TimedScheme):
         and return its Event."""
         if load.rate != 0.0:
             raise RunError("the kinetic Monte Carlo scheme runs under imposed stress only (rate 0)")
-        c = state.counters
+        c, ints, acc, p = state.counters, self.ints, self.acc, rule.params
         t0 = float(c["time"])
-        w = KmcWork(sigma=state["sigma"], thr=state["threshold"], eps=state["eps"], greal3=op.greal3, **self.buffers)
-        w.failures[0] = w.n_touched[0] = 0
-        w.time[0] = t0
-        w.size[0] = 0.0
-        status = self.loop.run(w, self.law, rule.rng, t0 + float(load.duration), self.max_failures)
-        failures, nt = int(w.failures[0]), int(w.n_touched[0])
-        self.loop.clear_flags(w.tflag, w.touched, nt)
+        ints[:] = 0
+        acc[0] = t0
+        acc[1] = 0.0
+        status = self.loop.run(state["sigma"], state["threshold"], state["eps"], op.greal3, self.rate, self.rowsum,
+                               self.touched, self.tflag, rule.rng, self.p_rate, p["drop"], p["renew"],
+                               t0 + float(load.duration), self.max_failures, ints, acc)
+        failures, nt = int(ints[0]), int(ints[1])
+        self.loop.clear_flags(self.tflag, self.touched, nt)
         c["failures"] += failures
         n = int(c["avalanches"])
         if status == LIMIT:
             raise RunError(f"segment {n}: more than numerics.max_steps = {self.max_failures} failures within one "
                            "segment; shorten the segment (driver.sample_time) or raise numerics.max_steps")
-        c["time"] = float(w.time[0])
+        c["time"] = float(acc[0])
         arrested = status == ARRESTED
         if arrested:
             c["arrested"] = 1
-        size = float(w.size[0])
+        size = float(acc[1])
         if not math.isfinite(size):
             raise RunError(f"segment {n}: non-finite stress (plastic strain {size})")
-        return Event(size=size, steps=failures, duration=float(w.time[0]) - t0, n_sites=nt,
+        return Event(size=size, steps=failures, duration=float(acc[0]) - t0, n_sites=nt,
                      extra={"arrested": float(arrested), "failures": float(failures), "plastic_strain": size})
 

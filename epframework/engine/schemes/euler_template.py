@@ -2,10 +2,6 @@
 
 The lines marked ``# law`` and ``# flag`` are rewritten by :mod:`epframework.engine.codegen` for each
 law; everything else is the scheme, shared by every law of the time-stepped family.
-
-The loops take one bundle of arrays, ``w`` (:data:`~epframework.engine.schemes.work.EulerWork`: the
-state, the kernel, the work buffers and the named counters, one-element arrays), and the law's
-parameters ``law`` (:data:`~epframework.engine.schemes.work.EulerLaw`, one array per slot).
 """
 from numba import njit
 
@@ -15,7 +11,6 @@ from epframework.engine.laws import linear_relax as law_relax  # law
 from epframework.engine.laws import rate_offset as law_offset  # law
 from epframework.engine.laws import uniform_threshold as law_initial  # law
 from epframework.engine.propagator import add_column, add_columns_scan, scan_unstable, threshold_at
-from epframework.engine.schemes.work import EulerLaw, EulerWork  # noqa: F401  (the bundles the loops take)
 
 ONSET_EVERY_SITE = False  # flag
 RENEW_CHANGES_THRESHOLD = False  # flag
@@ -54,98 +49,9 @@ def start(i, active, alist, na, tflag, touched, nt):
     return na, nt
 
 
-@njit(inline="always", cache=True)
-def switch_merge(sigma, thr, thr_arr, active, alist, aold, cand, touched, tflag, kick_i, kick_a, p_onset, p_offset,
-                 p_renew, rng, dt, nold, nc, nt):
-    """The switching pass over the (sorted) active list ``aold[:nold]`` merged with the (sorted) unstable
-    list ``cand[:nc]``, in increasing site order: an active site stops if ``offset`` says so and is
-    renewed, an unstable inactive site starts if ``onset`` says so. Returns (na, nt, nk, renewed)."""
-    na = 0
-    nk = 0
-    renewed = 0
-    ka = 0
-    kc = 0
-    while ka < nold or kc < nc:
-        ia = aold[ka] if ka < nold else -1
-        ic = cand[kc] if kc < nc else -1
-        if ia >= 0 and (ic < 0 or ia <= ic):
-            i = ia
-            ka += 1
-            if ic == ia:
-                kc += 1
-            if law_offset(p_offset, rng, sigma[i], threshold_at(thr, i), dt):
-                nk = stop(i, active, p_renew, rng, sigma, thr_arr, kick_i, kick_a, nk)
-                renewed += 1
-            else:
-                alist[na] = i
-                na += 1
-        else:
-            i = ic
-            kc += 1
-            if law_onset(p_onset, rng, sigma[i], threshold_at(thr, i), dt):
-                na, nt = start(i, active, alist, na, tflag, touched, nt)
-    return na, nt, nk, renewed
-
-
-@njit(inline="always", cache=True)
-def switch_every_site(sigma, thr, thr_arr, active, alist, aold, touched, tflag, kick_i, kick_a, p_onset, p_offset,
-                      p_renew, rng, dt, nold, nt):
-    """The switching pass over every site (``ONSET_EVERY_SITE``: the onset is offered to every inactive
-    site), counting the sites above threshold. Returns (na, nt, nk, renewed, nc)."""
-    na = 0
-    nk = 0
-    renewed = 0
-    ka = 0
-    nc = 0
-    for i in range(sigma.size):
-        if ka < nold and aold[ka] == i:
-            ka += 1
-            if law_offset(p_offset, rng, sigma[i], threshold_at(thr, i), dt):
-                nk = stop(i, active, p_renew, rng, sigma, thr_arr, kick_i, kick_a, nk)
-                renewed += 1
-                if sigma[i] > threshold_at(thr, i):
-                    nc += 1
-            else:
-                alist[na] = i
-                na += 1
-        else:
-            if sigma[i] > threshold_at(thr, i):
-                nc += 1
-            if law_onset(p_onset, rng, sigma[i], threshold_at(thr, i), dt):
-                na, nt = start(i, active, alist, na, tflag, touched, nt)
-    return na, nt, nk, renewed, nc
-
-
-@njit(inline="always", cache=True)
-def apply_kicks(sigma, greal3, eps, tflag, touched, kick_i, kick_a, nk, nt, size):
-    """The renewals' extra plastic strains queued in ``kick_*[:nk]``: ``ε_i += a``, ``Σ += a G(· − i)``,
-    site order of the queue. Returns (nt, size)."""
-    for k in range(nk):
-        i = kick_i[k]
-        a = greal3.dtype.type(kick_a[k])
-        eps[i] += a
-        size += a
-        add_column(sigma, greal3, i, a)
-        if tflag[i] == 0:
-            tflag[i] = 1
-            touched[nt] = i
-            nt += 1
-    return nt, size
-
-
-@njit(inline="always", cache=True)
-def save(w, na, nt, steps, nc, cols, size):
-    """Write the loop's running counts back to the bundle's counters."""
-    w.n_active[0] = na
-    w.n_touched[0] = nt
-    w.steps[0] = steps
-    w.n_cand[0] = nc
-    w.columns[0] = cols
-    w.size[0] = size
-
-
 @njit(cache=True, nogil=True)  # nogil: the run's heartbeat thread reports a long avalanche meanwhile
-def avalanche(w, law, rng, dt, fft_threshold, max_steps, entry):
+def avalanche(sigma, thr, thr_arr, active, eps, deps, alist, aold, amt, cand, touched, tflag, kick_i, kick_a, greal3,
+              dt, p_onset, p_offset, p_relax, p_renew, rng, fft_threshold, max_steps, entry, ints, acc):
     """Forward-Euler avalanche: relax the active sites, propagate, switch; until nothing is active or unstable.
 
     Per step: every active site j relaxes δε_j = relax(Σ_j) (all amounts from the stresses at the start
@@ -159,24 +65,18 @@ def avalanche(w, law, rng, dt, fft_threshold, max_steps, entry):
     scanned again. Ends when no site is active and every Σ_i ≤ thr_i.
 
     The random draws happen for the same sites in the same order as in a full scan of the lattice.
-    ``w.thr_arr`` is the threshold array (renewals write it); ``w.thr`` is the same array, or its value
-    when every site has the same threshold and the law never changes it (the caller checks both at the
-    start of the avalanche; one memory stream less in the column passes, same comparisons).
-    Counters of ``w``: n_active, n_touched, steps, n_cand, columns, fft_steps, size. Returns 0 (done),
-    1 (propagate ``w.deps`` by FFT, then re-enter) or 2 (max_steps reached).
-    The bundle's fields are read once, here: the step loop works on plain arrays (a field read inside
-    it would cost a reference count per read).
+    ``thr_arr`` is the threshold array (renewals write it); ``thr`` is the same array, or its value when
+    every site has the same threshold and the law never changes it (the caller checks both at the start
+    of the avalanche; one memory stream less in the column passes, same comparisons).
+    ints = [n_active, n_touched, steps, n_cand, columns, fft_steps]; acc = [size]. Returns 0 (done),
+    1 (propagate by FFT, then re-enter) or 2 (max_steps reached).
     """
-    sigma, thr, thr_arr, active, eps, greal3 = w.sigma, w.thr, w.thr_arr, w.active, w.eps, w.greal3
-    deps, alist, aold, amt, cand, touched, tflag = w.deps, w.alist, w.aold, w.amt, w.cand, w.touched, w.tflag
-    kick_i, kick_a = w.kick_i, w.kick_a
-    p_onset, p_offset, p_relax, p_renew = law.onset, law.offset, law.relax, law.renew
-    na = w.n_active[0]
-    nt = w.n_touched[0]
-    steps = w.steps[0]
-    nc = w.n_cand[0]
-    cols = w.columns[0]
-    size = w.size[0]
+    na = ints[0]
+    nt = ints[1]
+    steps = ints[2]
+    nc = ints[3]
+    cols = ints[4]
+    size = acc[0]
     skip_prop = entry == 1
     if skip_prop:
         nc = scan_unstable(sigma, thr, cand)
@@ -187,8 +87,13 @@ def avalanche(w, law, rng, dt, fft_threshold, max_steps, entry):
             if na > fft_threshold:
                 for k in range(na):
                     deps[alist[k]] = amt[k]
-                save(w, na, nt, steps, nc, cols, size)
-                w.fft_steps[0] += 1
+                ints[0] = na
+                ints[1] = nt
+                ints[2] = steps
+                ints[3] = nc
+                ints[4] = cols
+                ints[5] += 1
+                acc[0] = size
                 return 1
             for k in range(na):
                 j = alist[k]
@@ -202,14 +107,62 @@ def avalanche(w, law, rng, dt, fft_threshold, max_steps, entry):
         nold = na
         for k in range(nold):
             aold[k] = alist[k]
+        na = 0
+        renewed = 0
+        nk = 0
         if ONSET_EVERY_SITE:
-            na, nt, nk, renewed, nc = switch_every_site(sigma, thr, thr_arr, active, alist, aold, touched, tflag,
-                                                        kick_i, kick_a, p_onset, p_offset, p_renew, rng, dt, nold, nt)
+            ka = 0
+            nc = 0
+            for i in range(sigma.size):
+                if ka < nold and aold[ka] == i:
+                    ka += 1
+                    if law_offset(p_offset, rng, sigma[i], threshold_at(thr, i), dt):
+                        nk = stop(i, active, p_renew, rng, sigma, thr_arr, kick_i, kick_a, nk)
+                        renewed += 1
+                        if sigma[i] > threshold_at(thr, i):
+                            nc += 1
+                    else:
+                        alist[na] = i
+                        na += 1
+                else:
+                    if sigma[i] > threshold_at(thr, i):
+                        nc += 1
+                    if law_onset(p_onset, rng, sigma[i], threshold_at(thr, i), dt):
+                        na, nt = start(i, active, alist, na, tflag, touched, nt)
         else:
-            na, nt, nk, renewed = switch_merge(sigma, thr, thr_arr, active, alist, aold, cand, touched, tflag, kick_i,
-                                               kick_a, p_onset, p_offset, p_renew, rng, dt, nold, nc, nt)
+            # merge the (sorted) active list and the (sorted) unstable list
+            ka = 0
+            kc = 0
+            while ka < nold or kc < nc:
+                ia = aold[ka] if ka < nold else -1
+                ic = cand[kc] if kc < nc else -1
+                if ia >= 0 and (ic < 0 or ia <= ic):
+                    i = ia
+                    ka += 1
+                    if ic == ia:
+                        kc += 1
+                    if law_offset(p_offset, rng, sigma[i], threshold_at(thr, i), dt):
+                        nk = stop(i, active, p_renew, rng, sigma, thr_arr, kick_i, kick_a, nk)
+                        renewed += 1
+                    else:
+                        alist[na] = i
+                        na += 1
+                else:
+                    i = ic
+                    kc += 1
+                    if law_onset(p_onset, rng, sigma[i], threshold_at(thr, i), dt):
+                        na, nt = start(i, active, alist, na, tflag, touched, nt)
         if RENEW_KICKS and nk > 0:
-            nt, size = apply_kicks(sigma, greal3, eps, tflag, touched, kick_i, kick_a, nk, nt, size)
+            for k in range(nk):
+                i = kick_i[k]
+                a = greal3.dtype.type(kick_a[k])
+                eps[i] += a
+                size += a
+                add_column(sigma, greal3, i, a)
+                if tflag[i] == 0:
+                    tflag[i] = 1
+                    touched[nt] = i
+                    nt += 1
             cols += nk
         if na == 0 and ((RENEW_KICKS and nk > 0) or (RENEW_CHANGES_THRESHOLD and renewed > 0)):
             nc = scan_unstable(sigma, thr, cand)  # cand must list the sites above their new thresholds
@@ -219,34 +172,18 @@ def avalanche(w, law, rng, dt, fft_threshold, max_steps, entry):
         if steps >= max_steps:
             status = 2
             break
-    save(w, na, nt, steps, nc, cols, size)
+    ints[0] = na
+    ints[1] = nt
+    ints[2] = steps
+    ints[3] = nc
+    ints[4] = cols
+    acc[0] = size
     return status
 
 
-@njit(inline="always", cache=True)
-def skip_idle(w, inc, nsteps, done):
-    """A finite strain rate with no site active or unstable: add, in one addition, the ``k`` steps of
-    drive after which no site is above threshold yet (never past the segment's end). Returns done + k."""
-    sigma, thr = w.sigma, w.thr
-    x = threshold_at(thr, 0) - sigma[0]
-    for i in range(1, sigma.size):
-        v = threshold_at(thr, i) - sigma[i]
-        if v < x:
-            x = v
-    k = int(x / inc)  # steps after which no site is above threshold yet
-    if k > nsteps - done - 1:
-        k = nsteps - done - 1
-    if k > 0:
-        add = sigma.dtype.type(k * inc)
-        for i in range(sigma.size):
-            sigma[i] += add
-        w.loaded[0] += float(add)
-        done += k
-    return done
-
-
 @njit(cache=True, nogil=True)
-def drive(w, law, rng, dt, fft_threshold, inc, nsteps, entry):
+def drive(sigma, thr, thr_arr, active, eps, deps, alist, aold, amt, cand, touched, tflag, kick_i, kick_a, greal3,
+          dt, p_onset, p_offset, p_relax, p_renew, rng, fft_threshold, inc, nsteps, entry, ints, acc):
     """``nsteps`` steps of ``dΣ_i/dt = γ̇ + Σ_j G_ij ε̇_j`` (``inc = γ̇ dt``), no separation into avalanches.
 
     ``inc > 0`` (finite strain rate): each step adds ``inc`` to every stress, then runs one step of
@@ -259,37 +196,49 @@ def drive(w, law, rng, dt, fft_threshold, inc, nsteps, entry):
     arrested (status 3), for nothing changes any more — unless the onset is offered to every site
     (``ONSET_EVERY_SITE``: a rate below threshold), which never arrests and is never skipped ahead.
 
-    Counters of ``w``: those of :func:`avalanche` (``steps``: of the current call), ``done`` (steps done in
-    this segment), ``call_steps`` (max_steps of the current call), ``size`` (plastic strain), ``loaded``
-    (loaded strain). Returns 2 (segment done), 1 (propagate by FFT, then re-enter with entry = 1) or 3
-    (arrested).
+    ints = [n_active, n_touched, steps (current avalanche call), n_cand, columns, fft_steps, steps done
+    in this segment, (unused), max_steps of the current call]; acc = [plastic strain, loaded strain].
+    Returns 2 (segment done), 1 (propagate by FFT, then re-enter with entry = 1) or 3 (arrested).
     """
-    sigma = w.sigma
-    done = w.done[0]
+    done = ints[6]
     one = sigma.dtype.type(inc)
     while done < nsteps:
         if entry == 1:
             e = 1
         else:
-            e = 0 if w.n_active[0] > 0 else 1
-            w.steps[0] = 0
+            e = 0 if ints[0] > 0 else 1
+            ints[2] = 0
             if inc != 0.0:
-                if not ONSET_EVERY_SITE and w.n_active[0] == 0 and scan_unstable(sigma, w.thr, w.cand) == 0:
-                    done = skip_idle(w, inc, nsteps, done)
+                if not ONSET_EVERY_SITE and ints[0] == 0 and scan_unstable(sigma, thr, cand) == 0:
+                    x = threshold_at(thr, 0) - sigma[0]
+                    for i in range(1, sigma.size):
+                        v = threshold_at(thr, i) - sigma[i]
+                        if v < x:
+                            x = v
+                    k = int(x / inc)  # steps after which no site is above threshold yet
+                    if k > nsteps - done - 1:
+                        k = nsteps - done - 1
+                    if k > 0:
+                        add = sigma.dtype.type(k * inc)
+                        for i in range(sigma.size):
+                            sigma[i] += add
+                        acc[1] += float(add)
+                        done += k
                 for i in range(sigma.size):
                     sigma[i] += one
-                w.loaded[0] += float(one)
-                w.call_steps[0] = 1
+                acc[1] += float(one)
+                ints[8] = 1
             else:
-                w.call_steps[0] = nsteps - done
-        st = avalanche(w, law, rng, dt, fft_threshold, w.call_steps[0], e)
+                ints[8] = nsteps - done
+        st = avalanche(sigma, thr, thr_arr, active, eps, deps, alist, aold, amt, cand, touched, tflag, kick_i, kick_a,
+                       greal3, dt, p_onset, p_offset, p_relax, p_renew, rng, fft_threshold, ints[8], e, ints, acc)
         entry = 0
         if st == 1:
-            w.done[0] = done
+            ints[6] = done
             return 1
-        done += w.steps[0]
+        done += ints[2]
         if st == 0 and inc == 0.0 and not ONSET_EVERY_SITE:  # an onset below threshold never arrests
-            w.done[0] = done
+            ints[6] = done
             return 3
-    w.done[0] = done
+    ints[6] = done
     return 2

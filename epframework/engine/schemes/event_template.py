@@ -3,10 +3,6 @@ sites at once (synchronous), no time integration.
 
 The lines marked ``# law`` and ``# flag`` are rewritten by :mod:`epframework.engine.codegen` for each
 law; everything else is the scheme, shared by every law of the event-driven family.
-
-The loop takes one bundle of arrays, ``w`` (:data:`~epframework.engine.schemes.work.EventWork`: the
-state, the kernel, the work buffers and the named counters), and the law's parameters ``law``
-(:data:`~epframework.engine.schemes.work.EventLaw`).
 """
 from numba import njit
 
@@ -17,7 +13,6 @@ from epframework.engine.laws import normal_threshold as law_initial  # law
 from epframework.engine.laws import normal_threshold as law_renew  # law
 from epframework.engine.propagator import add_column
 from epframework.engine.rng import uniform
-from epframework.engine.schemes.work import EventLaw, EventWork  # noqa: F401  (the bundles the loop takes)
 
 RENEW_KICKS = False  # flag
 
@@ -67,55 +62,9 @@ def fail(i, a, p_renew, rng, sigma, thr, eps, greal3):
     return a
 
 
-@njit(inline="always", cache=True)
-def pick(w, law, rng, order, nc):
-    """The failing site among the unstable ``cand[:nc]``: RANDOM, one chosen uniformly (no draw when only
-    one is unstable); EXTREMAL, the largest ``excess`` (lowest index on ties)."""
-    sigma, thr, cand = w.sigma, w.thr, w.cand
-    if order == RANDOM:
-        m = 0
-        if nc > 1:  # one candidate: no draw (so the orders agree while one site is unstable)
-            m = int(uniform(rng) * nc)
-            if m >= nc:
-                m = nc - 1
-        return cand[m]
-    i = cand[0]
-    best = law_excess(law.excess, sigma[i], thr[i])
-    for m in range(1, nc):
-        j = cand[m]
-        v = law_excess(law.excess, sigma[j], thr[j])
-        if v > best:
-            best = v
-            i = j
-    return i
-
-
-@njit(inline="always", cache=True)
-def sweep(w, law, rng, nc, nt, size):
-    """SYNCHRONOUS: every unstable site ``cand[:nc]`` fails, amounts from the stresses at the start of the
-    sweep (drops drawn in increasing site order, then the renewals in the same order), then all
-    columns added. Returns (nt, size)."""
-    sigma, thr, greal3, cand, amt = w.sigma, w.thr, w.greal3, w.cand, w.amt
-    for m in range(nc):
-        i = cand[m]
-        amt[m] = greal3.dtype.type(law_drop(law.drop, rng, sigma[i], thr[i]))
-    for m in range(nc):
-        i = cand[m]
-        k = law_renew(law.renew, rng, i, sigma, thr)
-        if RENEW_KICKS:
-            amt[m] += k
-    for m in range(nc):
-        i = cand[m]
-        a = amt[m]
-        w.eps[i] += a
-        add_column(sigma, greal3, i, a)
-        size += a
-        nt = touch(i, w.touched, w.tflag, nt)
-    return nt, size
-
-
 @njit(cache=True, nogil=True)  # nogil: the run's heartbeat thread reports a long avalanche meanwhile
-def avalanche(w, law, rng, order, trigger, max_steps):
+def avalanche(sigma, thr, eps, greal3, cand, amt, touched, tflag, rng, order, trigger,
+              p_unstable, p_excess, p_drop, p_renew, max_steps, ints, acc):
     """Relax until no site is unstable.
 
     A failure of site i: ``dσ = drop(Σ_i, σy_i)`` (rounded to the stress dtype), ``ε_i += dσ``,
@@ -123,44 +72,73 @@ def avalanche(w, law, rng, order, trigger, max_steps):
     fails first, whatever its stress (the quasistatic load brought it to its threshold up to the last
     ulps). Orders: RANDOM, one unstable site chosen uniformly (one uniform draw, none when only one
     site is unstable); EXTREMAL, the site of largest ``excess`` (lowest index on ties); SYNCHRONOUS,
-    every unstable site at once (:func:`sweep`).
+    every unstable site at once, amounts from the stresses at the start of the sweep (drops drawn in
+    increasing site order, then the renewals in the same order), then all columns added.
 
-    Counters of ``w``: failures, n_touched, steps (failures for RANDOM/EXTREMAL, sweeps for
-    SYNCHRONOUS), size (Σ dσ). Returns 0 (stable) or 2 (max_steps reached).
+    ints = [failures, n_touched, steps] (steps: failures for RANDOM/EXTREMAL, sweeps for
+    SYNCHRONOUS); acc = [Σ dσ]. Returns 0 (stable) or 2 (max_steps reached).
     """
-    sigma, thr, eps, greal3 = w.sigma, w.thr, w.eps, w.greal3
     failures = 0
     nt = 0
     steps = 0
     size = 0.0
     if trigger >= 0:
-        a = greal3.dtype.type(law_drop(law.drop, rng, sigma[trigger], thr[trigger]))
-        size += fail(trigger, a, law.renew, rng, sigma, thr, eps, greal3)
+        a = greal3.dtype.type(law_drop(p_drop, rng, sigma[trigger], thr[trigger]))
+        size += fail(trigger, a, p_renew, rng, sigma, thr, eps, greal3)
         failures += 1
         steps += 1
-        nt = touch(trigger, w.touched, w.tflag, nt)
+        nt = touch(trigger, touched, tflag, nt)
     status = 0
     while True:
-        nc = scan(law.unstable, sigma, thr, w.cand)
+        nc = scan(p_unstable, sigma, thr, cand)
         if nc == 0:
             break
         if steps >= max_steps:
             status = 2
             break
         if order == SYNCHRONOUS:
-            nt, size = sweep(w, law, rng, nc, nt, size)
+            for m in range(nc):
+                i = cand[m]
+                amt[m] = greal3.dtype.type(law_drop(p_drop, rng, sigma[i], thr[i]))
+            for m in range(nc):
+                i = cand[m]
+                k = law_renew(p_renew, rng, i, sigma, thr)
+                if RENEW_KICKS:
+                    amt[m] += k
+            for m in range(nc):
+                i = cand[m]
+                a = amt[m]
+                eps[i] += a
+                add_column(sigma, greal3, i, a)
+                size += a
+                nt = touch(i, touched, tflag, nt)
             failures += nc
         else:
-            i = pick(w, law, rng, order, nc)
-            a = greal3.dtype.type(law_drop(law.drop, rng, sigma[i], thr[i]))
-            size += fail(i, a, law.renew, rng, sigma, thr, eps, greal3)
+            if order == RANDOM:
+                m = 0
+                if nc > 1:  # one candidate: no draw (so the orders agree while one site is unstable)
+                    m = int(uniform(rng) * nc)
+                    if m >= nc:
+                        m = nc - 1
+                i = cand[m]
+            else:
+                i = cand[0]
+                best = law_excess(p_excess, sigma[i], thr[i])
+                for m in range(1, nc):
+                    j = cand[m]
+                    v = law_excess(p_excess, sigma[j], thr[j])
+                    if v > best:
+                        best = v
+                        i = j
+            a = greal3.dtype.type(law_drop(p_drop, rng, sigma[i], thr[i]))
+            size += fail(i, a, p_renew, rng, sigma, thr, eps, greal3)
             failures += 1
-            nt = touch(i, w.touched, w.tflag, nt)
+            nt = touch(i, touched, tflag, nt)
         steps += 1
-    w.failures[0] = failures
-    w.n_touched[0] = nt
-    w.steps[0] = steps
-    w.size[0] = size
+    ints[0] = failures
+    ints[1] = nt
+    ints[2] = steps
+    acc[0] = size
     return status
 
 

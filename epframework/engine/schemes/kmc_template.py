@@ -3,9 +3,6 @@ continuous time, rejection-free.
 
 The lines marked ``# law`` and ``# flag`` are rewritten by :mod:`epframework.engine.codegen` for each
 law; everything else is the scheme, shared by every event-driven law with a ``rate`` piece.
-
-The loop takes one bundle of arrays, ``w`` (:data:`~epframework.engine.schemes.work.KmcWork`), and the
-law's parameters ``law`` (:data:`~epframework.engine.schemes.work.KmcLaw`).
 """
 import math
 
@@ -17,7 +14,6 @@ from epframework.engine.laws import normal_threshold as law_initial  # law
 from epframework.engine.laws import normal_threshold as law_renew  # law
 from epframework.engine.propagator import _row_add
 from epframework.engine.rng import uniform
-from epframework.engine.schemes.work import KmcLaw, KmcWork  # noqa: F401  (the bundles the loop takes)
 
 RENEW_KICKS = False  # flag
 
@@ -106,7 +102,8 @@ def pick(u, total, rate, rowsum, L2):
 
 
 @njit(cache=True, nogil=True)
-def run(w, law, rng, t_end, max_failures):
+def run(sigma, thr, eps, greal3, rate, rowsum, touched, tflag, rng, p_rate, p_drop, p_renew,
+        t_end, max_failures, ints, acc):
     """Failures until the clock passes ``t_end``, no site can fail, or ``max_failures``.
 
     Rejection-free kinetic Monte Carlo: with ``R = Σ_i r_i`` (``r_i = rate(Σ_i, σy_i)``) the next
@@ -117,17 +114,15 @@ def run(w, law, rng, t_end, max_failures):
     ends past ``t_end`` is not used: the clock stops at ``t_end`` (the process is memoryless, so the
     next call draws afresh). The rates are recomputed from the state at every call.
 
-    Counters of ``w``: time (the clock), size (Σ dσ), failures, n_touched. Returns 2 (clock at t_end),
-    3 (no site has a non-zero rate: arrested) or 4 (max_failures reached).
+    acc = [clock, Σ dσ]; ints = [failures, n_touched]. Returns 2 (clock at t_end), 3 (no site has a
+    non-zero rate: arrested) or 4 (max_failures reached).
     """
-    sigma, thr, eps, greal3, rate, rowsum, touched, tflag = (w.sigma, w.thr, w.eps, w.greal3, w.rate, w.rowsum,
-                                                             w.touched, w.tflag)
     L2 = greal3.shape[2]
-    total = all_rates(law.rate, sigma, thr, rate, rowsum, L2)
-    t = w.time[0]
-    size = w.size[0]
-    failures = w.failures[0]
-    nt = w.n_touched[0]
+    total = all_rates(p_rate, sigma, thr, rate, rowsum, L2)
+    t = acc[0]
+    size = acc[1]
+    failures = ints[0]
+    nt = ints[1]
     status = DONE
     while True:
         if not total > 0.0:
@@ -136,29 +131,29 @@ def run(w, law, rng, t_end, max_failures):
         if failures >= max_failures:
             status = LIMIT
             break
-        wait = -math.log(1.0 - uniform(rng)) / total
-        if t + wait > t_end:
+        w = -math.log(1.0 - uniform(rng)) / total
+        if t + w > t_end:
             t = t_end
             break
-        t += wait
+        t += w
         i = pick(uniform(rng), total, rate, rowsum, L2)
-        a = law_drop(law.drop, rng, sigma[i], thr[i])
-        k = law_renew(law.renew, rng, i, sigma, thr)
+        a = law_drop(p_drop, rng, sigma[i], thr[i])
+        k = law_renew(p_renew, rng, i, sigma, thr)
         if RENEW_KICKS:
             a += k
         a = greal3.dtype.type(a)
         eps[i] += a
         size += a
-        total = fail_and_rerate(i, a, sigma, thr, greal3, law.rate, rate, rowsum)
+        total = fail_and_rerate(i, a, sigma, thr, greal3, p_rate, rate, rowsum)
         failures += 1
         if tflag[i] == 0:
             tflag[i] = 1
             touched[nt] = i
             nt += 1
-    w.time[0] = t
-    w.size[0] = size
-    w.failures[0] = failures
-    w.n_touched[0] = nt
+    acc[0] = t
+    acc[1] = size
+    ints[0] = failures
+    ints[1] = nt
     return status
 
 
