@@ -201,3 +201,17 @@ def test_the_core_has_no_import_circles():
     is fine; one of a higher module is a circle."""
     cycles = import_cycles(core_import_graph())
     assert not cycles, "import circles: " + "; ".join(" ↔ ".join(c) for c in cycles)
+
+
+def test_the_engine_modules_import_each_other_one_way():
+    """``engine/lattice.py`` (the rule) builds on the schemes (``scheme``, ``avalanche``, ``timed``,
+    ``resolve``); none of those imports the rule back, at module level or inside a function (type
+    hints aside, under ``TYPE_CHECKING``)."""
+    engine = ROOT / "epframework" / "engine"
+    for name in ("scheme", "avalanche", "timed", "resolve", "exact"):
+        tree = ast.parse((engine / f"{name}.py").read_text(encoding="utf-8"))
+        hints = {id(n) for node in ast.walk(tree) if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test)
+                 for n in ast.walk(node)}
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and id(node) not in hints:
+                assert node.module != "lattice" or node.level != 1, f"engine/{name}.py imports engine/lattice.py"

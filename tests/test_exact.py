@@ -567,14 +567,14 @@ def test_engine_laws_run_under_the_exact_scheme(case, tmp_path):
 def test_a_law_the_exact_scheme_cannot_integrate_is_refused_in_one_line(tmp_path):
     from lattice_laws import law_scene, registry
 
+    from epframework.config import validate_scene
     from epframework.errors import SceneError
-    from epframework.simulation import Simulation
 
     reg = registry()
     d = law_scene("picard", tmp_path / "t.h5", rule={"name": "lattice_law", "onset": "thermal"})
     d["numerics"]["scheme"] = "exact"
-    with pytest.raises(SceneError) as e:
-        Simulation(scene_model(reg).model_validate(d), registry=reg).run()
+    with pytest.raises(SceneError) as e:  # at validation: the law is built from the scene alone
+        validate_scene(d, registry=reg)
     msg = str(e.value)
     assert "\n" not in msg and msg.startswith("numerics.scheme: exact") and "thermal" in msg
 

@@ -44,3 +44,39 @@ def test_a_plain_python_function_is_not_a_piece():
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
 def test_the_standard_pieces_pass_and_leave_the_run_streams_alone(law, dtype):
     probe_law("picard", law, dtype)
+
+
+def test_a_rule_with_an_undeclared_threshold_write_is_refused_when_built(tmp_path):
+    """Through a real rule: the renewal of a plugin that writes thresholds without declaring it."""
+    from epframework.config import scene_model
+    from epframework.engine import LatticeRule
+    from epframework.registry import Registry
+    from epframework.simulation import Simulation
+
+    class Sloppy(LatticeRule):
+        """A Picard law whose renewal writes thresholds without saying so."""
+
+        Config = None
+
+        def law(self, ctx):
+            return {"onset": laws.delayed(1.0, ctx.numerics.dt), "offset": laws.stops_at_rate(1.0, ctx.numerics.dt),
+                    "relax": laws.continuous(), "renew": Piece(m.writes_thr_undeclared, initial=laws.fixed(1.0).initial)}
+
+    from typing import Literal
+
+    from pydantic import Field  # noqa: F401
+
+    from epframework.api import PluginConfig
+
+    class SloppyConfig(PluginConfig):
+        name: Literal["sloppy"] = "sloppy"
+
+    Sloppy.Config = SloppyConfig
+    reg = Registry()
+    reg.load_entry_points()
+    reg.add(Sloppy, source="test")
+    d = {"lattice": {"shape": [8, 8]}, "kernel": {"name": "eshelby"}, "rule": {"name": "sloppy"},
+         "driver": {"name": "quasistatic", "avalanches": 5}, "numerics": {"scheme": "euler"}}
+    with pytest.raises(SceneError, match="rule.sloppy: law piece 'renew'.*changes_threshold=True"):
+        Simulation(scene_model(reg).model_validate(d), registry=reg).run(output=str(tmp_path / "r.h5"))
+    assert not (tmp_path / "r.h5").exists()

@@ -110,7 +110,7 @@ def test_generated_loops_load_from_cache_in_a_fresh_process(tmp_path):
 def test_an_edited_piece_gets_a_new_module(tmp_path, monkeypatch):
     pieces = {"onset": laws.delayed(1.0, 0.1), "offset": laws.stops_at_rate(1.0, 0.1), "relax": laws.continuous(),
               "renew": laws.fixed(1.0)}
-    t = "epframework.engine.schemes.picard_template"
+    t = "epframework.engine.schemes.euler_template"
     src = codegen.generate(t, {**pieces, "initial": pieces["renew"].initial})
     assert "from epframework.engine.laws import delayed_onset as law_onset  # law" in src
     a = codegen._fingerprint(src, pieces)
@@ -141,7 +141,7 @@ def test_a_law_that_does_not_fit_the_scheme_is_refused_in_one_line(tmp_path):
     sim.rule = Bad(sim.rule.config)
     with pytest.raises(SceneError) as e:
         sim.build()
-    assert str(e.value) == ("rule.picard: scheme picard needs law pieces ['offset', 'onset', 'relax', 'renew'], "
+    assert str(e.value) == ("rule.picard: scheme euler needs law pieces ['offset', 'onset', 'relax', 'renew'], "
                             "got ['onset', 'relax', 'renew']")
 
 
@@ -227,7 +227,7 @@ def test_a_scheme_from_outside_the_engine_plugs_in(tmp_path):
 
     class Deterministic(Scheme):
         name = "deterministic"
-        family = "deterministic"
+        law_family = "deterministic"
         template = "probe_scheme_template"
 
         def setup(self, rule, ctx):
@@ -242,7 +242,7 @@ def test_a_scheme_from_outside_the_engine_plugs_in(tmp_path):
     from ep_plugins.rules import Picard
 
     class Rule(Picard):
-        family = "deterministic"
+        law_family = "deterministic"
         Scheme = Deterministic
 
         def law(self, ctx):
@@ -259,7 +259,7 @@ def test_a_scheme_from_outside_the_engine_plugs_in(tmp_path):
         assert ev.steps >= 1 and np.all(s["sigma"] <= s["threshold"])
     assert sim.rule.resync(s, sim.op, apply=False) < 1e-10
     other = Simulation(validate_scene(picard_scene(path=tmp_path / "e.h5", shape=(10, 10), avalanches=2)))
-    wrong = type("Wrong", (Rule,), {"family": "time_stepped"})
+    wrong = type("Wrong", (Rule,), {"law_family": "time_stepped"})
     other.rule = wrong(other.rule.config)
     with pytest.raises(SceneError, match="a time_stepped law cannot run under the deterministic scheme"):
         other.build()
@@ -271,7 +271,7 @@ def test_generated_name_changes_when_an_imported_module_changes(tmp_path, monkey
     pieces = {"onset": laws.delayed(1.0, 0.01), "offset": laws.stops_at_rate(1.0, 0.01),
               "relax": laws.continuous(), "renew": laws.fixed(1.0)}
     pieces["initial"] = pieces["renew"].initial or pieces["renew"]  # as LatticeRule.setup does
-    src = codegen.generate("epframework.engine.schemes.picard_template", pieces)
+    src = codegen.generate("epframework.engine.schemes.euler_template", pieces)
     before = codegen._fingerprint(src, pieces)
     import epframework.engine.propagator as prop
 

@@ -50,6 +50,7 @@ from numba import njit
 
 from .propagator import _row_add, threshold_at
 from .rng import uniform
+from .scheme import run_with_fft
 
 # status codes
 DONE, NEED_FFT, TOO_MANY_EVENTS = 0, 1, 2
@@ -454,20 +455,23 @@ class ExactAvalanche:
         active[trigger] = 1
         self.touched[0] = trigger
         self.tflag[trigger] = 1
-        entry = 0
-        while True:
-            status = self.loop.avalanche(sigma, thr, thr_arr, active, eps, self.op.greal3, self.g64, self.g2, self.q,
-                                         self.alist, self.sa, self.klist, self.kpos, self.kc, self.P, self.cand,
-                                         self.cpos, self.touched, self.tflag, self.amt, self.deps, self.tau_on,
-                                         self.tau_off, self.budget, self.p_renew, self.rng, self.fft_threshold,
-                                         self.max_events, entry, ints, flts)
-            if status != NEED_FFT:
-                break
-            sites = self.klist[: ints[I_NK]]
-            self.op.apply_fft(sigma, self.deps)
-            self.deps[sites] = 0.0
-            entry = 1
+        status = run_with_fft(self._call(sigma, thr, thr_arr, active, eps), self.op, sigma, self.deps, self._pending)
         return (status, *self._finish())
+
+    def _call(self, sigma, thr, thr_arr, active, eps, *drive):
+        """The compiled loop as a function of its entry (``drive``: rate, end time, time span of a segment)."""
+        loop = self.loop.avalanche
+
+        def call(entry):
+            return loop(sigma, thr, thr_arr, active, eps, self.op.greal3, self.g64, self.g2, self.q, self.alist,
+                        self.sa, self.klist, self.kpos, self.kc, self.P, self.cand, self.cpos, self.touched,
+                        self.tflag, self.amt, self.deps, self.tau_on, self.tau_off, self.budget, self.p_renew,
+                        self.rng, self.fft_threshold, self.max_events, entry, self.ints, self.flts, *drive)
+        return call
+
+    def _pending(self):
+        """The sites whose pending strain a sync left in ``deps`` for the FFT (K; already in ``eps``)."""
+        return self.klist[: self.ints[I_NK]]
 
     def _finish(self):
         """Clear the touched flags, add this call's counters to :attr:`counts`; return (size, events, time,
@@ -500,19 +504,9 @@ class ExactAvalanche:
         self.sa[:m] = sigma[sites]
         self.touched[:m] = sites
         self.tflag[sites] = 1
-        entry = 1  # a sync with nothing pending: K = A, q and the candidates from the current state
-        while True:
-            status = self.loop.avalanche(sigma, thr, thr_arr, active, eps, self.op.greal3, self.g64, self.g2, self.q,
-                                         self.alist, self.sa, self.klist, self.kpos, self.kc, self.P, self.cand,
-                                         self.cpos, self.touched, self.tflag, self.amt, self.deps, self.tau_on,
-                                         self.tau_off, self.budget, self.p_renew, self.rng, self.fft_threshold,
-                                         self.max_events, entry, ints, flts, float(rate), float(duration),
-                                         float(tspan))
-            if status != NEED_FFT:
-                break
-            self.op.apply_fft(sigma, self.deps)
-            self.deps[self.klist[: ints[I_NK]]] = 0.0
-            entry = 1
+        # entry 1: a sync with nothing pending: K = A, q and the candidates from the current state
+        call = self._call(sigma, thr, thr_arr, active, eps, float(rate), float(duration), float(tspan))
+        status = run_with_fft(call, self.op, sigma, self.deps, self._pending, entry=1)
         # the sites still active stay in K and some sites in the candidate list: leave the lookups clean
         self.kpos[self.klist[: ints[I_NK]]] = -1
         self.cpos[self.cand[: ints[I_NC]]] = -1

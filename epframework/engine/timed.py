@@ -5,8 +5,8 @@ dynamics for ``duration`` units of physical time, with every stress driven at ``
 imposed stress). :class:`~epframework.engine.LatticeRule` passes it to the *timed scheme* of its
 family, which the driver asks for at setup (:meth:`LatticeRule.prepare_timed`):
 
-- time-stepped family (:class:`TimedPicard`): forward Euler of ``dΣ_i/dt = γ̇ + Σ_j G_ij ε̇_j`` with
-  the rule's own law (``drive`` in ``engine/schemes/picard_template.py``), no separation into
+- time-stepped family (:class:`TimedEuler`): forward Euler of ``dΣ_i/dt = γ̇ + Σ_j G_ij ε̇_j`` with
+  the rule's own law (``drive`` in ``engine/schemes/euler_template.py``), no separation into
   avalanches; under imposed stress (γ̇ = 0) a step that finds no site active or unstable means the
   system has arrested.
   With ``numerics.scheme: exact`` (:class:`TimedExact`): the same dynamics in continuous time, no dt.
@@ -26,15 +26,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
 from ..errors import RunError, SceneError
 from ..interfaces import Event, Load
+from .avalanche import euler_credit
 from .codegen import specialize
-from .lattice import NEED_FFT, LatticeRule, Scheme
 from .laws import Piece
+from .scheme import DONE, Scheme, compared_threshold, run_with_fft
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .lattice import LatticeRule
 
 ARRESTED, LIMIT = 3, 4
 
@@ -62,19 +66,19 @@ class TimedScheme(Scheme):
     def prepare(self, rule: LatticeRule, ctx: Any, mode: str, driver: str) -> None:
         """Check that the scheme runs ``mode``, build its loop and buffers."""
         if mode not in self.modes:
-            raise SceneError(f"driver.{driver}: the {rule.family} family ({rule.plugin_name()}) cannot run under "
+            raise SceneError(f"driver.{driver}: the {rule.law_family} family ({rule.plugin_name()}) cannot run under "
                              f"{'a finite strain rate' if mode == 'rate' else 'imposed stress'}; it runs "
                              f"{' and '.join(self.modes)} driving")
         timed_counters(ctx.state)
         self.setup(rule, ctx)
 
 
-class TimedPicard(TimedScheme):
+class TimedEuler(TimedScheme):
     """Segments of the time-stepped family: ``nsteps = round(duration/dt)`` steps of ``drive``."""
 
-    name = "picard_driven"
-    family = "time_stepped"
-    template = "epframework.engine.schemes.picard_template"
+    name = "euler_driven"
+    law_family = "time_stepped"
+    template = "epframework.engine.schemes.euler_template"
     modes = ("rate", "stress")
 
     def setup(self, rule, ctx):
@@ -89,9 +93,7 @@ class TimedPicard(TimedScheme):
         """Integrate one segment of ``round(duration/dt)`` steps at the load's strain rate and return its Event."""
         b, ints, acc, p = self.base, self.ints, self.acc, rule.params
         sigma, eps, active, thr_arr = state["sigma"], state["eps"], state["active"], state["threshold"]
-        thr = thr_arr
-        if rule.keeps_thresholds and rule.thresholds_uniform(state):  # as the avalanche scheme: a scalar threshold
-            thr = thr_arr.dtype.type(thr_arr[0])
+        thr = compared_threshold(rule, state)  # as the avalanche scheme: a scalar threshold when uniform
         nsteps = max(1, int(round(load.duration / self.dt)))
         sites = np.flatnonzero(active)
         na = sites.size
@@ -99,22 +101,15 @@ class TimedPicard(TimedScheme):
         ints[:] = 0
         ints[0] = na
         acc[:] = 0.0
-        entry = 0
         loop = rule.loop.drive
         inc = float(load.rate) * self.dt
-        while True:
-            status = loop(sigma, thr, thr_arr, active, eps, b.deps, b.alist, b.aold, b.amt, b.cand, b.touched, b.tflag,
-                          b.kick_i, b.kick_a, op.greal3, self.dt, p["onset"], p["offset"], p["relax"], p["renew"],
-                          rule.rng, b.fft_threshold, inc, nsteps, entry, ints, acc)
-            if status != NEED_FFT:
-                break
-            act = b.alist[: ints[0]]
-            op.apply_fft(sigma, b.deps)
-            amounts = b.deps[act]
-            eps[act] += amounts
-            acc[0] += float(amounts.sum(dtype=np.float64))
-            b.deps[act] = 0.0
-            entry = 1
+
+        def call(entry):
+            return loop(sigma, thr, thr_arr, active, eps, b.deps, b.alist, b.aold, b.amt, b.cand, b.touched, b.tflag,
+                        b.kick_i, b.kick_a, op.greal3, self.dt, p["onset"], p["offset"], p["relax"], p["renew"],
+                        rule.rng, b.fft_threshold, inc, nsteps, entry, ints, acc)
+
+        status = run_with_fft(call, op, sigma, b.deps, lambda: b.alist[: ints[0]], euler_credit(eps, b.deps, acc))
         b.columns += int(ints[4])
         b.fft_steps += int(ints[5])
         nt = int(ints[1])
@@ -146,7 +141,7 @@ class TimedExact(TimedScheme):
     ``duration`` = the segment's time, not rounded to any dt."""
 
     name = "exact_driven"
-    family = "time_stepped"
+    law_family = "time_stepped"
     modes = ("rate", "stress")
     drive_margin = 0.1  # × the budget's stress scale: the drive's largest stress increase between syncs
 
@@ -158,12 +153,8 @@ class TimedExact(TimedScheme):
 
     def run(self, rule, state, op, load):
         """Integrate one segment exactly at the load's strain rate and return its Event."""
-        from .exact import DONE
-
         thr_arr = state["threshold"]
-        thr = thr_arr
-        if rule.keeps_thresholds and rule.thresholds_uniform(state):
-            thr = thr_arr.dtype.type(thr_arr[0])
+        thr = compared_threshold(rule, state)
         rate, duration = float(load.rate), float(load.duration)
         tspan = self.margin / rate if rate > 0.0 else math.inf
         status, size, events, t, nt, loaded = self.av.segment(state["sigma"], thr, state["active"], state["eps"],
@@ -194,7 +185,7 @@ class KineticMonteCarlo(TimedScheme):
     message: shorten the segment)."""
 
     name = "kmc"
-    family = "event_driven"
+    law_family = "event_driven"
     template = "epframework.engine.schemes.kmc_template"
     modes = ("stress",)
 
@@ -248,6 +239,3 @@ class KineticMonteCarlo(TimedScheme):
         return Event(size=size, steps=failures, duration=float(acc[0]) - t0, n_sites=nt,
                      extra={"arrested": float(arrested), "failures": float(failures), "plastic_strain": size})
 
-
-TIMED_SCHEMES: dict[str, type[TimedScheme]] = {"time_stepped": TimedPicard, "event_driven": KineticMonteCarlo}
-EXACT_TIMED_SCHEMES: dict[str, type[TimedScheme]] = {"time_stepped": TimedExact}

@@ -1,4 +1,4 @@
-"""Template of the time-stepped (Picard) scheme: forward-Euler avalanche with stochastic switching.
+"""Template of the Euler scheme of the time-stepped family: forward-Euler avalanche with stochastic switching.
 
 The lines marked ``# law`` and ``# flag`` are rewritten by :mod:`epframework.engine.codegen` for each
 law; everything else is the scheme, shared by every law of the time-stepped family.
