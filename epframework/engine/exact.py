@@ -455,7 +455,10 @@ class ExactAvalanche:
         active[trigger] = 1
         self.touched[0] = trigger
         self.tflag[trigger] = 1
-        status = run_with_fft(self._call(sigma, thr, thr_arr, active, eps), self.op, sigma, self.deps, self._pending)
+        # the drive's defaults passed explicitly: numba types omitted optional arguments only on its slow
+        # compile path (Dispatcher._compile_for_args), ~1 ms per avalanche
+        call = self._call(sigma, thr, thr_arr, active, eps, 0.0, math.inf, math.inf)
+        status = run_with_fft(call, self.op, sigma, self.deps, self._pending)
         return (status, *self._finish())
 
     def _call(self, sigma, thr, thr_arr, active, eps, *drive):
