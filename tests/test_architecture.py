@@ -133,9 +133,10 @@ def _runtime_nodes(tree):
 
 
 def core_import_graph():
-    """``{module: modules of epframework it imports}``, counting imports inside functions. Imports of the
-    package itself (``from . import __version__``) are left out: its ``__init__`` runs before any of its
-    modules, whatever they import."""
+    """``{module: modules of epframework it imports}``, counting imports inside functions. Imports of a
+    package the module is in (``from . import __version__``, ``from . import laws`` in the engine) are left
+    out as imports of that package: its ``__init__`` runs before any of its modules, whatever they import
+    (``from . import laws`` still counts as an import of ``laws``)."""
     paths = {_module_name(p): p for p in (ROOT / "epframework").rglob("*.py")}
     graph = {}
     for mod, p in paths.items():
@@ -153,7 +154,7 @@ def core_import_graph():
                 targets = [b] + [f"{b}.{a.name}" for a in node.names]
             else:
                 continue
-            deps |= {t for t in targets if t in paths and t not in (mod, "epframework")}
+            deps |= {t for t in targets if t in paths and t != mod and not mod.startswith(t + ".")}
         graph[mod] = deps
     return graph
 
