@@ -3,6 +3,7 @@ site_description: Elastoplastic models of amorphous solids assembled from plugin
 docs_dir: docs
 site_dir: site
 strict: true
+extra_css: [stylesheets/extra.css]
 theme:
   name: material
   features: [navigation.sections, content.code.copy]

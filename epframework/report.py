@@ -13,7 +13,7 @@ from .storage import read_run_checked
 
 
 def distance_metrics(path: str) -> dict[str, Any] | None:
-    """P0, P(<x_min>) and θ of one run with their errors (definitions: ``epframework/fss.py``); None
+    """P0, P(⟨x_min⟩) and θ of one run with their errors (definitions: ``epframework/fss.py``); None
     when no observable of the run gives an ``x_min`` series and a finished histogram of x
     (``Observable.fss_inputs``)."""
     try:

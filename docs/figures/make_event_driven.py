@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -26,6 +27,9 @@ import numpy as np  # noqa: E402
 from epframework import analysis  # noqa: E402
 from epframework.config import load_scene  # noqa: E402
 from epframework.simulation import Simulation  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
+from fix_doc_symbols import fix_text  # noqa: E402  (<x_min> written as ⟨x_min⟩ outside code)
 
 ROOT = Path(__file__).resolve().parents[2]
 OUT = ROOT / "docs" / "figures"
@@ -102,7 +106,7 @@ def main() -> None:
     for (L, order), r in results.items():
         lines.append(f"| {L} | {order} | {f(r['size'])} | {f(r['n_sites'])} | {f(r['steps'])} | {f(r['plastic_over_n'])} | "
                      f"{f(r['xmin'])} | {f(r['stress'])} | {r['wall_s']:.1f} s |")
-    (OUT / "event_driven_orders.md").write_text("\n".join(lines) + "\n")
+    (OUT / "event_driven_orders.md").write_text(fix_text("\n".join(lines) + "\n"))
     js = {"meta": meta, "runs": [{"L": L, "order": o, **{k: v for k, v in r.items() if not k.startswith("_")}}
                                  for (L, o), r in results.items()]}
     (OUT / "event_driven_orders.json").write_text(json.dumps(js, indent=1))

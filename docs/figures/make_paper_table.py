@@ -16,9 +16,13 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from pathlib import Path
 
 from epframework.figures import fss_figure
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
+from fix_doc_symbols import fix_text  # noqa: E402  (<x_min> written as ⟨x_min⟩ outside code)
 
 HERE = Path(__file__).resolve().parent
 DOC = HERE.parent / "paper_results.md"
@@ -369,7 +373,7 @@ def fill(text: str, begin: str, end: str, body: str) -> str:
 def main() -> None:
     text = fill(DOC.read_text(), BEGIN, END, table())
     text = fill(text, CAMP_BEGIN, CAMP_END, campaign_tables())
-    DOC.write_text(fill(text, COST_BEGIN, COST_END, cost_table()))
+    DOC.write_text(fix_text(fill(text, COST_BEGIN, COST_END, cost_table())))
     print(table())
     print(cost_table())
 

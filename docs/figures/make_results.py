@@ -10,11 +10,15 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from epframework.figures import plot_sweep
 from epframework.fss import sweep_table
 from epframework.sweep import plan, run_sweep
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
+from fix_doc_symbols import fix_text  # noqa: E402  (<x_min> written as ⟨x_min⟩ outside code)
 
 ROOT = Path(__file__).resolve().parents[2]
 SWEEPS = ROOT / "configs" / "sweeps"
@@ -204,7 +208,7 @@ def main() -> None:
     res.write_text(json.dumps(summary, indent=1))
     if args.only is None:
         doc += transient_3d()
-        (OUT / "results.md").write_text("\n".join(doc))
+        (OUT / "results.md").write_text(fix_text("\n".join(doc)))
     print("\n".join(doc))
 
 

@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from pathlib import Path
 
 import h5py
@@ -33,6 +34,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from epframework.analysis import fit_power_law  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
+from fix_doc_symbols import fix_text  # noqa: E402  (<x_min> written as ⟨x_min⟩ outside code)
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
@@ -125,7 +129,7 @@ def fill_doc(out: dict) -> None:
     begin, end = "<!-- walkers-drift:begin -->", "<!-- walkers-drift:end -->"
     head, rest = text.split(begin, 1)
     _, tail = rest.split(end, 1)
-    doc.write_text(head + begin + "\n" + table(out) + "\n" + end + tail)
+    doc.write_text(fix_text(head + begin + "\n" + table(out) + "\n" + end + tail))
 
 
 def main() -> None:
