@@ -13,6 +13,8 @@ from typing import Annotated, Literal, Union, get_args, get_origin
 
 os.environ.setdefault("EPFRAMEWORK_DISABLE_PLUGIN_AUTOLOAD", "1")
 
+from fix_doc_symbols import fix_text  # noqa: E402  (tools/ is the script's own directory)
+
 from epframework.config import LatticeConfig, NumericsConfig, OutputConfig  # noqa: E402
 from epframework.registry import get_registry  # noqa: E402
 
@@ -62,7 +64,7 @@ def render() -> str:
         for name, cls in reg.plugins(fam).items():
             doc = " ".join((cls.__doc__ or "").split())
             lines += [f"### `{key}: {{name: {name}}}`", "", doc, "", *table(cls.Config), ""]
-    return "\n".join(lines).rstrip() + "\n"
+    return fix_text("\n".join(lines).rstrip() + "\n")
 
 
 if __name__ == "__main__":
