@@ -22,7 +22,7 @@ try:  # the installed distribution's version (set from git at install: pyproject
     __version__ = _dist_version("epframework")
 except PackageNotFoundError:  # pragma: no cover - a source tree on sys.path that was never installed
     __version__ = "0+unknown"
-__all__ = ["run", "open", "sweep", "fss", "Result", "__version__"]
+__all__ = ["run", "open", "sweep", "fss", "plot", "table", "Result", "__version__"]
 
 if TYPE_CHECKING:  # pragma: no cover
     from .results import Result
@@ -43,6 +43,22 @@ def open(path: Any) -> Result:  # noqa: A001 - ep.open mirrors xarray.open_datas
     from .results import open_run
 
     return open_run(path)
+
+
+def plot(path: Any, out: Any, dpi: int = 150) -> list[str]:
+    """Write the figure of a run file or a sweep directory to ``out`` (``.png``, ``.pdf``, ``.svg``); the paths
+    written. See :func:`epframework.plotting.plot` (what ``ep plot`` does)."""
+    from .plotting import plot as _plot
+
+    return _plot(path, out, dpi=dpi)
+
+
+def table(directory: Any, **kw: Any) -> dict[str, Any]:
+    """The table of a sweep directory, whatever its protocol (what ``ep table DIR --json`` prints, with the
+    runs of each row under ``"_runs"``). See :func:`epframework.tables.sweep_summary`."""
+    from .tables import sweep_summary
+
+    return sweep_summary(directory, **kw)
 
 
 def _sweep(*args: Any, **kw: Any) -> list[Result]:

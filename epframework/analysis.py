@@ -312,3 +312,49 @@ def theta_windows(x: np.ndarray, p: np.ndarray, p_err: np.ndarray, p0: float, *,
         out.update(theta=best["theta"], theta_err=best["theta_err"], window=[best["x_lo"], best["x_hi"]],
                    chi2_red=best["chi2_red"])
     return out
+
+
+def herschel_bulkley(rate: Any, sigma_y: float, a: float, inv_beta: float) -> Any:
+    """The Herschel–Bulkley flow curve ``Σ = Σ_y + A γ̇^(1/β)`` (``inv_beta`` = 1/β)."""
+    return sigma_y + a * np.asarray(rate, dtype=np.float64) ** inv_beta
+
+
+def fit_herschel_bulkley(rates: Any, stress: Any, err: Any) -> dict[str, Any]:
+    """Weighted least-squares fit of ``Σ = Σ_y + A γ̇^(1/β)`` to a flow curve (steady stress ``stress`` ± ``err``
+    at the strain rates ``rates``; ``scipy.optimize.curve_fit`` with ``absolute_sigma``: the parameter
+    errors come from the error bars). Returns ``sigma_y``, ``A``, ``beta`` with their errors (``*_err``),
+    ``chi2`` and ``dof``; needs three rates or more (``ValueError`` otherwise, or when the fit fails)."""
+    from scipy.optimize import curve_fit
+
+    r, y, e = (np.asarray(v, dtype=np.float64) for v in (rates, stress, err))
+    ok = np.isfinite(r) & np.isfinite(y) & (r > 0)
+    r, y, e = r[ok], y[ok], e[ok]
+    if r.size < 3:
+        raise ValueError(f"a Herschel–Bulkley fit needs 3 strain rates or more (has {r.size})")
+    pos = e[np.isfinite(e) & (e > 0)]
+    e = np.where(np.isfinite(e) & (e > 0), e, pos.min() if pos.size else 1.0)  # no zero weight
+    order = np.argsort(r)
+    r, y, e = r[order], y[order], e[order]
+    try:
+        popt, pcov = curve_fit(herschel_bulkley, r, y, p0=(y[0] - 0.01 * max(abs(y[0]), 1.0), 0.3, 0.5), sigma=e,
+                               absolute_sigma=True, maxfev=20000)
+    except (RuntimeError, ValueError) as exc:
+        raise ValueError(f"the Herschel–Bulkley fit did not converge ({' '.join(str(exc).split())})") from None
+    perr = np.sqrt(np.abs(np.diag(pcov)))
+    chi2 = float(np.sum(((y - herschel_bulkley(r, *popt)) / e) ** 2))
+    return {"sigma_y": float(popt[0]), "sigma_y_err": float(perr[0]), "A": float(popt[1]), "A_err": float(perr[1]),
+            "beta": float(1.0 / popt[2]), "beta_err": float(perr[2] / popt[2] ** 2), "chi2": chi2,
+            "dof": int(r.size - 3)}
+
+
+def combine_seeds(means: Any, sems: Any) -> tuple[float, float]:
+    """Mean over seeds of per-seed means and its error: the spread between seeds (std/√n) with two or
+    more, never below ``sqrt(Σ sem²)/n`` from the seeds' own errors; the one seed's own error with one."""
+    m = np.asarray(means, dtype=np.float64)
+    s = np.asarray(sems, dtype=np.float64)
+    if m.size == 0:
+        return float("nan"), float("nan")
+    own = float(np.sqrt(np.nansum(s**2)) / m.size)
+    if m.size == 1:
+        return float(m[0]), float(s[0])
+    return float(m.mean()), max(float(m.std(ddof=1) / math.sqrt(m.size)), own)

@@ -353,6 +353,67 @@ def _print_fss(table) -> None:
 
 
 @main.command()
+@click.argument("path", metavar="RUN.h5|DIR")
+@click.option("--output", "-o", "out", required=True, metavar="FILE", help="the figure: FILE.png, FILE.pdf or FILE.svg")
+@click.option("--dpi", type=click.IntRange(min=20), default=150, help="resolution of a PNG")
+@click.pass_context
+def plot(ctx: click.Context, path: str, out: str, dpi: int) -> None:
+    """Draw a run file or a sweep directory.
+
+    A run: one lettered panel per quantity its observables draw (P(x) with <x_min> marked, P(S), the x_min
+    series, the stress–strain curve; the stress, strain-rate and plastic-strain series of a time-driven run).
+    A sweep: the finite-size-scaling figure, the flow curve with its Herschel–Bulkley fit (a sweep over the
+    strain rate), the creep curves with their arrests (over an imposed stress), or the strain rate against T.
+    """
+    try:
+        from .plotting import plot as _plot
+
+        for w in _plot(path, out, dpi=dpi):
+            click.echo(f"[ep plot] wrote {w}", err=True)
+    except EPError as e:
+        _fail(e, ctx.obj["debug"])
+    except Exception as e:  # a bug, or a file no check foresaw: one line unless --debug
+        if ctx.obj["debug"]:
+            raise
+        click.echo(f"error: internal error ({type(e).__name__}: {' '.join(str(e).split())}); "
+                   "rerun with ep --debug plot ... for the traceback", err=True)
+        sys.exit(1)
+
+
+@main.command()
+@click.argument("directory", metavar="DIR")
+@click.option("--json", "as_json", is_flag=True, help="one JSON object (strict: null for a missing number)")
+@click.option("--csv", "as_csv", is_flag=True, help="CSV: a header of the columns with their units, one line per row")
+@click.pass_context
+def table(ctx: click.Context, directory: str, as_json: bool, as_csv: bool) -> None:
+    """Tabulate a sweep directory by the scene keys its runs differ in, whatever its protocol.
+
+    Quasistatic sweeps: the finite-size-scaling quantities of ep fss per size. Time-driven sweeps: per
+    point the steady stress and plastic strain rate (seeds pooled), how many seeds arrested, the mean arrest
+    strain and time; a flow curve (a sweep over the strain rate) with its Herschel–Bulkley fit per series.
+    Runs of different protocols in one directory are refused in one line.
+    """
+    try:
+        from . import tables
+
+        if as_json and as_csv:
+            raise EPError("--json and --csv exclude each other")
+        skipped: list[str] = []
+        s = tables.sweep_summary(directory, skipped=skipped)
+        for line in skipped:
+            click.echo(f"[ep table] {line}", err=True)
+        click.echo(tables.as_json(s) if as_json else tables.as_csv(s).rstrip("\n") if as_csv else tables.as_text(s))
+    except EPError as e:
+        _fail(e, ctx.obj["debug"])
+    except Exception as e:  # a bug, or a file no check foresaw: one line unless --debug
+        if ctx.obj["debug"]:
+            raise
+        click.echo(f"error: internal error ({type(e).__name__}: {' '.join(str(e).split())}); "
+                   "rerun with ep --debug table ... for the traceback", err=True)
+        sys.exit(1)
+
+
+@main.command()
 @click.pass_context
 def plugins(ctx: click.Context) -> None:
     """List the registered plugins and where they come from."""

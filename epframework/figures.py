@@ -16,6 +16,19 @@ from typing import Any
 
 import numpy as np
 
+#: on a log axis, the lower end of an error bar is at least this fraction of the value
+LOG_FLOOR = 0.1
+
+
+def log_yerr(y: Any, err: Any) -> tuple[np.ndarray, int]:
+    """The asymmetric error ``[[lower], [upper]]`` of values ``y > 0`` drawn on a log axis: the lower bar is
+    clipped so that its end stays at or above ``LOG_FLOOR · y``; with the number of bars clipped."""
+    y = np.asarray(y, dtype=np.float64)
+    e = np.where(np.isfinite(np.asarray(err, dtype=np.float64)), np.asarray(err, dtype=np.float64), 0.0)
+    e = np.abs(e)
+    lower = np.minimum(e, (1.0 - LOG_FLOOR) * y)
+    return np.vstack([lower, e]), int(np.sum(e > (1.0 - LOG_FLOOR) * y))
+
 
 def _exp(v: float, err: float | None = None) -> str:
     """An exponent typeset for mathtext: ``N^{-0.71}`` or ``N^{-0.709 \\pm 0.003}``."""
@@ -88,6 +101,12 @@ def seed_spread(directory: str | Path, **kw: Any) -> dict[tuple[int, ...], dict[
 
 def fss_figure(table: dict[str, Any], out: str | Path, title: str | None = None, dpi: int = 150) -> str:
     """Write the 2×2 finite-size-scaling figure of a :func:`epframework.fss.sweep_table` to ``out``."""
+    fss_figure_object(table, title).savefig(out, dpi=dpi)
+    return str(out)
+
+
+def fss_figure_object(table: dict[str, Any], title: str | None = None) -> Any:
+    """The 2×2 finite-size-scaling figure of a :func:`epframework.fss.sweep_table` (a ``matplotlib.figure.Figure``)."""
     import matplotlib
     from matplotlib.figure import Figure  # no pyplot: the caller's backend (Jupyter's) is left alone
     from matplotlib.ticker import NullFormatter
@@ -111,7 +130,7 @@ def fss_figure(table: dict[str, Any], out: str | Path, title: str | None = None,
         ok = p > 0
         if err is not None:  # bins whose seed spread exceeds the value hold a handful of counts: not shown
             ok &= ~(np.isfinite(err) & (err >= p))
-        e = None if err is None else np.where(np.isfinite(err[ok]), err[ok], 0.0)
+        e = None if err is None else log_yerr(p[ok], err[ok])[0]
         lab = f"{_shape(s)} ({s['seeds']} seeds × {s['avalanches'] // max(s['seeds'], 1)} aval.)"
         ax_p.errorbar(x[ok], p[ok], yerr=e, fmt="o-", color=c, label=lab, **eb)
         if ok.any():
@@ -137,7 +156,8 @@ def fss_figure(table: dict[str, Any], out: str | Path, title: str | None = None,
         e = np.array([s[k + "_err"] for s in sizes])
         f = fits.get(k)
         text = f"${lab} \\sim N^{{{_exp(f['exponent'], f['err'])}}}$" if f else f"${lab}$"
-        line = ax_n.errorbar(n, y, yerr=np.where(np.isfinite(e), e, 0.0), fmt=m, label=text, **{**eb, "ms": 5})
+        ok = np.isfinite(y) & (y > 0)  # a log panel: lower bars clipped above zero (plotting.log_yerr)
+        line = ax_n.errorbar(n[ok], y[ok], yerr=log_yerr(y[ok], e[ok])[0], fmt=m, label=text, **{**eb, "ms": 5})
         if f:  # the fitted power law through the geometric means of the points
             cst = np.exp(np.mean(np.log(y)) - f["exponent"] * np.mean(np.log(n)))
             ax_n.plot(n, cst * n ** f["exponent"], "-", color=line[0].get_color(), lw=0.8)
@@ -157,7 +177,8 @@ def fss_figure(table: dict[str, Any], out: str | Path, title: str | None = None,
         if sp.get("P_S_err") is not None and sp.get("S") is not None and len(sp["S"]) == len(S):
             err = np.where(np.isfinite(sp["P_S_err"]), sp["P_S_err"], 0.0)
         ok = P > 0
-        ax_s.errorbar(S[ok], P[ok], yerr=None if err is None else err[ok], fmt="o-", color=c, label=_shape(s), **eb)
+        ax_s.errorbar(S[ok], P[ok], yerr=None if err is None else log_yerr(P[ok], err[ok])[0], fmt="o-", color=c,
+                      label=_shape(s), **eb)
     ax_s.set(xscale="log", yscale="log", xlabel="$S$", ylabel="$P(S)$")
     if av and math.isfinite(av.get("tau", float("nan"))):
         ax_s.legend(fontsize=7, title=f"$\\tau = {_exp(av['tau'], av['tau_err'])}$, "
@@ -174,8 +195,7 @@ def fss_figure(table: dict[str, Any], out: str | Path, title: str | None = None,
             if min(seeds, default=1) >= 2 else "single seed: no error bars on P(x) and P(S)")
     fig.suptitle(f"{title}\n({note})" if title else note, fontsize=11)
     fig.tight_layout()
-    fig.savefig(out, dpi=dpi)
-    return str(out)
+    return fig
 
 
 def plot_sweep(table: dict[str, Any], out: str | Path, title: str = "") -> str:

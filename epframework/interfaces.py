@@ -54,6 +54,10 @@ class Plugin:
     provides: ClassVar[tuple[str, ...]] = ()
     #: state arrays the plugin reads and another part of the scene must provide (checked at validation)
     needs: ClassVar[tuple[str, ...]] = ()
+    #: config fields that set a quantity the core's sweep tables and figures know, each with its role
+    #: (:data:`CONTROL_ROLES`) and units: ``{"rate": (CONTROL_STRAIN_RATE, "1/tau")}``. A sweep over
+    #: ``driver.rate`` is then a flow curve (``ep plot DIR``, ``ep table DIR``)
+    controls: ClassVar[dict[str, tuple[str, str]]] = {}
 
     def __init__(self, config: PluginConfig | None = None, **kwargs: Any):
         if config is None:
@@ -319,6 +323,23 @@ class Observable(Plugin):
         return {}
 
     @classmethod
+    def plots(cls, group: Any) -> list[PlotSpec]:
+        """The panels ``ep plot RUN`` draws of the stored group (:class:`PlotSpec`: curves with their
+        error bars, axis symbols and units, scales, marked values), in the order drawn. The core draws
+        them and letters the panels; a group that lacks what a panel needs gives no panel. Default: none."""
+        return []
+
+    @classmethod
+    def flow_inputs(cls, group: Any) -> dict[str, Any]:
+        """What the tables and figures of time-driven sweeps (``ep table``, ``ep plot DIR``) take from
+        the stored group, by role (:data:`FLOW_ROLES`): ``FLOW_STRESS`` and ``FLOW_RATE``: ``(mean, sem)``
+        of the steady mean stress (``mu``) and plastic strain rate per site (``1/tau``); ``FLOW_ARREST``:
+        ``None`` if the run did not arrest, else ``(plastic strain, time)`` at the arrest;
+        ``FLOW_CREEP``: ``(time, plastic strain)``, the 1-d series of the whole run. A role the group
+        cannot give is left out. Default: none."""
+        return {}
+
+    @classmethod
     def merge(cls, groups: list[Any]) -> dict[str, np.ndarray]:
         """Default merge: concatenate every 1-d dataset of the groups (dimension scales left out)."""
         from .layout import is_scale
@@ -334,6 +355,58 @@ FSS_XMIN = "xmin_series"
 FSS_HISTOGRAM = "x_histogram"
 FSS_SIZES = "avalanche_sizes"
 FSS_ROLES = (FSS_XMIN, FSS_HISTOGRAM, FSS_SIZES)
+
+#: the roles of :meth:`Observable.flow_inputs`
+FLOW_STRESS = "steady_mean_stress"
+FLOW_RATE = "steady_plastic_rate"
+FLOW_ARREST = "arrest_point"
+FLOW_CREEP = "creep_curve"
+FLOW_ROLES = (FLOW_STRESS, FLOW_RATE, FLOW_ARREST, FLOW_CREEP)
+
+#: the roles a plugin's config field can have in :attr:`Plugin.controls`: the quantity a sweep over that
+#: field varies (the x axis of its figure and the first column of its table)
+CONTROL_STRAIN_RATE = "imposed_strain_rate"
+CONTROL_STRESS = "imposed_stress"
+CONTROL_TEMPERATURE = "temperature"
+CONTROL_ROLES = (CONTROL_STRAIN_RATE, CONTROL_STRESS, CONTROL_TEMPERATURE)
+
+
+@dataclass
+class Curve:
+    """One curve of a :class:`PlotSpec`: ``y`` against ``x`` with an optional symmetric error ``yerr``;
+    ``style`` ``"points"`` (markers with error bars), ``"line"`` or ``"steps"`` (a histogram drawn as
+    points joined by lines); ``marks``: points drawn over it with ``mark_label`` in the legend (an arrest)."""
+
+    x: Any
+    y: Any
+    yerr: Any = None
+    label: str = ""
+    style: str = "points"
+    marks: list[tuple[float, float]] = field(default_factory=list)
+    mark_label: str = ""
+
+
+@dataclass
+class PlotSpec:
+    """One panel of ``ep plot RUN`` (:meth:`Observable.plots`): a title, each axis as a symbol (mathtext
+    without the dollars: ``"P(x)"``) with the ``units`` string of the run file's layout (``"mu"``,
+    ``"1/mu"``, ``"tau"``, ``"1"``; the core writes them as μ, τ, ...), the scales (``"linear"``,
+    ``"log"``), the curves, and ``vlines``: values of x marked by a vertical line with their label
+    (``⟨x_min⟩``); ``mark_means``: roles of :meth:`Observable.fss_inputs` (``FSS_XMIN``) whose mean over
+    the run the core marks the same way, from whichever observable gives them. ``note`` is added below the
+    title (what the error bars are)."""
+
+    title: str
+    x: str
+    y: str
+    curves: list[Curve]
+    x_units: str = "1"
+    y_units: str = "1"
+    xscale: str = "linear"
+    yscale: str = "linear"
+    vlines: list[tuple[float, str]] = field(default_factory=list)
+    mark_means: tuple[str, ...] = ()
+    note: str = ""
 
 
 def kernel_kappa(op: Any) -> float | None:

@@ -29,6 +29,27 @@ STRESS = "mu"  # stress in units of the shear modulus
 STRAIN = "1"
 TIME = "tau"  # time in units of the relaxation time
 
+#: how the units strings of the layout read on a figure's axis or a table's header ("" for a pure number)
+UNIT_SYMBOLS = {"mu": "μ", "tau": "τ", "1": "", "count": "", "": ""}
+
+
+def display_units(units: str) -> str:
+    """The units string of a dataset (``"mu"``, ``"1/mu"``, ``"1/tau"``, ``"1"``) as it reads on an axis: ``μ``,
+    ``1/μ``, ``1/τ``, ``""`` (a pure number); ``"unknown"`` stays as it is."""
+    u = str(units).strip()
+    if u in UNIT_SYMBOLS:
+        return UNIT_SYMBOLS[u]
+    parts = u.split("/")
+    return "/".join(UNIT_SYMBOLS.get(p, p) or "1" for p in parts)
+
+
+def axis_label(symbol: str, units: str) -> str:
+    """An axis label: the quantity's symbol (mathtext without dollars, ``"P(x)"``) and its units in brackets,
+    ``$P(x)$ [1/μ]``; a pure number has no brackets."""
+    u = display_units(units)
+    return f"${symbol}$" + (f" [{u}]" if u else "")
+
+
 NUMERICS_META = {
     "resync_avalanche": ("1", "avalanche count at which the stress was recomputed exactly"),
     "resync_drift": (STRESS, "largest |Σ_exact − Σ| corrected by that recomputation (round-off drift)"),

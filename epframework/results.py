@@ -188,6 +188,19 @@ class Result:
             self._observables = out
         return self._observables
 
+    def plot(self, out: str | Path, dpi: int = 150) -> str:
+        """Write the figure of the run (``ep plot RUN -o OUT``: a panel per ``Observable.plots`` of its
+        observables) to ``out`` (``.png``, ``.pdf`` or ``.svg``); returns the path."""
+        from .plotting import plot
+
+        return plot(self.path, out, dpi=dpi)[0]
+
+    def figure(self) -> Any:
+        """The figure of the run as a ``matplotlib.figure.Figure`` (shown inline by Jupyter)."""
+        from .plotting import run_figure
+
+        return run_figure(self.path)
+
     def summary(self) -> dict[str, Any]:
         """The numbers ``ep show`` prints, with error bars: the same object as ``ep show RUN --json``."""
         from .report import summarize_run

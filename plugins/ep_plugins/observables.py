@@ -11,7 +11,9 @@ from epframework.api import (
     FSS_HISTOGRAM,
     FSS_SIZES,
     FSS_XMIN,
+    Curve,
     Observable,
+    PlotSpec,
     PluginConfig,
     analysis,
     kernel_kappa,
@@ -25,6 +27,19 @@ def _series(group, name, mask=None):
         return np.zeros(0)
     x = np.asarray(group[name][()])
     return x if mask is None else x[mask]
+
+
+def _units(group, name, default):
+    """The ``units`` attribute of a stored dataset (``default`` for files without descriptions)."""
+    u = group[name].attrs.get("units", default) if name in group else default
+    u = u.decode() if isinstance(u, bytes) else str(u)
+    return default if u == "unknown" else u
+
+
+def _index(group, n):
+    """The avalanche number of each of the ``n`` rows of a per-event series (0, 1, ... in older files)."""
+    idx = _series(group, "avalanche")
+    return idx if idx.size == n else np.arange(n)
 
 
 # --------------------------------------------------------------------------- x_min
@@ -52,6 +67,19 @@ class XMin(Observable):
     def fss_inputs(cls, data):
         """The ``x_min`` series."""
         return {FSS_XMIN: np.asarray(data["x_min"][()], dtype=np.float64)} if "x_min" in data else {}
+
+    @classmethod
+    def plots(cls, group):
+        """The ``x_min`` series against the avalanche number, with its mean."""
+        x = _series(group, "x_min")
+        if not x.size:
+            return []
+        m = analysis.mean_sem(x)
+        return [PlotSpec(title="$x_{\\min}$ series", x="\\mathrm{avalanche}", y="x_{\\min}",
+                         y_units=_units(group, "x_min", "mu"), yscale="log" if np.all(x > 0) else "linear",
+                         curves=[Curve(_index(group, x.size), x, style="line", label=f"{x.size} measured avalanches"),
+                                 Curve(_index(group, x.size)[[0, -1]], np.full(2, m["mean"]), style="line",
+                                       label=f"$\\langle x_{{\\min}}\\rangle = {m['mean']:.4g} \\pm {m['sem']:.2g}$")])]
 
     @classmethod
     def summarize(cls, group):
@@ -174,6 +202,24 @@ class DistanceHistogram(Observable):
         }
 
     @classmethod
+    def plots(cls, group):
+        """P(x) on the log bins with Poisson error bars (a lower bound: the x_i are correlated), ⟨x_min⟩ marked."""
+        if not all(k in group for k in ("log_edges", "log_counts", "samples")):
+            return []
+        total = float(group["samples"][0])
+        le, lc = group["log_edges"][()], group["log_counts"][()]
+        p = analysis.density(lc, le, total)
+        err = analysis.density(np.sqrt(lc), le, total)
+        empty = int(np.sum(lc == 0))
+        du = _units(group, "log_edges", "mu")
+        return [PlotSpec(title="$P(x)$, distance to threshold", x="x", y="P(x)", x_units=du,
+                         y_units=f"1/{du}" if du != "1" else "1", xscale="log", yscale="log",
+                         curves=[Curve(np.sqrt(le[1:] * le[:-1])[lc > 0], p[lc > 0], err[lc > 0], style="steps",
+                                       label=f"{int(lc.sum())} of {int(total)} values, {int((lc > 0).sum())} bins"
+                                       + (f"\n{empty} empty bins not shown" if empty else ""))],
+                         mark_means=(FSS_XMIN,), note="error bars: Poisson (a lower bound)")]
+
+    @classmethod
     def fss_inputs(cls, data):
         """The log-binned histogram ``(log_edges, log_counts, samples)`` once it is written (at the end)."""
         if not all(k in data for k in ("log_edges", "log_counts", "samples")):
@@ -267,6 +313,25 @@ class Avalanches(Observable):
             r.append("plastic_strain", ps)
 
     @classmethod
+    def plots(cls, group):
+        """P(S), the density of avalanche sizes on log bins (8 per decade), with Poisson error bars."""
+        s = _series(group, "size")
+        pos = s[s > 0]
+        if pos.size < 2 or pos.min() == pos.max():
+            return []
+        lo, hi = np.log10(pos.min()), np.log10(pos.max())
+        edges = np.logspace(lo, hi + 1e-9, max(2, int(np.ceil((hi - lo) * 8))) + 1)
+        c, _ = np.histogram(pos, edges)
+        w = np.diff(edges) * s.size
+        ok = c > 0
+        label = f"{s.size} avalanches" + (f"\n{s.size - pos.size} of size 0 not shown" if pos.size < s.size else "") \
+            + (f"\n{int((~ok).sum())} empty bins not shown" if not ok.all() else "")
+        return [PlotSpec(title="$P(S)$, avalanche sizes", x="S", y="P(S)", x_units=_units(group, "size", "1"),
+                         xscale="log", yscale="log",
+                         curves=[Curve(np.sqrt(edges[:-1] * edges[1:])[ok], (c / w)[ok], (np.sqrt(c) / w)[ok],
+                                       style="steps", label=label)], note="error bars: Poisson")]
+
+    @classmethod
     def fss_inputs(cls, data):
         """The avalanche sizes."""
         return {FSS_SIZES: np.asarray(data["size"][()], dtype=np.float64)} if "size" in data else {}
@@ -325,6 +390,28 @@ class Stress(Observable):
     def after_avalanche(self, state, load, event):
         """Record the stress after the avalanche."""
         self.rec.append("stress", self.rule.mean_stress(state))
+
+    @classmethod
+    def plots(cls, group):
+        """The stress–strain curve: the mean stress after each avalanche against the loaded strain, transient and
+        steady state apart, with the steady mean."""
+        st, s = _series(group, "strain"), _series(group, "stress")
+        steady = _series(group, "steady").astype(bool)
+        n = min(st.size, s.size, steady.size)
+        if n == 0:
+            return []
+        st, s, steady = st[:n], s[:n], steady[:n]
+        curves = []
+        if (~steady).any():
+            curves.append(Curve(st[~steady], s[~steady], style="line", label=f"transient ({int((~steady).sum())})"))
+        if steady.any():
+            m = analysis.mean_sem(s[steady])
+            curves.append(Curve(st[steady], s[steady], style="line", label=f"steady ({int(steady.sum())})"))
+            curves.append(Curve(st[steady][[0, -1]], np.full(2, m["mean"]), style="line",
+                                label=f"steady mean $\\Sigma = {m['mean']:.4g} \\pm {m['sem']:.2g}$"))
+        return [PlotSpec(title="stress–strain", x="\\gamma", y="\\Sigma", x_units=_units(group, "strain", "1"),
+                         y_units=_units(group, "stress", "mu"), curves=curves,
+                         note="mean stress after each avalanche")]
 
     @classmethod
     def summarize(cls, group):

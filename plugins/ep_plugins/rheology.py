@@ -12,7 +12,23 @@ from typing import Literal
 import numpy as np
 from pydantic import Field, NonNegativeFloat, PositiveFloat, model_validator
 
-from epframework.api import Driver, Observable, PluginConfig, SceneError, analysis, kernel_kappa
+from epframework.api import (
+    CONTROL_STRAIN_RATE,
+    CONTROL_STRESS,
+    CONTROL_TEMPERATURE,
+    FLOW_ARREST,
+    FLOW_CREEP,
+    FLOW_RATE,
+    FLOW_STRESS,
+    Curve,
+    Driver,
+    Observable,
+    PlotSpec,
+    PluginConfig,
+    SceneError,
+    analysis,
+    kernel_kappa,
+)
 
 from .event_driven import EventDriven, EventDrivenConfig
 
@@ -69,6 +85,7 @@ class StrainRate(Driver):
     needs = ("sigma", "eps")
     timed = True
     timed_mode = "rate"
+    controls = {"rate": (CONTROL_STRAIN_RATE, "1/tau")}
 
     def setup(self, ctx, rule, op):
         """Prepare the rule's timed scheme for a finite strain rate and count the transient and total segments."""
@@ -134,6 +151,7 @@ class ImposedStress(Driver):
     needs = ("sigma", "eps")
     timed = True
     timed_mode = "stress"
+    controls = {"stress": (CONTROL_STRESS, "mu")}
 
     def setup(self, ctx, rule, op):
         """Refuse a kernel with ``G_{q=0} ≠ 0``, prepare the timed scheme and shift every stress so that the mean is
@@ -193,6 +211,7 @@ class Thermal(EventDriven):
 
     Config = ThermalConfig
     needs_clock = True
+    controls = {"temperature": (CONTROL_TEMPERATURE, "1")}
 
     def rate_piece(self, ctx):
         """The failure-rate piece: ``f0`` above threshold, ``f0 exp(−(σy − |Σ|)^α / T)`` below."""
@@ -203,6 +222,27 @@ class Thermal(EventDriven):
 
 
 # --------------------------------------------------------------------------- observable
+FLOW_META = {
+    "time": ("tau", "physical time at the end of the segment"),
+    "stress": ("mu", "mean stress at the end of the segment"),
+    "plastic_strain": ("1", "plastic strain per site Σ_i ε_i / N since the start"),
+    "loaded_strain": ("1", "loaded strain (counter strain: γ̇ t, plus the initial stress step under imposed stress)"),
+    "strain_rate": ("1/tau", "plastic strain per site per unit time over the segment"),
+    "steady": ("1", "1 for measured (steady-state) segments, 0 in the transient"),
+    "arrested": ("1", "1 on the segment in which the system arrested"),
+}
+
+
+def _flow_series(group, name):
+    return np.asarray(group[name][()]) if name in group else np.zeros(0)
+
+
+def _flow_units(group, name):
+    u = group[name].attrs.get("units", "unknown") if name in group else "unknown"
+    u = u.decode() if isinstance(u, bytes) else str(u)
+    return FLOW_META[name][0] if u == "unknown" else u  # files written before the flow series were described
+
+
 class FlowConfig(PluginConfig):
     """Scene options of the ``flow`` observable (none besides its name)."""
     name: Literal["flow"] = "flow"
@@ -229,6 +269,8 @@ class Flow(Observable):
             raise SceneError("observable.flow: needs a time-driven driver (strain_rate or stress)")
         self.rule = ctx.rule
         self.n = ctx.n_sites
+        for name, (units, desc) in FLOW_META.items():
+            rec.describe(name, units, desc)
 
     def after_avalanche(self, state, load, event):
         """Record one segment: time, mean stress, plastic and loaded strain, plastic strain rate, steady and arrested
@@ -242,6 +284,56 @@ class Flow(Observable):
         r.append("strain_rate", event.size / self.n / event.duration if event.duration > 0 else 0.0)
         r.append("steady", load.steady, np.uint8)
         r.append("arrested", bool(event.extra.get("arrested", 0.0)), np.uint8)
+
+    @classmethod
+    def flow_inputs(cls, group):
+        """Steady mean stress and plastic strain rate (mean, block sem), the arrest (plastic strain, time) or None,
+        and the creep curve (time, plastic strain)."""
+        t, gam = _flow_series(group, "time"), _flow_series(group, "plastic_strain")
+        if not t.size or "stress" not in group or "strain_rate" not in group:
+            return {}
+        steady = _flow_series(group, "steady").astype(bool)
+        out = {}
+        for role, name in ((FLOW_STRESS, "stress"), (FLOW_RATE, "strain_rate")):
+            v = _flow_series(group, name)
+            n = min(v.size, steady.size)
+            v = v[:n][steady[:n]]
+            out[role] = (float(v.mean()) if v.size else float("nan"), analysis.block_sem(v))
+        hit = np.flatnonzero(_flow_series(group, "arrested"))
+        out[FLOW_ARREST] = (float(gam[hit[0]]), float(t[hit[0]])) if hit.size and hit[0] < min(t.size, gam.size) else None
+        n = min(t.size, gam.size)
+        out[FLOW_CREEP] = (t[:n].astype(np.float64), gam[:n].astype(np.float64))
+        return out
+
+    @classmethod
+    def plots(cls, group):
+        """The mean stress, the plastic strain rate and the plastic strain γ(t) against time (transient shaded
+        off by a vertical line at its end; an arrest marked)."""
+        t = _flow_series(group, "time")
+        if not t.size:
+            return []
+        steady = _flow_series(group, "steady").astype(bool)
+        hit = np.flatnonzero(_flow_series(group, "arrested"))
+        tu = _flow_units(group, "time")
+        start = [(float(t[np.argmax(steady)]), "end of the transient")] if steady.any() and not steady.all() else []
+        out = []
+        for name, sym, title in (("stress", "\\Sigma", "mean stress"),
+                                 ("strain_rate", "\\dot\\gamma_{\\mathrm{pl}}", "plastic strain rate"),
+                                 ("plastic_strain", "\\gamma_{\\mathrm{pl}}", "plastic strain")):
+            y = _flow_series(group, name)
+            if not y.size:
+                continue
+            n = min(y.size, t.size)
+            marks = [(float(t[hit[0]]), float(y[hit[0]]))] if hit.size and hit[0] < n else []
+            label = ""
+            if steady.any() and name != "plastic_strain":
+                m = analysis.mean_sem(y[:n][steady[:n]])
+                label = f"steady mean ${m['mean']:.4g} \\pm {m['sem']:.2g}$"
+            out.append(PlotSpec(title=title, x="t", y=sym, x_units=tu, y_units=_flow_units(group, name),
+                                curves=[Curve(t[:n], y[:n], style="line", label=label, marks=marks,
+                                              mark_label=f"arrested at t = {t[hit[0]]:.4g}" if marks else "")],
+                                vlines=start))
+        return out
 
     @classmethod
     def summarize(cls, group):
