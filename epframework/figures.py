@@ -111,6 +111,8 @@ def fss_figure_object(table: dict[str, Any], title: str | None = None) -> Any:
     from matplotlib.figure import Figure  # no pyplot: the caller's backend (Jupyter's) is left alone
     from matplotlib.ticker import NullFormatter
 
+    from .layout import axis_label
+
     sizes, fits = table["sizes"], table["fits"]
     directory = table.get("directory")
     spread = seed_spread(directory) if directory and Path(directory).is_dir() else {}
@@ -139,13 +141,14 @@ def fss_figure_object(table: dict[str, Any], title: str | None = None) -> Any:
         if math.isfinite(a) and math.isfinite(b):
             ax_c.errorbar(x[ok] * s["N"] ** (-a), p[ok] * s["N"] ** (-b),
                           yerr=None if e is None else e * s["N"] ** (-b), fmt="o-", color=c, label=_shape(s), **eb)
-    ax_p.set(xscale="log", yscale="log", xlabel="$x$", ylabel="$P(x)$")
+    ax_p.set(xscale="log", yscale="log", xlabel=axis_label("x", "mu"), ylabel=axis_label("P(x)", "1/mu"))
     for ax, lo in ((ax_p, ylo_p), (ax_c, ylo_c)):  # error bars reaching zero must not set the range
         if math.isfinite(lo):
             ax.set_ylim(bottom=lo / 3)
     ax_p.legend(fontsize=7, title="lattice", title_fontsize=7)
     if math.isfinite(a) and math.isfinite(b):
-        ax_c.set(xscale="log", yscale="log", xlabel=f"$x\\,N^{{{-a:.2f}}}$", ylabel=f"$P\\,N^{{{-b:.2f}}}$")
+        ax_c.set(xscale="log", yscale="log", xlabel=axis_label(f"x\\,N^{{{-a:.2f}}}", "mu"),
+                 ylabel=axis_label(f"P\\,N^{{{-b:.2f}}}", "1/mu"))
         ax_c.legend(fontsize=7, title="collapse with the fitted exponents", title_fontsize=7)
     else:
         ax_c.text(0.5, 0.5, "collapse needs two sizes", ha="center", transform=ax_c.transAxes)
@@ -161,7 +164,8 @@ def fss_figure_object(table: dict[str, Any], title: str | None = None) -> Any:
         if f:  # the fitted power law through the geometric means of the points
             cst = np.exp(np.mean(np.log(y)) - f["exponent"] * np.mean(np.log(n)))
             ax_n.plot(n, cst * n ** f["exponent"], "-", color=line[0].get_color(), lw=0.8)
-    ax_n.set(xscale="log", yscale="log", xlabel="$N$", ylabel=", ".join(f"${v}$" for v in names.values()))
+    ax_n.set(xscale="log", yscale="log", xlabel="$N$ (sites)",
+             ylabel=", ".join(axis_label(v, u) for v, u in zip(names.values(), ("mu", "1/mu", "1/mu"))))
     if n.size:  # ticks at the sizes run: no crowded minor labels on a short decade range
         ax_n.set_xticks(n, [f"{int(v)}" for v in n], rotation=30 if n.size > 4 else 0)
         ax_n.xaxis.set_minor_formatter(NullFormatter())
@@ -179,7 +183,7 @@ def fss_figure_object(table: dict[str, Any], title: str | None = None) -> Any:
         ok = P > 0
         ax_s.errorbar(S[ok], P[ok], yerr=None if err is None else log_yerr(P[ok], err[ok])[0], fmt="o-", color=c,
                       label=_shape(s), **eb)
-    ax_s.set(xscale="log", yscale="log", xlabel="$S$", ylabel="$P(S)$")
+    ax_s.set(xscale="log", yscale="log", xlabel=axis_label("S", "1"), ylabel=axis_label("P(S)", "1"))
     if av and math.isfinite(av.get("tau", float("nan"))):
         ax_s.legend(fontsize=7, title=f"$\\tau = {_exp(av['tau'], av['tau_err'])}$, "
                                       f"$d_f = {_exp(av['d_f'], av['d_f_err'])}$", title_fontsize=8)

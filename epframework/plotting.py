@@ -183,12 +183,18 @@ def flow_curve_figure(summary: dict[str, Any]) -> Any:
     ckey = summary["control"]["key"]
     cu = summary["control"]["units"]
     others = [k for k in summary["columns"] if k not in (ckey, *_flow_columns())]
-    fig, (a, b, c) = _grid(3)
+    fits = {repr(f["values"]): f for f in summary["fits"]}
+    fitted = any("sigma_y" in f for f in fits.values())
+    if fitted:
+        fig, (a, b, c) = _grid(3)
+    else:  # no series has a fit: no Σ − Σ_y panel; panel (a) says why
+        fig, (a, c) = _grid(2)
+        b = a
     for ax in (a, b, c):
         ax.set_xscale("log")
-    b.set_yscale("log")
+    if fitted:
+        b.set_yscale("log")
     c.set_yscale("log")
-    fits = {repr(f["values"]): f for f in summary["fits"]}
     negatives: list[tuple[str, np.ndarray, np.ndarray, np.ndarray]] = []
     for i, (values, rows) in enumerate(_series(summary["rows"], others)):
         col = _colors()[i % len(_colors())]
@@ -226,11 +232,14 @@ def flow_curve_figure(summary: dict[str, Any]) -> Any:
     sym = {"1/tau": "\\dot\\gamma"}.get(cu, ckey)
     a.set(xlabel=axis_label("\\dot\\gamma", cu) if sym == "\\dot\\gamma" else f"{ckey} [{display_units(cu)}]",
           ylabel=axis_label("\\Sigma", "mu"))
-    b.set(xlabel=a.get_xlabel(), ylabel=axis_label("\\Sigma - \\Sigma_y", "mu"))
+    if fitted:
+        b.set(xlabel=a.get_xlabel(), ylabel=axis_label("\\Sigma - \\Sigma_y", "mu"))
     c.set(xlabel=a.get_xlabel(), ylabel=axis_label("\\dot\\gamma_{\\mathrm{pl}}", "1/tau"))
-    for i, (ax, t) in enumerate(zip((a, b, c), ("flow curve: steady mean stress",
-                                              "Herschel–Bulkley: $\\Sigma - \\Sigma_y = A\\,\\dot\\gamma^{1/\\beta}$",
-                                              "steady plastic strain rate"))):
+    panels = (a, b, c) if fitted else (a, c)
+    titles = ("flow curve: steady mean stress",
+              "Herschel–Bulkley: $\\Sigma - \\Sigma_y = A\\,\\dot\\gamma^{1/\\beta}$",
+              "steady plastic strain rate")
+    for i, (ax, t) in enumerate(zip(panels, titles if fitted else titles[::2])):
         _letter(ax, i, t)
         ax.grid(True, which="major", alpha=0.25)
         if ax.get_legend_handles_labels()[1]:
