@@ -3,6 +3,12 @@
     ep sweep configs/sweeps/flow_curve2d.yaml --jobs 2              # the flow curve (rates × sizes × seeds)
     ep sweep configs/sweeps/flow_curve2d_transient1.yaml --jobs 2   # optional: the same after a strain of 1
     python docs/figures/make_rheology.py [--qs-sizes 32 64 128] [--qs-avalanches 20000] [--creep-seeds 5] [--thermal-seeds 3]
+                                         [--runs runs] [--out docs/figures]
+
+The flow-curve sweeps are read from RUNS/flow_curve2d and RUNS/flow_curve2d_transient1 (``--runs``, default
+runs/), the runs this script makes are kept in RUNS/rheology, and rheology.json and rheology.png are written
+to ``--out`` (default docs/figures). The Herschel–Bulkley fit is epframework.analysis.fit_herschel_bulkley
+(the one of ``ep table`` and ``ep plot`` on a strain-rate sweep).
 
 1. Flow curve (runs/flow_curve2d from configs/sweeps/flow_curve2d.yaml, transient 10; and, when
    present, runs/flow_curve2d_transient1 from configs/sweeps/flow_curve2d_transient1.yaml, transient 1,
@@ -19,8 +25,8 @@
    of the flow stress, mean over seeds with its sem; arrests marked.
 3. Thermal (configs/thermal2d.yaml): steady strain rate against T at driver.stress = 0.5.
 
-Writes docs/figures/rheology.json, docs/figures/rheology.png (and prints the tables used in
-docs/rheology.md). Runs are kept under runs/rheology/ and reused when present.
+Writes OUT/rheology.json, OUT/rheology.png (and prints the tables used in docs/rheology.md). Runs are
+kept under RUNS/rheology/ and reused when present.
 """
 from __future__ import annotations
 
@@ -35,15 +41,15 @@ os.environ.setdefault("EPFRAMEWORK_DISABLE_PLUGIN_AUTOLOAD", "1")
 
 import h5py  # noqa: E402
 import numpy as np  # noqa: E402
-from scipy.optimize import curve_fit  # noqa: E402
 
 from epframework import analysis  # noqa: E402
 from epframework.config import load_scene  # noqa: E402
 from epframework.simulation import Simulation  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
-OUT = ROOT / "docs" / "figures"
-RUNS = ROOT / "runs" / "rheology"
+OUT = ROOT / "docs" / "figures"  # --out
+RUNS_BASE = ROOT / "runs"  # --runs: where the sweeps are
+RUNS = RUNS_BASE / "rheology"  # the runs made here
 WINDOW = (1.0, 5.0)  # strain measured by configs/sweeps/flow_curve2d_transient1.yaml (transient 1, strain 4)
 LATE = 10.0  # the transient of configs/sweeps/flow_curve2d.yaml: quasistatic stress past its slow drift
 CREEP_STRESSES = [0.6, 0.7, 0.74, 0.76, 0.78, 0.82, 0.9]
@@ -76,12 +82,11 @@ def steady_flow(path):
 
 
 # --------------------------------------------------------------------------- 1. flow curve
-def hb(rate, sy, a, inv_beta):
-    return sy + a * rate ** inv_beta
+hb = analysis.herschel_bulkley  # Σ = Σ_y + A γ̇^(1/β), with inv_beta = 1/β
 
 
 def flow_curve(qs_sizes, qs_avalanches, name="flow_curve2d", with_qs=True):
-    sweep = ROOT / "runs" / name
+    sweep = RUNS_BASE / name
     if not (sweep / "sweep.json").exists():
         return {}
     info = json.loads((sweep / "sweep.json").read_text())
@@ -100,13 +105,11 @@ def flow_curve(qs_sizes, qs_avalanches, name="flow_curve2d", with_qs=True):
         rates = np.array(sorted(table[L]))
         pts = [combine(*zip(*table[L][g], strict=True)) for g in rates]
         y, e = np.array([p[0] for p in pts]), np.array([p[1] for p in pts])
-        popt, pcov = curve_fit(hb, rates, y, p0=(y[0] - 0.01, 0.3, 0.5), sigma=e, absolute_sigma=True, maxfev=20000)
-        perr = np.sqrt(np.diag(pcov))
-        chi2 = float(np.sum(((y - hb(rates, *popt)) / e) ** 2))
+        f = analysis.fit_herschel_bulkley(rates, y, e)
         out[L] = {"rates": rates.tolist(), "stress": y.tolist(), "sem": e.tolist(),
                   "seeds": len(table[L][rates[0]]),
-                  "fit": {"sigma_y": [popt[0], perr[0]], "A": [popt[1], perr[1]],
-                          "beta": [1.0 / popt[2], perr[2] / popt[2] ** 2], "chi2": chi2, "dof": int(rates.size - 3)}}
+                  "fit": {"sigma_y": [f["sigma_y"], f["sigma_y_err"]], "A": [f["A"], f["A_err"]],
+                          "beta": [f["beta"], f["beta_err"]], "chi2": f["chi2"], "dof": f["dof"]}}
     for L in (qs_sizes if with_qs else []):
         path = ensure(f"quasistatic_L{L}", "flow_curve2d.yaml",
                       [f"lattice.shape=[{L},{L}]", "driver={name: quasistatic, transient_strain: 1.0, "
@@ -239,6 +242,7 @@ def plot(fc, fl, cr, th, creep_L, thermal_L, path):
 
 
 def main():
+    global RUNS_BASE, RUNS
     ap = argparse.ArgumentParser()
     ap.add_argument("--qs-sizes", type=int, nargs="*", default=[32, 64, 128])
     ap.add_argument("--qs-avalanches", type=int, default=20000)
@@ -246,7 +250,13 @@ def main():
     ap.add_argument("--creep-L", type=int, default=32)
     ap.add_argument("--thermal-seeds", type=int, default=3)
     ap.add_argument("--thermal-L", type=int, default=32)
+    ap.add_argument("--runs", type=Path, default=RUNS_BASE,
+                    help="directory of the flow-curve sweeps (flow_curve2d, flow_curve2d_transient1); the runs made "
+                    "here go to RUNS/rheology (default: runs)")
+    ap.add_argument("--out", type=Path, default=OUT, help="where rheology.json and rheology.png go (default: docs/figures)")
     a = ap.parse_args()
+    RUNS_BASE, RUNS = a.runs.resolve(), a.runs.resolve() / "rheology"
+    a.out.mkdir(parents=True, exist_ok=True)
     fc = flow_curve(a.qs_sizes, a.qs_avalanches)
     fl = flow_curve([], 0, name="flow_curve2d_transient1", with_qs=False)
     cr = creep(a.creep_seeds, a.creep_L)
@@ -255,8 +265,8 @@ def main():
            "creep": {str(k): {kk: vv for kk, vv in v.items() if kk != "curves"} for k, v in cr.items()},
            "creep_L": a.creep_L, "creep_seeds": a.creep_seeds,
            "thermal": {str(k): v for k, v in th.items()}, "thermal_L": a.thermal_L, "thermal_seeds": a.thermal_seeds}
-    (OUT / "rheology.json").write_text(json.dumps(res, indent=1))
-    plot(fc, fl, cr, th, a.creep_L, a.thermal_L, OUT / "rheology.png")
+    (a.out / "rheology.json").write_text(json.dumps(res, indent=1))
+    plot(fc, fl, cr, th, a.creep_L, a.thermal_L, a.out / "rheology.png")
     def pm(v, digits=4):
         return f"{v[0]:.{digits}f} ± {v[1]:.{digits}f}"
 
