@@ -173,7 +173,7 @@ def _series_label(values: dict[str, Any]) -> str:
 
 
 def flow_curve_figure(summary: dict[str, Any]) -> Any:
-    """(a) the steady stress against the imposed strain rate with the Herschel–Bulkley fit of each series,
+    """The flow-curve figure: (a) the steady stress against the imposed strain rate with the Herschel–Bulkley fit of each series,
     (b) Σ − Σ_y against γ̇ on log axes (negative values on a linear inset), (c) the steady plastic strain
     rate against γ̇."""
     from .analysis import herschel_bulkley
@@ -254,7 +254,7 @@ def _flow_columns() -> tuple[str, ...]:
 
 
 def creep_figure(summary: dict[str, Any]) -> Any:
-    """(a) the plastic strain γ(t) of every run, coloured by imposed stress, arrests marked (x), (b) the steady
+    """The creep figure: (a) the plastic strain γ(t) of every run, coloured by imposed stress, arrests marked (x), (b) the steady
     plastic strain rate against the imposed stress, with the share of seeds that arrested."""
     from .interfaces import FLOW_ARREST, FLOW_CREEP
     from .layout import axis_label
