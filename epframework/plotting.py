@@ -120,8 +120,7 @@ def _grid(n: int, size: tuple[float, float] = (5.2, 3.9)) -> tuple[Any, list[Any
     cols = 1 if n == 1 else 2 if n <= 4 else 3
     rows = math.ceil(n / cols)
     fig = Figure(figsize=(size[0] * cols, size[1] * rows + 0.6))
-    axes = fig.subplots(rows, cols, squeeze=False).flat
-    axes = list(axes)
+    axes: list[Any] = list(fig.subplots(rows, cols, squeeze=False).flat)
     for ax in axes[n:]:
         ax.set_visible(False)
     return fig, axes[:n]
@@ -292,8 +291,8 @@ def creep_figure(summary: dict[str, Any]) -> Any:
                        textcoords="offset points")
     b.set(xlabel=axis_label("\\Sigma", cu) if ckey else "run",
           ylabel=axis_label("\\dot\\gamma_{\\mathrm{pl}}", "1/tau"))
-    for i, (ax, t) in enumerate(zip((a, b), ("creep: plastic strain", "steady plastic strain rate"))):
-        _letter(ax, i, t, "x: arrested" if i == 0 else "steady segments (none: arrested in the transient)")
+    for i, (ax, head) in enumerate(zip((a, b), ("creep: plastic strain", "steady plastic strain rate"))):
+        _letter(ax, i, head, "x: arrested" if i == 0 else "steady segments (none: arrested in the transient)")
         ax.grid(True, which="major", alpha=0.25)
         if ax.get_legend_handles_labels()[1]:
             ax.legend(fontsize=7)

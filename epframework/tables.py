@@ -182,13 +182,16 @@ def sweep_summary(directory: str | Path, skipped: list[str] | None = None, **kw:
     if len(controls) > 1:
         raise RunError(f"{directory}: the runs vary {' and '.join(k for k, _ in controls)} together: tabulate one "
                        "control per directory")
+    ckey: str | None
+    role: str | None
+    cunits: str | None
     if controls:
         ckey, (role, cunits) = controls[0]
     else:  # one value of the control (seeds only, or keys no plugin declares): the driver's own
         declared = [(f"{sec}.{fld}", c) for sec in ("driver", "rule") for fld in
                     ((scene.get(sec) or {}).keys() if isinstance(scene.get(sec), dict) else ())
                     if (c := control_of(f"{sec}.{fld}", scene)) is not None]
-        ckey, (role, cunits) = declared[0] if declared else (None, (None, None))
+        ckey, role, cunits = (declared[0][0], *declared[0][1]) if declared else (None, None, None)
     others = [k for k in keys if k != ckey]
     groups: dict[tuple, list[dict[str, Any]]] = {}
     for r in runs:
@@ -211,7 +214,7 @@ def sweep_summary(directory: str | Path, skipped: list[str] | None = None, **kw:
         rows.append(row)
     kind_name = KIND_OF_CONTROL.get(role, "time_driven") if role else "time_driven"
     fits = []
-    if kind_name == "flow_curve":
+    if kind_name == "flow_curve" and ckey:
         for values, rs in _series(rows, others):
             rates = [r[ckey] for r in rs]
             entry: dict[str, Any] = {"values": values}
