@@ -160,6 +160,8 @@ def fss_figure_object(table: dict[str, Any], title: str | None = None) -> Any:
         f = fits.get(k)
         text = f"${lab} \\sim N^{{{_exp(f['exponent'], f['err'])}}}$" if f else f"${lab}$"
         ok = np.isfinite(y) & (y > 0)  # a log panel: lower bars clipped above zero (plotting.log_yerr)
+        if not ok.all():  # a value the log axis cannot show is said, not dropped silently
+            text += f" ({int((~ok).sum())} sizes with no positive value not shown)"
         line = ax_n.errorbar(n[ok], y[ok], yerr=log_yerr(y[ok], e[ok])[0], fmt=m, label=text, **{**eb, "ms": 5})
         if f:  # the fitted power law through the geometric means of the points
             cst = np.exp(np.mean(np.log(y)) - f["exponent"] * np.mean(np.log(n)))
