@@ -331,8 +331,9 @@ def sweep_figures(directory: str | Path, **kw: Any) -> list[tuple[Any, str]]:
         out = []
         for one in series:
             tag = "_".join(f"{k}={_tag(v)}" for k, v in one["values"].items())
-            title = sweep_title(directory) + (f" ({tag})" if tag else "")
-            out.append((fss_figure_object({**one, "directory": str(directory)}, title=title), f"_{tag}" if tag else ""))
+            # the figure's title says what the sweep varied (sweep_title), after the series' values
+            out.append((fss_figure_object({**one, "directory": str(directory)}, title=tag.replace("_", ", ") or None),
+                        f"_{tag}" if tag else ""))
         return out
     makers = {"flow_curve": flow_curve_figure, "creep": creep_figure, "thermal": thermal_figure}
     if s["kind"] not in makers:
