@@ -167,7 +167,7 @@ def fss_figure_object(table: dict[str, Any], title: str | None = None) -> Any:
             cst = np.exp(np.mean(np.log(y)) - f["exponent"] * np.mean(np.log(n)))
             ax_n.plot(n, cst * n ** f["exponent"], "-", color=line[0].get_color(), lw=0.8)
     ax_n.set(xscale="log", yscale="log", xlabel="$N$ (sites)",
-             ylabel=", ".join(axis_label(v, u) for v, u in zip(names.values(), ("mu", "1/mu", "1/mu"))))
+             ylabel=", ".join(axis_label(v, u) for v, u in zip(names.values(), ("mu", "1/mu", "1/mu"), strict=True)))
     if n.size:  # ticks at the sizes run: no crowded minor labels on a short decade range
         ax_n.set_xticks(n, [f"{int(v)}" for v in n], rotation=30 if n.size > 4 else 0)
         ax_n.xaxis.set_minor_formatter(NullFormatter())

@@ -97,7 +97,7 @@ def draw_spec(ax: Any, spec: Any, means: dict[str, float] | None = None) -> None
             h = errorbars(ax, c.x, c.y, c.yerr, label=c.label, fmt="o-" if c.style == "steps" else "o", mfc="none")
             color = h[0].get_color()
         if c.marks:
-            mx, my = zip(*c.marks)
+            mx, my = zip(*c.marks, strict=True)
             ax.plot(mx, my, "x", color="k" if color is None else color, ms=8, mew=1.5, label=c.mark_label or None)
     styles = iter(["--", ":", "-."] * 4)
     vlines = list(spec.vlines)
@@ -147,7 +147,7 @@ def run_figure(path: str | Path) -> Any:
     means = {r: float(np.mean(inputs[r])) for r in FSS_ROLES if isinstance(inputs.get(r), np.ndarray)
              and inputs[r].ndim == 1 and inputs[r].size}
     fig, axes = _grid(len(specs))
-    for i, (ax, spec) in enumerate(zip(axes, specs)):
+    for i, (ax, spec) in enumerate(zip(axes, specs, strict=True)):
         draw_spec(ax, spec, means)
         _letter(ax, i, spec.title, spec.note)
     desc = (scene.get("description") or "").strip()
@@ -238,7 +238,7 @@ def flow_curve_figure(summary: dict[str, Any]) -> Any:
     titles = ("flow curve: steady mean stress",
               "Herschel–Bulkley: $\\Sigma - \\Sigma_y = A\\,\\dot\\gamma^{1/\\beta}$",
               "steady plastic strain rate")
-    for i, (ax, t) in enumerate(zip(panels, titles if fitted else titles[::2])):
+    for i, (ax, t) in enumerate(zip(panels, titles if fitted else titles[::2], strict=True)):
         _letter(ax, i, t)
         ax.grid(True, which="major", alpha=0.25)
         if ax.get_legend_handles_labels()[1]:
@@ -285,13 +285,13 @@ def creep_figure(summary: dict[str, Any]) -> Any:
     a.set(xlabel=axis_label("t", "tau"), ylabel=axis_label("\\gamma_{\\mathrm{pl}}", "1"))
     x = [row.get(ckey, i) for i, row in enumerate(rows)]
     errorbars(b, x, [r["plastic_rate"] for r in rows], [r["plastic_rate_err"] for r in rows], label="steady mean")
-    for xi, r in zip(x, rows):
+    for xi, r in zip(x, rows, strict=True):
         if isinstance(xi, (int, float)) and math.isfinite(r["plastic_rate"]):
             b.annotate(f"{r['arrested_seeds']} arr.", (xi, r["plastic_rate"]), fontsize=6, xytext=(3, 3),
                        textcoords="offset points")
     b.set(xlabel=axis_label("\\Sigma", cu) if ckey else "run",
           ylabel=axis_label("\\dot\\gamma_{\\mathrm{pl}}", "1/tau"))
-    for i, (ax, head) in enumerate(zip((a, b), ("creep: plastic strain", "steady plastic strain rate"))):
+    for i, (ax, head) in enumerate(zip((a, b), ("creep: plastic strain", "steady plastic strain rate"), strict=True)):
         _letter(ax, i, head, "x: arrested" if i == 0 else "steady segments (none: arrested in the transient)")
         ax.grid(True, which="major", alpha=0.25)
         if ax.get_legend_handles_labels()[1]:

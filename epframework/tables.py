@@ -323,8 +323,8 @@ def as_text(summary: dict[str, Any]) -> str:
     width = [max(len(h), *(len(b[i]) for b in body)) if body else len(h) for i, h in enumerate(head)]
     lines = [f"{summary['directory']}: {summary['kind'].replace('_', ' ')} sweep over "
              f"{', '.join(summary['keys']) or 'seeds only'} ({len(summary['rows'])} rows)"]
-    lines.append("  ".join(h.rjust(w) for h, w in zip(head, width)))
-    lines += ["  ".join(c.rjust(w) for c, w in zip(b, width)) for b in body]
+    lines.append("  ".join(h.rjust(w) for h, w in zip(head, width, strict=True)))
+    lines += ["  ".join(c.rjust(w) for c, w in zip(b, width, strict=True)) for b in body]
     for f in summary["fits"]:
         where = _label(f["values"]) or "all runs"
         if "why_no_fit" in f:

@@ -28,8 +28,8 @@ def valid(path):
 
 
 @pytest.mark.parametrize("suffix", [".png", ".pdf", ".svg"])
-@pytest.mark.parametrize("what", ["qs", "creep_run", pytest.param("fss", marks=pytest.mark.slow), "flow", "creep",
-                                  "thermal"])
+@pytest.mark.parametrize("what", ["qs", "creep_run", "fss", "flow", "creep", "thermal"])
+@pytest.mark.slow
 def test_each_kind_of_figure_writes_a_valid_file(runs, tmp_path, what, suffix):
     out = tmp_path / f"fig{suffix}"
     written = ep.plot(runs[what], out)
@@ -37,6 +37,7 @@ def test_each_kind_of_figure_writes_a_valid_file(runs, tmp_path, what, suffix):
     valid(out)
 
 
+@pytest.mark.slow
 def test_the_cli_and_result_plot(runs, tmp_path):
     r = CliRunner().invoke(main, ["plot", str(runs["qs"]), "-o", str(tmp_path / "a.png")])
     assert r.exit_code == 0, r.output
@@ -57,6 +58,7 @@ def _axes(fig):
     return [ax for ax in fig.get_axes() if ax.get_visible()]
 
 
+@pytest.mark.slow
 def test_a_run_has_the_panels_of_its_observables_lettered_with_units(runs):
     fig = run_figure(runs["qs"])
     titles = [ax.get_title(loc="left") for ax in _axes(fig)]
@@ -71,6 +73,7 @@ def test_a_run_has_the_panels_of_its_observables_lettered_with_units(runs):
     assert any("[1/τ]" in ax.get_ylabel() for ax in _axes(flow))
 
 
+@pytest.mark.slow
 def test_axis_labels_carry_units_never_internal_names(figures):
     for name, fig in figures.items():
         for ax in _axes(fig):
@@ -97,6 +100,7 @@ def _lower_ends(ax):
                 yield float(np.min(path.vertices[:, 1]))
 
 
+@pytest.mark.slow
 def test_no_lower_error_bar_at_or_below_zero_on_a_log_axis(figures):
     seen = 0
     for name, fig in figures.items():

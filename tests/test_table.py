@@ -37,7 +37,8 @@ def _same(json_value, csv_text):
     return csv_text == str(json_value)
 
 
-@pytest.mark.parametrize("what", [pytest.param("fss", marks=pytest.mark.slow), "flow", "creep", "thermal"])
+@pytest.mark.slow
+@pytest.mark.parametrize("what", ["fss", "flow", "creep", "thermal"])
 def test_json_and_csv_agree(runs, what):
     code, out = ep_table(runs[what], "--json")
     assert code == 0, out
@@ -48,13 +49,14 @@ def test_json_and_csv_agree(runs, what):
     header, body = lines[0], lines[1:]
     assert [h.split(" [")[0] for h in header] == table["columns"]
     assert len(body) == len(table["rows"]) >= 2
-    for row, line in zip(table["rows"], body):
-        for col, cell in zip(table["columns"], line):
+    for row, line in zip(table["rows"], body, strict=True):
+        for col, cell in zip(table["columns"], line, strict=True):
             assert _same(row[col], cell), (what, col, row[col], cell)
     code, text = ep_table(runs[what])
     assert code == 0 and len(text.strip().splitlines()) >= 1 + 1 + len(body)
 
 
+@pytest.mark.slow
 def test_each_protocol_is_recognized_by_its_control(runs):
     kinds = {k: sweep_summary(runs[k])["kind"] for k in ("flow", "creep", "thermal")}
     assert kinds == {"flow": "flow_curve", "creep": "creep", "thermal": "thermal"}
@@ -78,12 +80,13 @@ def test_a_quasistatic_sweep_gives_the_numbers_of_ep_fss(runs):
     s = sweep_summary(runs["fss"])
     fss = sweep_table(runs["fss"])
     assert s["kind"] == "fss" and s["keys"] == ["lattice.shape"]
-    for row, size in zip(s["rows"], fss["sizes"]):
+    for row, size in zip(s["rows"], fss["sizes"], strict=True):
         assert row["lattice.shape"] == size["shape"]
         for k in ("xmin", "xmin_err", "P0", "P_xmin", "theta_w"):
             assert row[k] == size[k] or (math.isnan(row[k]) and math.isnan(size[k]))
 
 
+@pytest.mark.slow
 def test_unrelated_runs_are_refused_in_one_line(runs, tmp_path):
     mixed = tmp_path / "mixed"
     mixed.mkdir()
