@@ -50,11 +50,17 @@ class Checkpointed(Protocol):
     wall_before: float
     stats_before: dict[str, float]
 
-    def labelled_observables(self) -> list[tuple[str, Observable]]: ...
+    def labelled_observables(self) -> list[tuple[str, Observable]]:
+        """The observables with the labels that name their groups and checkpoint entries."""
+        ...
 
-    def elapsed(self) -> float: ...
+    def elapsed(self) -> float:
+        """Wall-clock seconds of the run so far, sessions before this one included."""
+        ...
 
-    def engine_stats(self) -> dict[str, float]: ...
+    def engine_stats(self) -> dict[str, float]:
+        """The engine's counters summed over the sessions so far."""
+        ...
 
 log = logging.getLogger("epframework")
 

@@ -410,7 +410,7 @@ class PlotSpec:
 
 
 def kernel_kappa(op: Any) -> float | None:
-    """κ = −G_(q=0) of a lattice operator (the kernel's ``G_q`` at q = 0, so ``G_(q=0) = −κ``); None
+    """The κ of a lattice operator, −G_(q=0) (the kernel's ``G_q`` at q = 0, so ``G_(q=0) = −κ``); None
     for an operator without ``G_q`` (a walker system's kick sampler)."""
     gq = getattr(op, "gq", None)
     return None if gq is None else -float(np.asarray(gq).flat[0])
