@@ -1,16 +1,30 @@
 """Drivers (protocols)."""
 from __future__ import annotations
 
-from typing import Literal
+from typing import Literal, Optional
 
 import numpy as np
-from pydantic import Field, PositiveInt
+from pydantic import Field, PositiveFloat, PositiveInt, model_serializer
 
-from epframework.api import Driver, Load, PluginConfig, SceneError, pinned_sites
+from epframework.api import Driver, Load, PluginConfig, RunError, SceneError, pinned_sites
 
 #: the largest transient strain a quasistatic scene may ask for, in units of its mean threshold (each load
 #: adds at most about one threshold, usually far less; the paper-scale campaigns use 300 at most)
 MAX_TRANSIENT_THRESHOLDS = 1e4
+
+
+class PrepareConfig(PluginConfig):
+    """``driver.quasistatic.prepare``: a quench from a flowing state before the quasistatic protocol
+    (:mod:`ep_plugins.prepare`; docs/physics.md, Preparation by a quench from flow)."""
+    name: Literal["flow"] = "flow"
+    rate: PositiveFloat = Field(0.1, description="strain rate γ̇ of the flow (units of σ_th/τ): fast enough that the "
+                                "flow is homogeneous (no bands), slow enough that sites relax between yields")
+    strain: PositiveFloat = Field(5.0, le=1e3, description="loaded strain of the flow; every site has yielded after "
+                                  "about 4.5 at γ̇ = 0.1, independently of L")
+    sample_strain: PositiveFloat = Field(0.25, description="strain per segment of the flow (its duration "
+                                         "sample_strain/rate also sets the relaxation segments' length)")
+    dt: PositiveFloat = Field(0.01, le=0.1, description="forward-Euler step of the flow and relaxation (whatever "
+                              "numerics.scheme the avalanches use)")
 
 
 class QuasistaticConfig(PluginConfig):
@@ -30,6 +44,19 @@ class QuasistaticConfig(PluginConfig):
         "lattice.pinned excepted): the plastic activity has reached the whole lattice. Rules with the state "
         "array `eps`"
     )
+    prepare: Optional[PrepareConfig] = Field(
+        None, description="a preparation run before the quasistatic protocol: {name: flow, rate, strain}, a quench "
+        "from a flow at a finite strain rate (homogeneous, so every site yields within a strain that does not grow "
+        "with L), relaxed at zero rate; transient_strain then counts from its end. None: a cold start"
+    )
+
+    @model_serializer(mode="wrap")
+    def _without_unset_prepare(self, handler):
+        """Leave ``prepare: None`` out of the stored scene, so scenes without a preparation are stored as before."""
+        d = handler(self)
+        if isinstance(d, dict) and d.get("prepare", 0) is None:
+            del d["prepare"]
+        return d
 
 
 class Quasistatic(Driver):
@@ -42,6 +69,7 @@ class Quasistatic(Driver):
 
     Config = QuasistaticConfig
     needs = ("sigma",)
+    prep = None
 
     @classmethod
     def required_counters(cls, config):
@@ -55,6 +83,18 @@ class Quasistatic(Driver):
                              "have no clock); it runs under the kinetic Monte Carlo scheme of driver: stress")
         self.n_sites = ctx.n_sites
         self.all_yielded = False
+        if self.config.prepare is not None:
+            from .prepare import FlowPreparation
+
+            self.prep = FlowPreparation(rule, ctx, self.config.prepare.dt)
+            rule.timed = self.prep  # the rule runs the preparation's segments with it
+            c = ctx.state.counters
+            c.setdefault("prepare_phase", 0)  # 0 flow, 1 relaxation, 2 done (checkpointed with the counters)
+            c.setdefault("prepare_segments", 0)
+            c.setdefault("prepare_strain", 0.0)  # the loaded strain at the end of the preparation
+            c.setdefault("steady_strain", -1.0)  # the loaded strain at the first measured avalanche
+            ctx.state.add("eps_prepared", np.zeros(ctx.n_sites, dtype=np.float64), units="σ_th",
+                          description="plastic strain at the end of the preparation (driver.quasistatic.prepare)")
         if self.config.transient_all_yielded:
             if "eps" not in ctx.state:
                 raise SceneError(f"driver.quasistatic.transient_all_yielded: needs the plastic strain (state array "
@@ -77,20 +117,30 @@ class Quasistatic(Driver):
         """Whether the transient is over: ``strain`` ≥ ``transient_strain`` and, if set, ``failures`` ≥
         ``transient_failures_per_site × N`` and every free site has yielded."""
         c = state.counters
-        ok = c["strain"] >= self.config.transient_strain
+        if self.prep is not None and c["prepare_phase"] != 2:
+            return False
+        ok = c["strain"] - c.get("prepare_strain", 0.0) >= self.config.transient_strain
         tf = self.config.transient_failures_per_site
         if tf > 0.0:
             ok = ok and c.get("failures", 0) >= tf * self.n_sites
         if ok and self.config.transient_all_yielded and not self.all_yielded:
             # a function of the state (a resumed run decides the same); once true it stays true
             eps = state["eps"]
-            self.all_yielded = eps.size - int(np.count_nonzero(eps)) <= self.n_pinned
+            if self.prep is not None:  # yielded since the preparation
+                same = int(np.count_nonzero(eps == state["eps_prepared"]))
+            else:
+                same = eps.size - int(np.count_nonzero(eps))
+            self.all_yielded = same <= self.n_pinned
             ok = self.all_yielded
+        if ok and self.prep is not None and c["steady_strain"] < 0.0:
+            c["steady_strain"] = float(c["strain"])  # where the measurement starts (stored with the counters)
         return ok
 
     def load(self, state, rule) -> Load:
         """Add ``max(x_min, 0)`` to every stress (and to the counter ``strain``) and return the Load that triggers the
-        weakest site."""
+        weakest site. With ``prepare``: first the preparation's segments of flow and of relaxation."""
+        if self.prep is not None and state.counters["prepare_phase"] != 2:
+            return self.prepare_load(state, rule)
         steady = self.steady(state)
         x = rule.distances(state)
         k = int(np.argmin(x))
@@ -101,3 +151,30 @@ class Quasistatic(Driver):
             sigma += sigma.dtype.type(amount)
             state.counters["strain"] += amount
         return Load(amount=amount, trigger=k, steady=steady, x_min=xm)
+
+    def prepare_load(self, state, rule):
+        """The next segment of the preparation: flow at ``prepare.rate`` until the loaded strain reaches
+        ``prepare.strain``, then relaxation at zero rate until the system has arrested (no site active, none
+        above its threshold); then note the strain and the plastic strain at the end (``prepare_strain``,
+        ``eps_prepared``) and return the first quasistatic load. Decided from the state and the counters
+        alone, so a resumed run takes the same steps."""
+        from epframework.engine import TimedLoad
+
+        from .prepare import MAX_RELAX_SEGMENTS
+
+        p, c = self.config.prepare, state.counters
+        if c["prepare_phase"] == 0 and c["strain"] >= p.strain * (1.0 - 1e-12):
+            c["prepare_phase"] = 1
+            c["prepare_segments"] = 0
+        if c["prepare_phase"] == 1:
+            if not state["active"].any() and not bool(np.any(state["sigma"] > state["threshold"])):
+                c["prepare_phase"] = 2
+                c["prepare_strain"] = float(c["strain"])
+                state["eps_prepared"][:] = state["eps"]
+                return self.load(state, rule)
+            if c["prepare_segments"] >= MAX_RELAX_SEGMENTS:
+                raise RunError("driver.quasistatic.prepare: the relaxation after the flow has not arrested within "
+                               f"{MAX_RELAX_SEGMENTS} segments")
+        c["prepare_segments"] += 1
+        rate = p.rate if c["prepare_phase"] == 0 else 0.0
+        return TimedLoad(amount=0.0, trigger=-1, steady=False, rate=rate, duration=p.sample_strain / p.rate)
