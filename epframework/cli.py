@@ -299,6 +299,12 @@ def fss(ctx: click.Context, directory: str, as_json: bool, plot: str | None, the
         for line in skipped:
             click.echo(f"[ep fss] {line}", err=True)
         series = table["series"] if by else [{"values": {}, **table}]
+        from .steady import table_warning
+
+        for s in series:
+            w = table_warning(s)
+            if w:
+                click.echo(f"[ep fss] {w}", err=True)
         if plot:
             for s in series:
                 out, title = plot, directory

@@ -172,7 +172,12 @@ def fss_figure(table: dict[str, Any], out: str | Path, title: str | None = None,
     seeds = {s["seeds"] for s in sizes}
     note = ("error bars: spread between seeds (standard error); P(x) bins where it exceeds the value not shown"
             if min(seeds, default=1) >= 2 else "single seed: no error bars on P(x) and P(S)")
-    fig.suptitle(f"{title}\n({note})" if title else note, fontsize=11)
+    from .steady import table_warning
+
+    warning = table_warning(table)  # one line in red under the title when a size is not in its steady state
+    head = f"{title}\n({note})" if title else note
+    fig.suptitle(head + (f"\n{warning}" if warning else ""), fontsize=11 if not warning else 9,
+                 color="black" if not warning else "darkred")
     fig.tight_layout()
     fig.savefig(out, dpi=dpi)
     return str(out)

@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 
 from .analysis import block_means, block_sem, fit_power_law, fit_tau_mle, plane_share
+from .steady import halves_z
 from .storage import read_run, read_run_checked
 
 
@@ -77,18 +78,22 @@ def run_record(path: str | Path) -> dict[str, Any]:
         if "observables/avalanches/size" in f:
             obs["avalanches"] = {"size": np.asarray(f["observables/avalanches/size"][()])}
         eps = f["checkpoint/state/eps"][()] if "checkpoint/state/eps" in f else None
+        # a prepared run (driver.quasistatic.prepare): the sites that have not yielded since the preparation
+        prepared = f["checkpoint/state/eps_prepared"][()] if "checkpoint/state/eps_prepared" in f else None
         wall = float(f["checkpoint"].attrs.get("wall_s", np.nan)) if "checkpoint" in f else float("nan")
     shape = json.loads(scene)["lattice"]["shape"]
     # sites whose plastic strain is still exactly zero at the end: they never yielded, so the run has not
     # forgotten its initial state there (plastic strain that stays in bands of the kernel's soft
     # directions leaves most of a large lattice untouched after a few units of strain)
-    never = float(np.mean(eps == 0.0)) if eps is not None and eps.size else float("nan")
+    never = float(np.mean(eps == (0.0 if prepared is None else prepared))) if eps is not None and eps.size \
+        else float("nan")
     planes = plane_share(np.reshape(eps, shape)) if eps is not None and eps.size == int(np.prod(shape)) else float("nan")
     blocks = np.array(block_means(x, 10))
     drift = float((blocks[-3:].mean() - blocks[:3].mean()) / x.mean()) if blocks.size == 10 else float("nan")
     return {"format": RECORD_FORMAT, "source": Path(path).name, "scene": scene, "wall_s": wall,
             "avalanches": int(x.size), "xmin": float(x.mean()), "xmin_err": block_sem(x), "xmin_drift": drift,
-            "never_yielded": never, "plane_share": planes, "observables": obs}
+            "never_yielded": never, "plane_share": planes, "observables": obs,
+            "never_yielded_since": "start" if prepared is None else "preparation", "xmin_halves_z": halves_z(x)}
 
 
 def write_record(record: dict[str, Any], path: str | Path) -> None:
@@ -136,6 +141,9 @@ def read_record(path: str | Path) -> dict[str, Any]:
         out = {**r, "observables": obs, "scene": str(r["scene"]), "avalanches": int(r["avalanches"])}
         for k in ("wall_s", "xmin", "xmin_err", "xmin_drift", "never_yielded", "plane_share"):
             out[k] = float("nan") if r[k] is None else float(r[k])
+        z = r.get("xmin_halves_z")  # records written before the steady-state checks lack it
+        out["xmin_halves_z"] = float("nan") if z is None else float(z)
+        out["never_yielded_since"] = str(r.get("never_yielded_since", "start"))
         scene = json.loads(out["scene"])
         shape, _ = scene["lattice"]["shape"], scene["seed"]
         if not (isinstance(shape, list) and shape and all(type(n) is int and n > 0 for n in shape)):
@@ -183,7 +191,8 @@ def run_metrics(run: str | Path | dict[str, Any], p0_window: tuple[float, float]
     return {"path": str(run) if not isinstance(run, dict) else rec["source"], "shape": shape,
             "N": int(np.prod(shape)), "seed": scene["seed"], "xmin_drift": rec["xmin_drift"],
             "never_yielded": rec["never_yielded"], "plane_share": rec["plane_share"],
-            "avalanches": rec["avalanches"], "xmin": xm, "xmin_err": rec["xmin_err"], "P0": p0, "P0_err": p0e,
+            "never_yielded_since": rec.get("never_yielded_since", "start"),
+            "xmin_halves_z": rec.get("xmin_halves_z", float("nan")), "avalanches": rec["avalanches"], "xmin": xm, "xmin_err": rec["xmin_err"], "P0": p0, "P0_err": p0e,
             "P_xmin": px, "P_xmin_err": pxe, "theta": theta, "theta_err": theta_err,
             "theta_range": [lo, hi], "x": centre.tolist(), "P": dens.tolist(),
             "S_mean": float(sizes.mean()) if sizes.size else float("nan"),
@@ -430,6 +439,10 @@ def _series_table(runs_in: list[Path | dict[str, Any]], **kw: Any) -> dict[str, 
         # disagree beyond their own error bars — transient not over, or quenched disorder)
         row["xmin_drift_max"] = float(max(abs(r["xmin_drift"]) for r in rs))
         row["never_yielded_max"] = float(max(r["never_yielded"] for r in rs))
+        row["never_yielded_since"] = "preparation" if all(r.get("never_yielded_since") == "preparation"
+                                                          for r in rs) else "start"
+        zs = np.array([r.get("xmin_halves_z", np.nan) for r in rs], dtype=float)
+        row["xmin_halves_z_max"] = float(np.nanmax(zs)) if np.isfinite(zs).any() else float("nan")
         shares = np.array([r.get("plane_share", np.nan) for r in rs])
         row["plane_share_max"] = float(np.nanmax(shares)) if np.isfinite(shares).any() else float("nan")
         if len(rs) >= 2:

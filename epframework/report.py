@@ -51,6 +51,9 @@ def summarize_run(path: str, registry: Any = None) -> dict[str, Any]:
                 info["observables"][name] = {"datasets": sorted(g.keys()), "note": f"plugin {plugin!r} not installed"}
                 continue
             info["observables"][name] = cls.summarize(g)
+        from .steady import run_checks
+
+        info["steady"] = run_checks(f)
         has_hist = "distance_histogram" in f["observables"] and "samples" in f["observables/distance_histogram"]
         has_xmin = "xmin" in f["observables"] and f["observables/xmin"].get("x_min") is not None \
             and f["observables/xmin/x_min"].shape[0] > 0
@@ -106,6 +109,9 @@ def format_summary(info: dict[str, Any]) -> str:
                  f"θ not fitted (fewer than 3 filled bins in x in [{th['range'][0]:.3g}, {th['range'][1]:.3g}])")
         lines.append(f"  P(x): P0 = {_num(dm['P0']['value'], dm['P0']['err'])} ({dm['P0']['window']}), "
                      f"P(<x_min>) = {_num(dm['P_xmin']['value'], dm['P_xmin']['err'])}, {theta}; Poisson errors")
+    warning = (info.get("steady") or {}).get("warning")
+    if warning and info.get("complete", True):
+        lines.append(f"  {warning}")
     if not info.get("complete", True):
         lines.append(f"  status: incomplete, checkpoint at avalanche {info.get('checkpoint_avalanches')} "
                      f"(continue with: ep run --resume {info['path']}; histograms are written at the end)")

@@ -147,7 +147,15 @@ class Result:
         """The numbers ``ep show`` prints, with error bars: the same object as ``ep show RUN --json``."""
         from .report import summarize_run
 
-        return summarize_run(str(self.path))
+        info = summarize_run(str(self.path))
+        warning = (info.get("steady") or {}).get("warning")
+        if warning and info.get("complete", True):
+            import warnings
+
+            from .steady import SteadyStateWarning
+
+            warnings.warn(f"{self.path}: {warning}", SteadyStateWarning, stacklevel=2)
+        return info
 
     def to_xarray(self) -> Any:
         """The run as an ``xarray.Dataset`` with named dimensions, coordinates, units and descriptions.
@@ -296,6 +304,13 @@ def fss(directory: str | Path, plot: str | Path | None = None, title: str | None
     from .fss import sweep_table
 
     table = sweep_table(directory, **kw)
+    from .steady import SteadyStateWarning, table_warning
+
+    warning = table_warning(table)
+    if warning:
+        import warnings
+
+        warnings.warn(f"{directory}: {warning}", SteadyStateWarning, stacklevel=2)
     if plot is not None:
         from .figures import fss_figure
 
