@@ -5,7 +5,7 @@
 # A longer transient is a new scene, so these runs have their own output_dir and ep fss is run on both
 # directories' summaries separately.
 scene: ../picard2d.yaml
-set: {driver.avalanches: 10000, driver.transient_strain: 120.0}
+set: {driver.avalanches: 10000, driver.transient_strain: 120.0, driver.prepare: null, driver.transient_all_yielded: false}  # a cold start
 grid:
   lattice.shape: [[512, 512]]
   seed: [1, 2, 3]

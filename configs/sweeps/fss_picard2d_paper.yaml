@@ -6,7 +6,7 @@
 # L = 512 needs a transient of about 80 or more (about 9 CPU-h per run): fss_picard2d_512_paper.yaml.
 # Check the steady state in ep fss: never_yielded_max 0, xmin_drift_max small, xmin_seed_chi2 ~ 1.
 scene: ../picard2d.yaml
-set: {driver.avalanches: 10000, driver.transient_strain: 60.0}
+set: {driver.avalanches: 10000, driver.transient_strain: 60.0, driver.prepare: null, driver.transient_all_yielded: false}  # a cold start
 grid:
   lattice.shape: [[16, 16], [32, 32], [64, 64], [128, 128], [256, 256]]
   seed: [1, 2, 3]

@@ -41,6 +41,7 @@ def main() -> None:
     if not run.exists():
         subprocess.run([sys.executable, "-m", "epframework.cli", "run", str(ROOT / "configs/picard2d.yaml"), "-q",
                         "-o", str(run), "--set", f"lattice.shape=[{a.L}, {a.L}]", "--set", "driver.transient_strain=3.0",
+                        "--set", "driver.prepare=null", "--set", "driver.transient_all_yielded=false",
                         "--set", f"driver.avalanches={a.avalanches}"], check=True,
                        env={**os.environ, "NUMBA_NUM_THREADS": os.environ.get("NUMBA_NUM_THREADS", "1")})
     with h5py.File(run) as f:

@@ -42,6 +42,7 @@ def trace(L: int, strain_max: float, every: float, seed: int = 1, scene_file: Pa
     out.parent.mkdir(parents=True, exist_ok=True)
     scene = load_scene(scene_file,
                        [f"lattice.shape={[L] * dim}", "driver.transient_strain=0", "driver.avalanches=100000000",
+                        "driver.prepare=null", "driver.transient_all_yielded=false",  # a cold start
                         f"seed={seed}", f"output.path={out}", "observables=[]"])
     rows: list[dict] = []
     acc = {"next": every, "t0": time.perf_counter()}
