@@ -81,6 +81,13 @@ def run_record(path: str | Path) -> dict[str, Any]:
         # a prepared run (driver.quasistatic.prepare): the sites that have not yielded since the preparation
         prepared = f["checkpoint/state/eps_prepared"][()] if "checkpoint/state/eps_prepared" in f else None
         wall = float(f["checkpoint"].attrs.get("wall_s", np.nan)) if "checkpoint" in f else float("nan")
+        counters = json.loads(f["checkpoint"].attrs["counters"]) if "checkpoint" in f else {}
+        stress = float("nan"), float("nan")  # the flow stress: mean stress after the measured avalanches
+        if "observables/stress/stress" in f and "observables/stress/steady" in f:
+            sig = np.asarray(f["observables/stress/stress"][()], dtype=np.float64)
+            st = np.asarray(f["observables/stress/steady"][()]).astype(bool)
+            if sig.size == st.size and st.any():
+                stress = float(sig[st].mean()), block_sem(sig[st])
     shape = json.loads(scene)["lattice"]["shape"]
     # sites whose plastic strain is still exactly zero at the end: they never yielded, so the run has not
     # forgotten its initial state there (plastic strain that stays in bands of the kernel's soft
@@ -93,7 +100,12 @@ def run_record(path: str | Path) -> dict[str, Any]:
     return {"format": RECORD_FORMAT, "source": Path(path).name, "scene": scene, "wall_s": wall,
             "avalanches": int(x.size), "xmin": float(x.mean()), "xmin_err": block_sem(x), "xmin_drift": drift,
             "never_yielded": never, "plane_share": planes, "observables": obs,
-            "never_yielded_since": "start" if prepared is None else "preparation", "xmin_halves_z": halves_z(x)}
+            "never_yielded_since": "start" if prepared is None else "preparation", "xmin_halves_z": halves_z(x),
+            "stress_mean": stress[0], "stress_err": stress[1],
+            "eps_cv": float(np.std(eps) / np.mean(eps)) if eps is not None and eps.size and np.mean(eps) > 0
+            else float("nan"),
+            "strain": float(counters.get("strain", np.nan)), "prepare_strain": counters.get("prepare_strain"),
+            "steady_strain": counters.get("steady_strain")}
 
 
 def write_record(record: dict[str, Any], path: str | Path) -> None:
