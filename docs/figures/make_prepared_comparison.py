@@ -119,7 +119,7 @@ def compare(records_dir: Path = RECORDS) -> dict:
         # one prepared seed: its errors are Poisson errors of correlated snapshots (lower bounds): listed, not tested
         enough = s["seeds"] >= 2
 
-        def add(name, a, ea, b, eb, tested=True):
+        def add(name, a, ea, b, eb, tested=True, q=q, enough=enough):
             z = (a - b) / math.hypot(ea, eb) if all(map(math.isfinite, (a, ea, b, eb))) and math.hypot(ea, eb) > 0 \
                 else float("nan")
             tested = tested and enough and math.isfinite(z)
@@ -218,7 +218,7 @@ def flow_scan(sizes: list[int], strain: float = 6.0, rate: float = 0.1, every: f
         rows = []
         t0 = time.process_time()
 
-        def progress(sim):
+        def progress(sim, rows=rows, t0=t0):
             st = sim.state
             rows.append({"strain": float(st.counters["strain"]), "never_yielded": float(np.mean(st["eps"] == 0.0)),
                          "stress": float(np.mean(st["sigma"], dtype=np.float64)), "cpu_s": time.process_time() - t0})
