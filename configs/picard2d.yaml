@@ -7,7 +7,16 @@ lattice:
   initial_std: 0.1
 kernel: {name: eshelby, kappa: 1.0}
 rule: {name: picard, tau_on: 1.0, tau_off: 1.0, sigma_th: 1.0}
-driver: {name: quasistatic, transient_strain: 3.0, avalanches: 20000}
+# From a cold start every site has yielded only after a loaded strain of about 0.17 L (11 at L = 64): the
+# run is prepared by a quench from flow instead (a strain of 5 at the strain rate 0.1, then relaxed), and
+# measures once a further strain of 3 has passed and every site has yielded again since the preparation
+# (docs/physics.md, Preparation by a quench from flow). driver.prepare: null gives the cold start.
+driver:
+  name: quasistatic
+  transient_strain: 3.0
+  transient_all_yielded: true
+  prepare: {name: flow, rate: 0.1, strain: 5.0}
+  avalanches: 20000
 observables:
   - {name: xmin}
   - {name: distance_histogram}

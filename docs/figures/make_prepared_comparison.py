@@ -187,10 +187,14 @@ def plot(res: dict, out: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(8, 4.5))
+    names = [q["quantity"] for q in res["sizes"][0]["quantities"] if math.isfinite(q["z"]) or q["tested"]]
     for i, s in enumerate(res["sizes"]):
-        qs = [q for q in s["quantities"] if q["tested"]]
-        ax.plot([q["z"] for q in qs], np.arange(len(qs)) + 0.15 * i, "o", label=f"L = {s['shape'][0]}")
-        ax.set_yticks(np.arange(len(qs)), [q["quantity"] for q in qs], fontsize=7)
+        for tested in (True, False):  # filled: tested; open: listed only (one seed: lower-bound errors)
+            qs = [q for q in s["quantities"] if q["quantity"] in names and math.isfinite(q["z"]) and q["tested"] == tested]
+            ax.plot([q["z"] for q in qs], [names.index(q["quantity"]) + 0.15 * i for q in qs], "o",
+                    color=f"C{i}", mfc=f"C{i}" if tested else "none",
+                    label=f"L = {s['shape'][0]}" + ("" if tested else " (not tested)") if qs else None)
+    ax.set_yticks(np.arange(len(names)), names, fontsize=7)
     ax.axvspan(-Z_MAX, Z_MAX, color="0.9")
     ax.axvline(0, color="k", lw=0.5)
     ax.set_xlabel("z = (prepared − transient 60) / combined error")
