@@ -116,8 +116,9 @@ def compare(records_dir: Path = RECORDS) -> dict:
             continue
         r = ref[shape]
         q = []
-        # one prepared seed: its errors are Poisson errors of correlated snapshots (lower bounds): listed, not tested
-        enough = s["seeds"] >= 2
+        # fewer than 3 prepared seeds: one seed's errors are Poisson and block errors of correlated snapshots
+        # (lower bounds), two seeds' spread has one degree of freedom: listed, not tested
+        enough = s["seeds"] >= 3
 
         def add(name, a, ea, b, eb, tested=True, q=q, enough=enough):
             z = (a - b) / math.hypot(ea, eb) if all(map(math.isfinite, (a, ea, b, eb))) and math.hypot(ea, eb) > 0 \
