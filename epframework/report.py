@@ -54,6 +54,11 @@ def summarize_run(path: str, registry: Any = None) -> dict[str, Any]:
         from .steady import run_checks
 
         info["steady"] = run_checks(f)
+        prep = info["scene"].get("driver", {}).get("prepare")
+        if prep and "checkpoint" in f:  # driver.quasistatic.prepare: where the preparation and the measurement began
+            c = json.loads(f["checkpoint"].attrs["counters"])
+            info["preparation"] = {**prep, "prepare_strain": c.get("prepare_strain"),
+                                   "steady_strain": c.get("steady_strain")}
         has_hist = "distance_histogram" in f["observables"] and "samples" in f["observables/distance_histogram"]
         has_xmin = "xmin" in f["observables"] and f["observables/xmin"].get("x_min") is not None \
             and f["observables/xmin/x_min"].shape[0] > 0
@@ -109,6 +114,12 @@ def format_summary(info: dict[str, Any]) -> str:
                  f"θ not fitted (fewer than 3 filled bins in x in [{th['range'][0]:.3g}, {th['range'][1]:.3g}])")
         lines.append(f"  P(x): P0 = {_num(dm['P0']['value'], dm['P0']['err'])} ({dm['P0']['window']}), "
                      f"P(<x_min>) = {_num(dm['P_xmin']['value'], dm['P_xmin']['err'])}, {theta}; Poisson errors")
+    pr = info.get("preparation")
+    if pr and pr.get("prepare_strain") is not None:
+        start = pr.get("steady_strain")
+        when = (f"measured from a loaded strain of {start:.4g} ({start - pr['prepare_strain']:.3g} after it)"
+                if start is not None and start >= 0 else "measurement not started")
+        lines.append(f"  preparation: flow at rate {pr['rate']:g} to a strain of {pr['prepare_strain']:.4g}, relaxed; {when}")
     warning = (info.get("steady") or {}).get("warning")
     if warning and info.get("complete", True):
         lines.append(f"  {warning}")

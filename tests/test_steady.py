@@ -72,6 +72,7 @@ def test_prepared_run_does_not_warn(runs):
         assert st["since"] == "preparation" and st["never_yielded"] == 0.0
         assert st["xmin_halves_z"] < 3.0 and st["stress_halves_z"] < 3.0
         assert st["warning"] is None
+        assert "preparation: flow at rate 0.1 to a strain of 5" in format_summary(summarize_run(str(path)))
         with warnings.catch_warnings():
             warnings.simplefilter("error", SteadyStateWarning)
             Result(path).summary()
