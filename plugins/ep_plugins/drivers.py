@@ -20,7 +20,7 @@ class PrepareConfig(PluginConfig):
     rate: PositiveFloat = Field(0.1, description="strain rate γ̇ of the flow (units of σ_th/τ): fast enough that the "
                                 "flow is homogeneous (no bands), slow enough that sites relax between yields")
     strain: PositiveFloat = Field(5.0, le=1e3, description="loaded strain of the flow; at γ̇ = 0.1 every site has "
-                                  "yielded after 3.75-5.25 at L = 64-512 (growing like log L)")
+                                  "yielded after 3.75-5.25 at L = 64-1024 (growing like log L)")
     sample_strain: PositiveFloat = Field(0.25, description="strain per segment of the flow (its duration "
                                          "sample_strain/rate also sets the relaxation segments' length)")
     dt: PositiveFloat = Field(0.01, le=0.1, description="forward-Euler step of the flow and relaxation (whatever "
