@@ -43,6 +43,7 @@ import numpy as np
 
 from .analysis import block_means, block_sem, fit_power_law, fit_tau_mle, plane_share
 from .interfaces import FSS_HISTOGRAM, FSS_SIZES, FSS_XMIN, Observable
+from .steady import halves_z
 from .storage import read_run, read_run_checked
 
 
@@ -111,18 +112,34 @@ def run_record(path: str | Path) -> dict[str, Any]:
             if kept:
                 obs[label] = kept
         eps = f["checkpoint/state/eps"][()] if "checkpoint/state/eps" in f else None
+        # a prepared run (driver.quasistatic.prepare): the sites that have not yielded since the preparation
+        prepared = f["checkpoint/state/eps_prepared"][()] if "checkpoint/state/eps_prepared" in f else None
         wall = float(f["checkpoint"].attrs.get("wall_s", np.nan)) if "checkpoint" in f else float("nan")
+        counters = json.loads(f["checkpoint"].attrs["counters"]) if "checkpoint" in f else {}
+        stress = float("nan"), float("nan")  # the flow stress: mean stress after the measured avalanches
+        if "observables/stress/stress" in f and "observables/stress/steady" in f:
+            sig = np.asarray(f["observables/stress/stress"][()], dtype=np.float64)
+            st = np.asarray(f["observables/stress/steady"][()]).astype(bool)
+            if sig.size == st.size and st.any():
+                stress = float(sig[st].mean()), block_sem(sig[st])
     shape = json.loads(scene)["lattice"]["shape"]
     # sites whose plastic strain is still exactly zero at the end: they never yielded, so the run has not
     # forgotten its initial state there (plastic strain that stays in bands of the kernel's soft
     # directions leaves most of a large lattice untouched after a few units of strain)
-    never = float(np.mean(eps == 0.0)) if eps is not None and eps.size else float("nan")
+    never = float(np.mean(eps == (0.0 if prepared is None else prepared))) if eps is not None and eps.size \
+        else float("nan")
     planes = plane_share(np.reshape(eps, shape)) if eps is not None and eps.size == int(np.prod(shape)) else float("nan")
     blocks = np.array(block_means(x, 10))
     drift = float((blocks[-3:].mean() - blocks[:3].mean()) / x.mean()) if blocks.size == 10 else float("nan")
     return {"format": RECORD_FORMAT, "source": Path(path).name, "scene": scene, "wall_s": wall,
             "avalanches": int(x.size), "xmin": float(x.mean()), "xmin_err": block_sem(x), "xmin_drift": drift,
-            "never_yielded": never, "plane_share": planes, "observables": obs}
+            "never_yielded": never, "plane_share": planes, "observables": obs,
+            "never_yielded_since": "start" if prepared is None else "preparation", "xmin_halves_z": halves_z(x),
+            "stress_mean": stress[0], "stress_err": stress[1],
+            "eps_cv": float(np.std(eps) / np.mean(eps)) if eps is not None and eps.size and np.mean(eps) > 0
+            else float("nan"),
+            "strain": float(counters.get("strain", np.nan)), "prepare_strain": counters.get("prepare_strain"),
+            "steady_strain": counters.get("steady_strain")}
 
 
 def _check_inputs(inputs: dict[str, Any]) -> None:
@@ -196,6 +213,9 @@ def read_record(path: str | Path) -> dict[str, Any]:
             raise ValueError(f"xmin {r['xmin']!r} is not a finite positive number")
         if not (math.isfinite(out["xmin_err"]) and out["xmin_err"] >= 0):
             raise ValueError(f"xmin_err {r['xmin_err']!r} is not a finite number ≥ 0")
+        z = r.get("xmin_halves_z")  # records written before the steady-state checks lack it
+        out["xmin_halves_z"] = float("nan") if z is None else float(z)
+        out["never_yielded_since"] = str(r.get("never_yielded_since", "start"))
         shape, seed = scene["lattice"]["shape"], scene["seed"]
         if not (isinstance(shape, list) and shape and all(type(n) is int and n > 0 for n in shape)):
             raise ValueError(f"lattice.shape {shape!r} is not a list of positive integers")
@@ -243,7 +263,8 @@ def run_metrics(run: str | Path | dict[str, Any], p0_window: tuple[float, float]
     return {"path": str(run) if not isinstance(run, dict) else rec["source"], "shape": shape,
             "N": int(np.prod(shape)), "seed": scene["seed"], "xmin_drift": rec["xmin_drift"],
             "never_yielded": rec["never_yielded"], "plane_share": rec["plane_share"],
-            "avalanches": rec["avalanches"], "xmin": xm, "xmin_err": rec["xmin_err"], "P0": p0, "P0_err": p0e,
+            "never_yielded_since": rec.get("never_yielded_since", "start"),
+            "xmin_halves_z": rec.get("xmin_halves_z", float("nan")), "avalanches": rec["avalanches"], "xmin": xm, "xmin_err": rec["xmin_err"], "P0": p0, "P0_err": p0e,
             "P_xmin": px, "P_xmin_err": pxe, "theta": theta, "theta_err": theta_err,
             "theta_range": [lo, hi], "x": centre.tolist(), "P": dens.tolist(),
             "S_mean": float(sizes.mean()) if sizes.size else float("nan"),
@@ -537,6 +558,10 @@ def _series_table(runs_in: list[Path | dict[str, Any]], **kw: Any) -> dict[str, 
         # disagree beyond their own error bars — transient not over, or quenched disorder)
         row["xmin_drift_max"] = float(max(abs(r["xmin_drift"]) for r in rs))
         row["never_yielded_max"] = float(max(r["never_yielded"] for r in rs))
+        row["never_yielded_since"] = "preparation" if all(r.get("never_yielded_since") == "preparation"
+                                                          for r in rs) else "start"
+        zs = np.array([r.get("xmin_halves_z", np.nan) for r in rs], dtype=float)
+        row["xmin_halves_z_max"] = float(np.nanmax(zs)) if np.isfinite(zs).any() else float("nan")
         shares = np.array([r.get("plane_share", np.nan) for r in rs])
         row["plane_share_max"] = float(np.nanmax(shares)) if np.isfinite(shares).any() else float("nan")
         if len(rs) >= 2:
