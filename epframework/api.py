@@ -14,6 +14,7 @@ from .interfaces import (  # noqa: F401
     FLOW_STRESS,
     FSS_HISTOGRAM,
     FSS_SIZES,
+    FSS_STRESS,
     FSS_XMIN,
     ActivationRule,
     Curve,

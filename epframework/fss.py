@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 
 from .analysis import block_means, block_sem, fit_power_law, fit_tau_mle, plane_share
-from .interfaces import FSS_HISTOGRAM, FSS_SIZES, FSS_XMIN, Observable
+from .interfaces import FSS_HISTOGRAM, FSS_SIZES, FSS_STRESS, FSS_XMIN, Observable
 from .steady import halves_z
 from .storage import read_run, read_run_checked
 
@@ -117,11 +117,9 @@ def run_record(path: str | Path) -> dict[str, Any]:
         wall = float(f["checkpoint"].attrs.get("wall_s", np.nan)) if "checkpoint" in f else float("nan")
         counters = json.loads(f["checkpoint"].attrs["counters"]) if "checkpoint" in f else {}
         stress = float("nan"), float("nan")  # the flow stress: mean stress after the measured avalanches
-        if "observables/stress/stress" in f and "observables/stress/steady" in f:
-            sig = np.asarray(f["observables/stress/stress"][()], dtype=np.float64)
-            st = np.asarray(f["observables/stress/steady"][()]).astype(bool)
-            if sig.size == st.size and st.any():
-                stress = float(sig[st].mean()), block_sem(sig[st])
+        sig = np.asarray(fss_inputs(groups, classes).get(FSS_STRESS, ()), dtype=np.float64)
+        if sig.size:
+            stress = float(sig.mean()), block_sem(sig)
     shape = json.loads(scene)["lattice"]["shape"]
     # sites whose plastic strain is still exactly zero at the end: they never yielded, so the run has not
     # forgotten its initial state there (plastic strain that stays in bands of the kernel's soft

@@ -309,7 +309,8 @@ class Observable(Plugin):
         """What the finite-size-scaling analysis takes from this observable, by role (:data:`FSS_ROLES`):
         ``FSS_XMIN``: the 1-d series of ``x_min`` before each measured load; ``FSS_HISTOGRAM``:
         ``(edges, counts, samples)``, the distances ``x_i`` counted on log-spaced bins and the number of
-        values counted; ``FSS_SIZES``: the 1-d avalanche sizes. ``data`` is the stored group, a run
+        values counted; ``FSS_SIZES``: the 1-d avalanche sizes; ``FSS_STRESS``: the 1-d mean stress after
+        each measured avalanche (the flow stress of a run record). ``data`` is the stored group, a run
         record's copy of the :attr:`pooled` datasets, or what :meth:`merge` made of several; a role
         whose datasets are absent is left out. Default: none."""
         return {}
@@ -354,7 +355,8 @@ class Observable(Plugin):
 FSS_XMIN = "xmin_series"
 FSS_HISTOGRAM = "x_histogram"
 FSS_SIZES = "avalanche_sizes"
-FSS_ROLES = (FSS_XMIN, FSS_HISTOGRAM, FSS_SIZES)
+FSS_STRESS = "steady_stress_series"  # the mean stress after each measured avalanche (the flow stress's samples)
+FSS_ROLES = (FSS_XMIN, FSS_HISTOGRAM, FSS_SIZES, FSS_STRESS)
 
 #: the roles of :meth:`Observable.flow_inputs`
 FLOW_STRESS = "steady_mean_stress"

@@ -56,14 +56,14 @@ def summarize_run(path: str, registry: Any = None) -> dict[str, Any]:
             info["observables"][name] = cls.summarize(g)
         from .steady import run_checks
 
-        info["steady"] = run_checks(f)
+        groups = f["observables"]
+        inputs = fss_inputs(groups, observable_classes(info["scene"], list(groups), reg))
+        info["steady_state"] = run_checks(f, inputs)
         prep = info["scene"].get("driver", {}).get("prepare")
         if prep and "checkpoint" in f:  # driver.quasistatic.prepare: where the preparation and the measurement began
             c = json.loads(f["checkpoint"].attrs["counters"])
             info["preparation"] = {**prep, "prepare_strain": c.get("prepare_strain"),
                                    "steady_strain": c.get("steady_strain")}
-        groups = f["observables"]
-        inputs = fss_inputs(groups, observable_classes(info["scene"], list(groups), reg))
         # the P(x) metrics need a finished histogram of x and a non-empty x_min series
         has_metrics = FSS_HISTOGRAM in inputs and FSS_XMIN in inputs and np.size(inputs[FSS_XMIN]) > 0
     if has_metrics:
@@ -127,7 +127,7 @@ def format_summary(info: dict[str, Any]) -> str:
         when = (f"measured from a loaded strain of {start:.4g} ({start - pr['prepare_strain']:.3g} after it)"
                 if start is not None and start >= 0 else "measurement not started")
         lines.append(f"  preparation: flow at rate {pr['rate']:g} to a strain of {pr['prepare_strain']:.4g}, relaxed; {when}")
-    warning = (info.get("steady") or {}).get("warning")
+    warning = (info.get("steady_state") or {}).get("warning")
     if warning and info.get("complete", True):
         lines.append(f"  {warning}")
     if not info.get("complete", True):

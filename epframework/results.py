@@ -206,7 +206,7 @@ class Result:
         from .report import summarize_run
 
         info = summarize_run(str(self.path))
-        warning = (info.get("steady") or {}).get("warning")
+        warning = (info.get("steady_state") or {}).get("warning")
         if warning and info.get("complete", True):
             import warnings
 

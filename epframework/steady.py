@@ -60,11 +60,17 @@ def never_yielded(eps: np.ndarray, eps_prepared: np.ndarray | None = None, pinne
     return max(same, 0) / max(eps.size - int(pinned), 1)
 
 
-def run_checks(f: Any) -> dict[str, Any]:
+def run_checks(f: Any, inputs: dict[str, Any] | None = None) -> dict[str, Any]:
     """The steady-state checks of one open run file (h5py.File): ``never_yielded`` (with ``since``:
-    ``start`` or ``preparation``), ``xmin_halves_z``, ``stress_halves_z`` (NaN where the file lacks the
-    series) and ``warning`` (one line, or None)."""
+    ``start`` or ``preparation``), ``xmin_halves_z``, ``stress_halves_z`` (NaN where the run lacks the
+    series) and ``warning`` (one line, or None). ``inputs``: what the run's observables give by role
+    (``epframework.fss.fss_inputs``: the ``x_min`` series ``FSS_XMIN`` and the measured stresses
+    ``FSS_STRESS``); the core reads no observable's datasets itself."""
     import json
+
+    from .interfaces import FSS_STRESS, FSS_XMIN
+
+    inputs = inputs or {}
 
     out: dict[str, Any] = {"never_yielded": float("nan"), "since": "start", "xmin_halves_z": float("nan"),
                            "stress_halves_z": float("nan")}
@@ -76,13 +82,10 @@ def run_checks(f: Any) -> dict[str, Any]:
             pinned = int(np.count_nonzero(np.isposinf(st["threshold"][()])))
         out["never_yielded"] = never_yielded(st["eps"][()], prepared, pinned)
         out["since"] = "preparation" if prepared is not None else "start"
-    obs = f["observables"] if "observables" in f else {}
-    if "xmin" in obs and "x_min" in obs["xmin"]:
-        out["xmin_halves_z"] = halves_z(obs["xmin/x_min"][()])
-    if "stress" in obs and "stress" in obs["stress"] and "steady" in obs["stress"]:
-        s, steady = obs["stress/stress"][()], obs["stress/steady"][()].astype(bool)
-        if s.size == steady.size:
-            out["stress_halves_z"] = halves_z(s[steady])
+    if FSS_XMIN in inputs:
+        out["xmin_halves_z"] = halves_z(np.asarray(inputs[FSS_XMIN], dtype=np.float64))
+    if FSS_STRESS in inputs:
+        out["stress_halves_z"] = halves_z(np.asarray(inputs[FSS_STRESS], dtype=np.float64))
     try:
         driver = json.loads(f.attrs["scene"])["driver"]["name"]
     except (KeyError, ValueError):

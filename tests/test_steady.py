@@ -54,7 +54,7 @@ def test_halves_z_sees_a_drift_and_not_noise():
 def test_cold_run_warns_in_one_line(runs):
     path = runs["cold"][0]
     info = summarize_run(str(path))
-    st = info["steady"]
+    st = info["steady_state"]
     assert st["since"] == "start" and st["never_yielded"] > 0.0
     text = format_summary(info)
     lines = [ln for ln in text.splitlines() if "steady state" in ln]
@@ -68,7 +68,7 @@ def test_cold_run_warns_in_one_line(runs):
 
 def test_prepared_run_does_not_warn(runs):
     for path in runs["prep"]:
-        st = summarize_run(str(path))["steady"]
+        st = summarize_run(str(path))["steady_state"]
         assert st["since"] == "preparation" and st["never_yielded"] == 0.0
         assert st["xmin_halves_z"] < 3.0 and st["stress_halves_z"] < 3.0
         assert st["warning"] is None

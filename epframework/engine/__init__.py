@@ -9,11 +9,12 @@ Importing this package compiles (or loads from numba's cache) the engine; ``impo
 alone does not.
 """
 from . import laws  # noqa: F401
-from .avalanche import EulerScheme, EventScheme, ExactScheme  # noqa: F401
+from .avalanche import EulerScheme, EventScheme, ExactScheme, euler_credit  # noqa: F401
+from .codegen import specialize  # noqa: F401
 from .lattice import EventDrivenRule, LatticeRule  # noqa: F401
 from .laws import Piece, switch_probability  # noqa: F401
 from .propagator import Propagator, add_column, add_columns_scan, initial_stress, scan_unstable, stream_pass  # noqa: F401
 from .resolve import SCHEMES, SchemeChoice, SchemeRow, resolve_scheme  # noqa: F401
 from .rng import normal, uniform  # noqa: F401
-from .scheme import Scheme, check_law, run_with_fft  # noqa: F401
-from .timed import KineticMonteCarlo, TimedEuler, TimedExact, TimedLoad, TimedScheme  # noqa: F401
+from .scheme import NEED_FFT, Scheme, check_law, compared_threshold, resolve_fft_threshold, run_with_fft  # noqa: F401
+from .timed import ARRESTED, KineticMonteCarlo, TimedEuler, TimedExact, TimedLoad, TimedScheme  # noqa: F401

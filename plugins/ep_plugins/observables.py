@@ -10,6 +10,7 @@ from pydantic import Field, PositiveFloat, PositiveInt, model_validator
 from epframework.api import (
     FSS_HISTOGRAM,
     FSS_SIZES,
+    FSS_STRESS,
     FSS_XMIN,
     Curve,
     Observable,
@@ -412,6 +413,15 @@ class Stress(Observable):
         return [PlotSpec(title="stress–strain", x="\\gamma", y="\\Sigma", x_units=_units(group, "strain", "1"),
                          y_units=_units(group, "stress", "mu"), curves=curves,
                          note="mean stress after each avalanche")]
+
+    @classmethod
+    def fss_inputs(cls, data):
+        """The mean stress after each measured avalanche (the flow stress's samples)."""
+        if "stress" not in data or "steady" not in data:
+            return {}
+        sig = np.asarray(data["stress"][()], dtype=np.float64)
+        steady = np.asarray(data["steady"][()]).astype(bool)
+        return {FSS_STRESS: sig[steady]} if sig.size == steady.size else {}
 
     @classmethod
     def summarize(cls, group):

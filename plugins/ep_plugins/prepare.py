@@ -42,17 +42,15 @@ class FlowPreparation:
     (``rule.timed``), so that the rule runs the preparation's segments (:class:`TimedLoad`) with it."""
 
     def __init__(self, rule: Any, ctx: Any, dt: float):
-        from epframework.engine import Propagator
-        from epframework.engine.codegen import specialize
-        from epframework.engine.lattice import PicardScheme, resolve_fft_threshold
+        from epframework.engine import EulerScheme, Propagator, resolve_fft_threshold, specialize
 
-        if getattr(rule, "family", None) != "time_stepped" or not isinstance(getattr(rule, "op", None), Propagator):
+        if getattr(rule, "law_family", None) != "time_stepped" or not isinstance(getattr(rule, "op", None), Propagator):
             raise SceneError(f"driver.quasistatic.prepare: needs a time-stepped lattice rule of the engine "
                              f"(picard and its variants); rule.{rule.plugin_name()} is not one")
         if "active" not in ctx.state:
             raise SceneError(f"driver.quasistatic.prepare: rule.{rule.plugin_name()} keeps no 'active' array")
         n, dtype = ctx.n_sites, ctx.dtype
-        self.loop = specialize(PicardScheme.template, rule.pieces).drive
+        self.loop = specialize(EulerScheme.template, rule.pieces).drive
         self.dt = float(dt)
         self.fft_threshold = resolve_fft_threshold(ctx, rule.op)
         self.deps = np.zeros(n, dtype=dtype)
@@ -71,14 +69,11 @@ class FlowPreparation:
 
     def run(self, rule, state, op, load):
         """One segment: ``round(duration/dt)`` steps at the load's strain rate (or until arrest at rate 0)."""
-        from epframework.engine.lattice import NEED_FFT
-        from epframework.engine.timed import ARRESTED
+        from epframework.engine import ARRESTED, compared_threshold, euler_credit, run_with_fft
 
         ints, acc, p = self.ints, self.acc, rule.params
         sigma, eps, active, thr_arr = state["sigma"], state["eps"], state["active"], state["threshold"]
-        thr = thr_arr
-        if rule.keeps_thresholds and rule.thresholds_uniform(state):
-            thr = thr_arr.dtype.type(thr_arr[0])
+        thr = compared_threshold(rule, state)  # as the avalanche scheme: a scalar threshold when uniform
         nsteps = max(1, int(round(load.duration / self.dt)))
         sites = np.flatnonzero(active)  # every buffer rebuilt from the state: a resumed segment is the same
         na = sites.size
@@ -86,22 +81,16 @@ class FlowPreparation:
         ints[:] = 0
         ints[0] = na
         acc[:] = 0.0
-        entry = 0
         inc = float(load.rate) * self.dt
-        while True:
-            status = self.loop(sigma, thr, thr_arr, active, eps, self.deps, self.alist, self.aold, self.amt,
-                               self.cand, self.touched, self.tflag, self.kick_i, self.kick_a, op.greal3, self.dt,
-                               p["onset"], p["offset"], p["relax"], p["renew"], self.rng, self.fft_threshold, inc,
-                               nsteps, entry, ints, acc)
-            if status != NEED_FFT:
-                break
-            act = self.alist[: ints[0]]
-            op.apply_fft(sigma, self.deps)
-            amounts = self.deps[act]
-            eps[act] += amounts
-            acc[0] += float(amounts.sum(dtype=np.float64))
-            self.deps[act] = 0.0
-            entry = 1
+
+        def call(entry):
+            return self.loop(sigma, thr, thr_arr, active, eps, self.deps, self.alist, self.aold, self.amt,
+                             self.cand, self.touched, self.tflag, self.kick_i, self.kick_a, op.greal3, self.dt,
+                             p["onset"], p["offset"], p["relax"], p["renew"], self.rng, self.fft_threshold, inc,
+                             nsteps, entry, ints, acc)
+
+        status = run_with_fft(call, op, sigma, self.deps, lambda: self.alist[: ints[0]],
+                              euler_credit(eps, self.deps, acc))
         self.tflag[self.touched[: int(ints[1])]] = 0
         steps = int(ints[6])
         self.steps += steps
