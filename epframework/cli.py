@@ -347,8 +347,9 @@ def _print_fss(table) -> None:
                    f"{s['P_xmin']:>9.4g} ± {s['P_xmin_err']:<8.2g} {s['theta']:>6.3f} ± {s['theta_err']:<5.2g} "
                    f"{s.get('theta_w', float('nan')):>6.3f} ± {s.get('theta_w_err', float('nan')):<5.2g} "
                    f"[{w[0]:.2g}, {w[1]:.2g}]")
-    click.echo("  theta: fixed window [10 <x_min>, 0.1]; theta (window): the widest window above the plateau "
-               "that a straight line fits (seed-spread errors), NaN if none does")
+    click.echo("  theta: fixed window [10 <x_min>, 0.1], NaN when fewer than 3 filled bins lie in it (small lattices: "
+               "10 <x_min> near 0.1 leaves none); theta (window): the widest window above the plateau that a straight "
+               "line fits (seed-spread errors), NaN if none does")
     for k, f in table["fits"].items():
         click.echo(f"  {k} ~ N^({f['exponent']:.3f} ± {f['err']:.3f})")
     av = table.get("avalanches") or {}

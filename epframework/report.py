@@ -54,6 +54,14 @@ def summarize_run(path: str, registry: Any = None) -> dict[str, Any]:
                 info["observables"][name] = {"datasets": sorted(g.keys()), "note": f"plugin {plugin!r} not installed"}
                 continue
             info["observables"][name] = cls.summarize(g)
+            units = {k: str(g[k].attrs["units"]) for k in g.keys()
+                     if hasattr(g[k], "attrs") and "units" in g[k].attrs and str(g[k].attrs["units"]) not in ("1", "", "unknown")}
+            if units:
+                info.setdefault("units", {})[name] = units  # as the layout labels the datasets (xarray: attrs units)
+        try:
+            info["time_driven"] = bool(getattr(reg.get("driver", info["scene"]["driver"]["name"]), "timed", False))
+        except Exception:  # noqa: BLE001 - a driver of a plugin not installed: counted as avalanches
+            info["time_driven"] = False
         from .steady import run_checks
 
         groups = f["observables"]
@@ -82,35 +90,57 @@ def _num(v: float | None, e: float | None = None) -> str:
     return f"{v:.{d}f} ± {e:.{d}f}" if d <= 8 else f"{v:.3e} ± {e:.2e}"
 
 
-def _parts(s: dict[str, Any]) -> list[str]:
-    """One observable's summary as ``key = value ± error`` items, each number once."""
+UNIT_SYMBOLS = {"mu": "μ", "1/mu": "1/μ", "tau": "τ", "1/tau": "1/τ", "count": ""}
+
+
+def _unit(units: dict[str, str], key: str) -> str:
+    u = UNIT_SYMBOLS.get(units.get(key, ""), units.get(key, ""))
+    return f" {u}" if u else ""
+
+
+def _parts(s: dict[str, Any], units: dict[str, str] | None = None, main: str = "") -> list[str]:
+    """One observable's summary as ``key = value ± error [unit]`` items, each number once; ``units``: the
+    units of the observable's datasets by name (``main``: the dataset the bare ``mean`` is of)."""
+    units = units or {}
     parts = []
     if "mean" in s and "sem" in s:
-        parts.append(_num(s["mean"], s["sem"]))
+        parts.append(_num(s["mean"], s["sem"]) + _unit(units, main))
     for k, v in s.items():
         if k in ("mean", "sem") or k.endswith("_sem"):
             continue
         if k.endswith("_mean") and isinstance(v, float):
-            parts.append(f"{k[:-5]} = {_num(v, s.get(k[:-5] + '_sem'))}")
+            parts.append(f"{k[:-5]} = {_num(v, s.get(k[:-5] + '_sem'))}{_unit(units, k[:-5])}")
         elif isinstance(v, bool):
             parts.append(f"{k} = {v}")
         elif isinstance(v, int):
             parts.append(f"{k} = {v}")
         elif isinstance(v, float):
-            parts.append(f"{k} = {_num(v)}")
+            parts.append(f"{k} = {_num(v)}{_unit(units, k)}")
         elif isinstance(v, dict) and "mean" in v:
-            parts.append(f"{k} = {_num(v['mean'], v.get('sem'))}")
+            parts.append(f"{k} = {_num(v['mean'], v.get('sem'))}{_unit(units, k)}")
     return parts
+
+
+def _main_series(name: str, units: dict[str, str]) -> str:
+    """The dataset a summary's bare ``mean`` is of: the one named like the observable, if any."""
+    return name if name in units else ""
 
 
 def format_summary(info: dict[str, Any]) -> str:
     """The readable form of :func:`summarize_run` (what ``ep show`` prints)."""
     lines = [f"run {info['path']}  (seed {info['seed']}, epframework {info['versions'].get('epframework')})"]
     sc = info["scene"]
+    nm = info.get("numerics", {})
+    scheme = nm.get("scheme") or sc["numerics"].get("scheme", "euler")
+    step = f"dt {sc['numerics']['dt']}" if scheme == "euler" else "continuous time (no dt)"
     lines.append(f"  scene: lattice {sc['lattice']['shape']}, kernel {sc['kernel']['name']}, rule {sc['rule']['name']}, "
-                 f"driver {sc['driver']['name']}, dt {sc['numerics']['dt']}, {sc['numerics']['dtype']}")
+                 f"driver {sc['driver']['name']}, scheme {scheme} ({step}), {sc['numerics']['dtype']}")
+    lines.append("  ± is one standard error: block averages of the run's series (correlated samples); "
+                 "Poisson for histogram counts (a lower bound); units: μ stress (shear modulus), τ time")
+    units = info.get("units", {})
     for name, s in info["observables"].items():
-        parts = _parts(s)
+        u = units.get(name, {})
+        parts = _parts(s, u, main=next(iter(u), "") if len(u) == 1 else _main_series(name, u))
         if parts:
             lines.append(f"  {name}: " + ", ".join(parts))
     dm = info.get("distance_metrics")
@@ -120,7 +150,8 @@ def format_summary(info: dict[str, Any]) -> str:
                  if math.isfinite(th["value"]) else
                  f"θ not fitted (fewer than 3 filled bins in x in [{th['range'][0]:.3g}, {th['range'][1]:.3g}])")
         lines.append(f"  P(x): P0 = {_num(dm['P0']['value'], dm['P0']['err'])} ({dm['P0']['window']}), "
-                     f"P(<x_min>) = {_num(dm['P_xmin']['value'], dm['P_xmin']['err'])}, {theta}; Poisson errors")
+                     f"P(<x_min>) = {_num(dm['P_xmin']['value'], dm['P_xmin']['err'])}, {theta}; "
+                     "Poisson errors (a lower bound: the x_i are correlated)")
     pr = info.get("preparation")
     if pr and pr.get("prepare_strain") is not None:
         start = pr.get("steady_strain")
@@ -133,11 +164,12 @@ def format_summary(info: dict[str, Any]) -> str:
     if not info.get("complete", True):
         lines.append(f"  status: incomplete, checkpoint at avalanche {info.get('checkpoint_avalanches')} "
                      f"(continue with: ep run --resume {info['path']}; histograms are written at the end)")
-    nm = info.get("numerics", {})
+    events = "segments" if info.get("time_driven") else "avalanches"  # a time-driven driver's events are segments
     if "drift_max" in nm:
-        lines.append(f"  numerics: stress drift max {nm['drift_max']:.3g} (recomputed every {nm.get('recompute_every')} "
-                     f"avalanches), fft_threshold {nm.get('fft_threshold')}, {nm.get('fft_steps', 0)} FFT steps")
+        lines.append(f"  numerics: stress drift max {nm['drift_max']:.3g} μ (recomputed every {nm.get('recompute_every')} "
+                     f"{events}), fft_threshold {nm.get('fft_threshold')}, {nm.get('fft_steps', 0)} FFT steps")
     t = info.get("timing", {})
     if t:
-        lines.append(f"  timing: {t.get('wall_s', 0):.2f} s, {t.get('steps')} steps, {t.get('avalanches')} avalanches")
+        what = "events" if scheme != "euler" else "steps"
+        lines.append(f"  timing: {t.get('wall_s', 0):.2f} s, {t.get('steps')} {what}, {t.get('avalanches')} {events}")
     return "\n".join(lines)
