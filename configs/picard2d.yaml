@@ -22,6 +22,6 @@ observables:
   - {name: distance_histogram}
   - {name: avalanches}
   - {name: stress}
-numerics: {dt: 0.01, dtype: float64}  # dt: only for scheme euler (the default, auto, runs exact here); docs/performance.md
+numerics: {dtype: float64}  # the default scheme (auto) runs exact here: no time step; scheme euler takes numerics.dt (docs/performance.md)
 output: {path: runs/picard2d.h5}
 seed: 1
