@@ -36,3 +36,25 @@ def test_an_imposed_stress_beyond_float32_names_the_field_without_warnings(tmp_p
         with pytest.raises(SceneError, match=r"^driver.stress: 1e\+300 does not fit the run's float32"):
             Simulation(validate_scene(scene)).run(output=str(tmp_path / "r.h5"))
     assert not (tmp_path / "r.h5").exists()
+
+
+@pytest.mark.parametrize("rate, sample, refused", [(1.0, 0.01, True), (1.0, 0.03, True), (0.01, 0.01, False)])
+def test_euler_segments_load_the_strain_asked_for(tmp_path, rate, sample, refused):
+    """Under scheme euler a segment is whole steps of dt: at rate 1 and dt 0.05 a sample_strain of 0.01 was
+    one step, five times the strain asked for."""
+    scene = _with(FLOW, rate=rate, sample_strain=sample, strain=0.05, transient_strain=0.0)
+    sim = Simulation(validate_scene(scene))
+    if refused:
+        with pytest.raises(SceneError, match=r"^driver.strain_rate.sample_strain: a segment of .* the time and strain"):
+            sim.run(output=str(tmp_path / "r.h5"))
+        assert not (tmp_path / "r.h5").exists()
+    else:
+        sim.run(output=str(tmp_path / "r.h5"))
+        assert sim.state.counters["strain"] == pytest.approx(0.05, rel=1e-9)
+
+
+def test_euler_segments_off_by_a_few_percent_say_so(tmp_path, caplog):
+    scene = _with(FLOW, rate=0.03, sample_strain=0.01, strain=0.03, transient_strain=0.0)
+    with caplog.at_level("WARNING", logger="epframework"):
+        Simulation(validate_scene(scene)).run(output=str(tmp_path / "r.h5"))
+    assert any("+5.0 % of the strain or time asked" in r.getMessage() for r in caplog.records)

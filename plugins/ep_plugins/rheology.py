@@ -40,6 +40,27 @@ def _segments(total: float, per: float) -> int:
     return int(math.ceil(total / per - 1e-9)) if total > 0.0 else 0
 
 
+def _check_steps(ctx, duration: float, field: str, what: str) -> None:
+    """Under scheme euler a segment is ``round(duration/dt)`` whole steps (at least one): refuse, in one
+    line, a segment whose length that changes by more than 10 % (at rate 1 and dt 0.05 a sample_strain of
+    0.01 loaded 5× the strain asked for), and say in one line when it changes it by more than 1 %."""
+    num = ctx.numerics
+    if num.scheme != "euler" or getattr(ctx.rule, "law_family", "") != "time_stepped":
+        return  # the exact scheme and kinetic Monte Carlo run segments of exactly their duration
+    dt = float(num.dt)
+    n = max(1, round(duration / dt))
+    if abs(n * dt - duration) > 0.1 * duration:
+        raise SceneError(f"{field}: a segment of {duration:.3g} τ ({what}) is {n} step(s) of numerics.dt = {dt:g}, "
+                         f"{n * dt / duration:.3g}× the time and strain asked (a segment of whole steps: a longer "
+                         f"segment, a smaller dt, or numerics.scheme: exact)")
+    if abs(n * dt - duration) > 0.01 * duration:
+        import logging
+
+        logging.getLogger("epframework").warning(
+            "%s: segments of %d steps of dt = %g last %.4g τ instead of %.4g (%s): %+.1f %% of the strain or time "
+            "asked", field, n, dt, n * dt, duration, what, 100 * (n * dt - duration) / duration)
+
+
 def _check_segments(total: float, per: float, fields: str) -> None:
     """Refuse a run of more than :data:`MAX_SEGMENTS` segments (1e300 / 1e-300 overflowed to inf)."""
     n = total / per
@@ -92,6 +113,8 @@ class StrainRate(Driver):
         if not hasattr(rule, "prepare_timed"):
             raise SceneError(f"driver.strain_rate: rule.{rule.plugin_name()} is not a lattice rule of the engine")
         rule.prepare_timed(ctx, "rate", "strain_rate")
+        _check_steps(ctx, self.config.sample_strain / self.config.rate, "driver.strain_rate.sample_strain",
+                     "sample_strain / rate")
         c = self.config
         self.n_transient = _segments(c.transient_strain, c.sample_strain)
         self.n_total = self.n_transient + _segments(c.strain, c.sample_strain)
@@ -163,6 +186,7 @@ class ImposedStress(Driver):
             raise SceneError(f"driver.stress: imposed stress needs a kernel that conserves stress (G_(q=0) = 0); "
                              f"kernel.{ctx.scene.kernel.name} has G_(q=0) = {g0:g} (kappa: 0, or mode: stress)")
         rule.prepare_timed(ctx, "stress", "stress")
+        _check_steps(ctx, self.config.sample_time, "driver.stress.sample_time", "sample_time")
         c = self.config
         self.n_transient = _segments(c.transient_time, c.sample_time)
         self.n_total = _segments(c.duration, c.sample_time)
