@@ -118,6 +118,8 @@ class Kernel(Plugin, ABC):
     """
 
     family = "kernel"
+    #: about how many bytes per lattice site the operator takes (0: not known); see ActivationRule's
+    bytes_per_site: ClassVar[int] = 0
 
     @abstractmethod
     def operator(self, ctx: Context) -> Any:
@@ -134,6 +136,9 @@ class FourierKernel(Kernel):
     @abstractmethod
     def fourier(self, shape: tuple[int, ...], rng: np.random.Generator) -> np.ndarray:
         """Return real ``G_q`` on the full FFT grid of ``shape`` (index ``m`` ↔ ``q = 2πm/L``)."""
+
+    #: G_q, the real-space kernel in float64 and the run's dtype, the FFT buffers (measured: about 40)
+    bytes_per_site: ClassVar[int] = 48
 
     def operator(self, ctx: Context) -> Any:
         """Build the engine's propagator from :meth:`fourier` (checks stability and symmetry)."""
@@ -164,6 +169,9 @@ class ActivationRule(Plugin, ABC):
     #: True if the rule keeps the sites of ``lattice.pinned`` from ever yielding (a scene that pins sites
     #: under a rule that does not is refused at validation)
     pins_sites: ClassVar[bool] = False
+    #: about how many bytes per lattice site the rule's state and work buffers take (0: not known, not
+    #: checked); with the kernel's, checked against the memory available before anything is allocated
+    bytes_per_site: ClassVar[int] = 0
 
     @classmethod
     def check_scheme(cls, scene: Any, driver_cls: type) -> str:

@@ -23,6 +23,36 @@ from .state import Context, State, Streams
 log = logging.getLogger("epframework")
 
 
+def available_memory() -> int | None:
+    """Bytes of memory available to a new allocation (``MemAvailable`` of /proc/meminfo, else the free
+    physical pages), or None where the system does not say."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+    except (AttributeError, OSError, ValueError):
+        return None
+
+
+def check_memory(scene: Any, n_sites: int, kernel: Any, rule: Any) -> None:
+    """Refuse, before anything is allocated, a lattice whose state would not fit in the memory available
+    (12000² used 3.5 GB before it failed); the estimate is the plugins' ``bytes_per_site``."""
+    per = int(getattr(kernel, "bytes_per_site", 0)) + int(getattr(rule, "bytes_per_site", 0))
+    avail = available_memory()
+    if per <= 0 or avail is None:
+        return
+    need = per * n_sites
+    if need > avail:
+        raise SceneError(f"lattice.shape: {list(scene.lattice.shape)} ({n_sites} sites) needs about "
+                         f"{need / 2**30:.3g} GiB ({per} bytes per site for kernel.{scene.kernel.name} and "
+                         f"rule.{scene.rule.name}), more than the {avail / 2**30:.3g} GiB available")
+
+
 class Simulation:
     """Builds the plugins a scene names, and runs them in a fixed order.
 
@@ -128,6 +158,7 @@ class Simulation:
         """Build the operator, the rule's state and the driver (before any file is written)."""
         ctx = self.ctx
         sc = self.scene
+        check_memory(sc, ctx.n_sites, self.kernel, self.rule)
         self.op = _built(f"kernel.{sc.kernel.name}", self.kernel.operator, ctx)
         ctx.op = self.op
         ctx.rule = self.rule

@@ -58,3 +58,16 @@ def test_euler_segments_off_by_a_few_percent_say_so(tmp_path, caplog):
     with caplog.at_level("WARNING", logger="epframework"):
         Simulation(validate_scene(scene)).run(output=str(tmp_path / "r.h5"))
     assert any("+5.0 % of the strain or time asked" in r.getMessage() for r in caplog.records)
+
+
+def test_a_lattice_that_does_not_fit_in_memory_is_refused_before_allocation(tmp_path, monkeypatch):
+    import epframework.simulation as simulation
+
+    monkeypatch.setattr(simulation, "available_memory", lambda: 10_000)  # bytes
+    scene = {"lattice": {"shape": [16, 16]}, "kernel": {"name": "eshelby"}, "rule": {"name": "picard"},
+             "driver": {"name": "quasistatic", "avalanches": 5}}
+    sim = Simulation(validate_scene(scene))
+    with pytest.raises(SceneError, match=r"^lattice.shape: \[16, 16\] \(256 sites\) needs about .* GiB") as e:
+        sim.run(output=str(tmp_path / "r.h5"))
+    assert "\n" not in str(e.value) and not (tmp_path / "r.h5").exists()
+    assert "sigma" not in sim.state  # nothing was allocated

@@ -49,6 +49,8 @@ class LatticeRule(ActivationRule):
     Scheme: ClassVar[type[BaseScheme]] = EulerScheme
     ENGINE_ARRAYS: ClassVar[tuple[str, ...]] = ("sigma", "sigma0", "threshold", "eps")
     pins_sites: ClassVar[bool] = True  # lattice.pinned: threshold +∞ on those sites
+    #: state and scheme buffers (measured with the kernel's: ~170 bytes per site for a 2D exact run at L = 1024)
+    bytes_per_site: ClassVar[int] = 160
     provides: ClassVar[tuple[str, ...]] = ENGINE_ARRAYS + EulerScheme.arrays
 
     def __init_subclass__(cls, **kw):
