@@ -65,9 +65,11 @@ def test_override_parsing(tmp_path):
     import yaml
 
     p.write_text(yaml.safe_dump(picard_scene()))
-    s = load_scene(p, ["lattice.shape=[32,8]", "numerics.dt=0.02", "seed=5", "observables.0.name=stress"])
+    # a list index in the key (a second instance of an observable needs its own label since labels exist)
+    s = load_scene(p, ["lattice.shape=[32,8]", "numerics.dt=0.02", "seed=5", "observables.0.name=stress",
+                       "observables.0.label=stress_first"])
     assert s.lattice.shape == [32, 8] and s.numerics.dt == 0.02 and s.seed == 5
-    assert s.observables[0].name == "stress"
+    assert s.observables[0].name == "stress" and s.observables[0].label == "stress_first"
     with pytest.raises(SceneError, match="expected dotted.key=VALUE"):
         load_scene(p, ["seed"])
 
