@@ -104,12 +104,14 @@ class NumericsConfig(CoreConfig):
         "(docs/performance.md); the upper bound is the kernel's forward-Euler stability, checked when "
         "the run is built",
     )
-    scheme: Literal["auto", "euler", "exact"] = Field(
+    scheme: Literal["auto", "euler", "exact", "local"] = Field(
         "auto",
         description="integration of the avalanche (or of a time-driven driver's segments): euler = forward "
         "Euler with time step dt; exact = continuous time, event by event (no time step: dt is ignored; "
         "rules that offer it: see docs/architecture.md, The exact scheme; under strain_rate and stress "
-        "too, docs/rheology.md); auto = exact where the rule's law and the driver allow "
+        "too, docs/rheology.md); local = the exact scheme's dynamics with work per event that does not "
+        "grow with the lattice (quasistatic drivers only; docs/architecture.md, The local scheme); "
+        "auto = exact where the rule's law and the driver allow "
         "it (the quasistatic Picard family: faster and without dt bias, docs/performance.md), euler "
         "otherwise (time-driven drivers unless exact is named, laws exact does not integrate); the scheme "
         "used is stored in /numerics",

@@ -313,8 +313,8 @@ class Simulation:
         num = self.ctx.numerics  # the scheme auto resolved to
         g.attrs["dtype"] = num.dtype
         g.attrs["scheme"] = num.scheme
-        if num.scheme == "exact":
-            g.attrs["dt"] = "ignored (exact scheme)"
+        if num.scheme in ("exact", "local"):
+            g.attrs["dt"] = f"ignored ({num.scheme} scheme)"
         g.attrs["recompute_every"] = num.recompute_every
         g.attrs["drift_max"] = self.drift_max
         g.attrs["resync_s"] = self.resync_s

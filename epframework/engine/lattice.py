@@ -239,6 +239,30 @@ class ExactScheme(Scheme):
         return Event(size=size, steps=events, duration=duration, n_sites=nt)
 
 
+class LocalScheme(ExactScheme):
+    """The local exact scheme of the time-stepped family (``numerics.scheme: local``): the exact
+    scheme's dynamics (the dt → 0 limit of :class:`PicardScheme`, same laws) with work per event that
+    does not grow with the lattice (how and why: docs/architecture.md, The local scheme). Quasistatic
+    avalanches only (time-driven drivers run ``exact``). Event: as :class:`ExactScheme`'s."""
+
+    name = "local"
+    template = "epframework.engine.schemes.local_template"
+
+    def setup(self, rule, ctx):
+        """Build the avalanche's work bundle for the rule's law and add the ``active`` state array."""
+        from .local import LocalAvalanche
+
+        tau_on, tau_off = self.rates(rule.plugin_name(), rule.pieces)
+        self.fft_threshold = resolve_fft_threshold(ctx, rule.op)
+        self.max_steps = ctx.numerics.max_steps
+        st = ctx.state  # the strain budget scales with the stress, as the exact scheme's
+        scale = max([1.0] + [float(np.max(np.abs(a), where=np.isfinite(a), initial=0.0))
+                             for a in (st["threshold"], st["sigma"])])
+        self.av = LocalAvalanche(rule.op, tau_on, tau_off, rule.rng, self.fft_threshold, self.max_steps,
+                                 loop=rule.loop, p_renew=rule.params["renew"], budget=0.5 * scale)
+        ctx.state.add("active", np.zeros(ctx.n_sites, dtype=np.uint8))
+
+
 EVENT_ORDERS = {"random": 0, "extremal": 1, "synchronous": 2}
 
 
@@ -338,7 +362,7 @@ class LatticeRule(ActivationRule):
         if "euler_dt" not in cls.__dict__:  # the time-stepped scheme integrates by forward Euler with dt
             cls.euler_dt = cls.Scheme.family == "time_stepped"
         if "schemes" not in cls.__dict__:  # numerics.scheme values: the exact scheme runs time-stepped laws
-            cls.schemes = ("euler", "exact") if cls.family == "time_stepped" else ("euler",)
+            cls.schemes = ("euler", "exact", "local") if cls.family == "time_stepped" else ("euler",)
 
     def auto_scheme(self, ctx: Any) -> str:
         """``exact`` when the scheme family is time-stepped and the law is one the exact scheme integrates
@@ -376,11 +400,12 @@ class LatticeRule(ActivationRule):
         self.op = op
         n, dtype = ctx.n_sites, ctx.dtype
         self.scheme = self.make_scheme()
-        if getattr(ctx.numerics, "scheme", "euler") == "exact":
+        chosen = getattr(ctx.numerics, "scheme", "euler")
+        if chosen in ("exact", "local"):
             if self.family != ExactScheme.family:
-                raise SceneError(f"numerics.scheme: exact runs time-stepped laws; rule.{self.plugin_name()} is "
+                raise SceneError(f"numerics.scheme: {chosen} runs time-stepped laws; rule.{self.plugin_name()} is "
                                  f"{self.family}")
-            self.scheme = ExactScheme()
+            self.scheme = ExactScheme() if chosen == "exact" else LocalScheme()
         pieces = dict(self.law(ctx))
         check_law(self.plugin_name(), self.scheme, pieces, self.family)
         renew = pieces.get("renew")
@@ -450,6 +475,9 @@ class LatticeRule(ActivationRule):
         by time-driven drivers at setup; refuses, in one line, a family that cannot run ``mode``."""
         from .timed import EXACT_TIMED_SCHEMES, TIMED_SCHEMES
 
+        if getattr(ctx.numerics, "scheme", "euler") == "local":
+            raise SceneError(f"numerics.scheme: local runs quasistatic avalanches only; driver.{driver} is "
+                             "time-driven (use scheme exact)")
         exact = getattr(ctx.numerics, "scheme", "euler") == "exact"  # setup has made the exact scheme the rule's
         cls = (EXACT_TIMED_SCHEMES if exact else TIMED_SCHEMES).get(self.family)
         if cls is None:

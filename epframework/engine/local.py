@@ -1,0 +1,468 @@
+"""The local exact scheme: the exact continuous-time Picard avalanche with work per event that does not grow with N.
+
+Same dynamics as :mod:`epframework.engine.exact` (onset at rate 1/τon above threshold, ``ε̇ = Σ`` on
+active sites solved exactly on the active block's spectrum, offset at rate 1/τoff, the law's renewal at
+each deactivation), with three changes of bookkeeping (the argument is in docs/architecture.md, section
+"The local scheme"):
+
+- the stale stress σ and the pending strains ``P_k`` of the set K (sites active at some time in the
+  avalanche) are kept for the whole avalanche; σ and ε are brought up to date once, at its end (|K|
+  kernel columns, or one FFT), or when |K| would pass ``kmax`` (a sync, after which K = A);
+- the candidate list is built from a *tree bound* instead of a Cauchy–Schwarz bound that needs
+  ``Σ_{k∈K} G_ik²`` at every site: a pyramid of boxes holds, per box, the minimum over its sites of the
+  gap ``Σth_i − σ_i`` (stale σ), and per level ℓ a table ``T_ℓ[Δ]`` holds the largest ``|G(r)|`` over the
+  offsets ``r ≠ 0`` between a site of one box and a site of a box Δ boxes away. A box can hold no
+  candidate when its minimum gap is at least ``Σ_k P̄_k T_ℓ[Δ_k]`` (``P̄_k`` bounds ``|P_k|`` until the
+  candidate list's horizon); only boxes that fail the test are opened, and sites are tested exactly
+  against ``Σ_k |G_ik| P̄_k`` at the bottom;
+- the candidate list is valid up to a horizon at which every active site's strain since the listing
+  may have grown by ``b`` (``P̄_k = |P_k| + b`` for the active sites); it is rebuilt when a site
+  activates, when that strain budget is used up and after a renewal's kick.
+
+The loop is :mod:`epframework.engine.schemes.local_template`, specialized per renewal by
+:mod:`epframework.engine.codegen`. Its work arrays travel as one :data:`LocalWork` bundle (named
+fields); the loop's scalars and counters are the fields of the one-record array ``st``
+(:data:`STATE_DTYPE`). Every work array is at rest between avalanches, so none is part of a checkpoint.
+"""
+from __future__ import annotations
+
+import math
+from collections import namedtuple
+
+import numpy as np
+from numba import njit
+
+from .exact import _coords, _g_at, _stress_now
+from .propagator import _row_add, threshold_at
+
+DONE, NEED_FFT, TOO_MANY_EVENTS = 0, 1, 2
+_SLACK = 1e-6  # relative margin of the bound (covers the round-off of its float64 sums)
+
+#: the work bundle of the loop (arrays only; sizes: n sites unless said)
+LocalWork = namedtuple("LocalWork", [
+    "g64",      # float64 kernel, padded to 3-d: exact stresses, block spectra, the leaves' test
+    "greal3",   # the kernel in the run dtype: the column adds to σ
+    "lvl",      # int64 (levels, 8): per level n0, n1, n2 (boxes per axis), s0, s1, s2 (log2 box side), offset
+    "tree",     # float64: per box of levels ≥ 1 the minimum gap Σth − σ over its sites (stale σ)
+    "tab",      # float64: per level ≥ 1 the table T_ℓ[Δ] (same layout as the boxes)
+    "stack",    # int64 (2 × boxes): the traversal's stack (level, box)
+    "alist", "sa",            # active sites and their stresses now
+    "klist", "kpos", "kc",    # K, the position of a site in K (or −1), K's coordinates (nk × 3)
+    "P", "pbar",              # pending strain of K's sites, and its bound until the horizon
+    "cand", "cpos",           # candidate list, position of a site in it (or −1)
+    "touched", "tflag",       # sites active at some time in the avalanche
+    "amt", "deps",            # amounts added at a sync (run dtype); deps: the FFT hand-off (run dtype)
+    "st",                     # one record of STATE_DTYPE
+])
+
+STATE_DTYPE = np.dtype([
+    ("m", np.int64), ("nk", np.int64), ("nc", np.int64), ("nt", np.int64), ("final", np.int64),
+    ("events", np.int64), ("proposals", np.int64), ("activations", np.int64), ("deactivations", np.int64),
+    ("relists", np.int64), ("budget_relists", np.int64), ("syncs", np.int64), ("fft_syncs", np.int64),
+    ("columns", np.int64), ("nodes", np.int64), ("leaf_tests", np.int64),
+    ("t", np.float64), ("size", np.float64), ("used", np.float64),
+], align=True)
+
+
+# --------------------------------------------------------------------------- setup (Python)
+def levels(shape3) -> np.ndarray:
+    """The box pyramid of a padded 3-d shape: row ℓ = (n0, n1, n2, s0, s1, s2, offset, 0) with box side
+    ``2^{s_a}`` per axis, ``s_a = min(ℓ, p_a)`` where ``2^{p_a}`` is the largest power of 2 dividing
+    ``L_a`` (so boxes tile every axis exactly: 48 = 16·3 has 3 boxes of 16 at the top); offsets of
+    levels ≥ 1 into :attr:`LocalWork.tree` (level 0, the sites, has none). At least one level above
+    the sites (an odd lattice gets boxes of one site)."""
+    p = [(int(L) & -int(L)).bit_length() - 1 for L in shape3]
+    top = max(1, max(p))
+    rows = []
+    off = 0
+    for ell in range(top + 1):
+        s = [min(ell, pa) for pa in p]
+        n = [int(L) >> sa for L, sa in zip(shape3, s, strict=True)]
+        rows.append([*n, *s, off if ell else -1, 0])
+        if ell:
+            off += n[0] * n[1] * n[2]
+    return np.asarray(rows, np.int64)
+
+
+def bound_tables(g64: np.ndarray, lvl: np.ndarray) -> np.ndarray:
+    """``T_ℓ[Δ]`` for every level ℓ ≥ 1, flat in the layout of :func:`levels`.
+
+    ``T_0 = |G|`` with ``T_0[0] = 0`` (a site is no source of its own bound), and
+    ``T_ℓ[Δ] = max_{δ} T_{ℓ−1}[f Δ + δ]`` (per axis: f = 2 and δ ∈ {−1, 0, 1} where the level halves
+    the axis, f = 1 and δ = 0 where it does not; indices periodic), since the children of boxes a and
+    b are ``f a + c_a`` and ``f b + c_b`` with ``c ∈ {0, f − 1}``, whose difference is ``f (a − b) + δ``."""
+    import itertools
+
+    t = np.abs(g64).astype(np.float64)
+    t[0, 0, 0] = 0.0
+    out = []
+    for ell in range(1, lvl.shape[0]):
+        n, s = lvl[ell, :3], lvl[ell, 3:6]
+        f = s - lvl[ell - 1, 3:6]
+        nprev = lvl[ell - 1, :3]
+        new = np.zeros(tuple(n), np.float64)
+        for d in itertools.product(*[(-1, 0, 1) if fa else (0,) for fa in f]):
+            idx = [((np.arange(n[a]) << f[a]) + d[a]) % nprev[a] for a in range(3)]
+            np.maximum(new, t[np.ix_(*idx)], out=new)
+        t = new
+        out.append(new.ravel())
+    return np.concatenate(out)
+
+
+def make_work(op, dtype=None) -> LocalWork:
+    """The work bundle for the :class:`~epframework.engine.Propagator` ``op``."""
+    from .propagator import pad3
+
+    n = op.n
+    shape3 = pad3(op.shape)
+    g64 = np.ascontiguousarray(op.greal.reshape(shape3), dtype=np.float64)
+    lvl = levels(shape3)
+    nb = int(lvl[-1, 6] + np.prod(lvl[-1, :3]))  # boxes of all levels ≥ 1
+    rdt = op.dtype if dtype is None else dtype
+    return LocalWork(
+        g64=g64, greal3=op.greal3, lvl=lvl, tree=np.zeros(nb, np.float64), tab=bound_tables(g64, lvl),
+        stack=np.zeros((2 * nb + 64, 2), np.int64),
+        alist=np.zeros(n, np.int64), sa=np.zeros(n, np.float64), klist=np.zeros(n, np.int64),
+        kpos=np.full(n, -1, np.int64), kc=np.zeros((n, 3), np.int64), P=np.zeros(n, np.float64),
+        pbar=np.zeros(n, np.float64), cand=np.zeros(n, np.int64), cpos=np.full(n, -1, np.int64),
+        touched=np.zeros(n, np.int64), tflag=np.zeros(n, np.uint8), amt=np.zeros(n, rdt), deps=np.zeros(n, rdt),
+        st=np.zeros(1, STATE_DTYPE))
+
+
+# --------------------------------------------------------------------------- compiled pieces
+@njit(inline="always", cache=True)
+def _leaf_row(sigma, thr, w, i0, i1, row):
+    """Lower the level-1 boxes' minimum gaps by the gaps ``Σth_i − σ_i`` of the lattice row ``(i0, i1)``
+    (``row``: a scratch row of the last axis' length)."""
+    lvl, tree = w.lvl, w.tree
+    _, L1, L2 = w.g64.shape
+    n1, n2, s0, s1, s2, off = lvl[1, 1], lvl[1, 2], lvl[1, 3], lvl[1, 4], lvl[1, 5], lvl[1, 6]
+    base = (i0 * L1 + i1) * L2
+    for i2 in range(L2):  # vectorized (unsigned indices: no wrap-around test)
+        row[i2] = float(threshold_at(thr, np.uint64(base + i2))) - float(sigma[np.uint64(base + i2)])
+    rb = off + ((i0 >> s0) * n1 + (i1 >> s1)) * n2
+    if s2 == 0:  # boxes one site long on this axis (level 1 has sides 1 or 2)
+        for b2 in range(n2):
+            x = row[b2]
+            if x < tree[rb + b2]:
+                tree[rb + b2] = x
+    else:
+        for b2 in range(n2):
+            x = tree[rb + b2]
+            a = row[2 * b2]
+            c = row[2 * b2 + 1]
+            if a < x:
+                x = a
+            if c < x:
+                x = c
+            tree[rb + b2] = x
+
+
+@njit(cache=True)
+def _clear_tree(w):
+    for b in range(w.tree.size):
+        w.tree[b] = math.inf
+
+
+@njit(cache=True)
+def _upper_levels(w):
+    """Every box of level ≥ 2: the minimum of its children's."""
+    lvl, tree = w.lvl, w.tree
+    for ell in range(2, lvl.shape[0]):
+        m0, m1, m2, off_c = lvl[ell - 1, 0], lvl[ell - 1, 1], lvl[ell - 1, 2], lvl[ell - 1, 6]
+        n1, n2, o = lvl[ell, 1], lvl[ell, 2], lvl[ell, 6]
+        f0 = lvl[ell, 3] - lvl[ell - 1, 3]
+        f1 = lvl[ell, 4] - lvl[ell - 1, 4]
+        f2 = lvl[ell, 5] - lvl[ell - 1, 5]
+        for c0 in range(m0):
+            for c1 in range(m1):
+                for c2 in range(m2):
+                    v = tree[off_c + (c0 * m1 + c1) * m2 + c2]
+                    j = o + ((c0 >> f0) * n1 + (c1 >> f1)) * n2 + (c2 >> f2)
+                    if v < tree[j]:
+                        tree[j] = v
+
+
+@njit(cache=True)
+def build_tree(sigma, thr, w):
+    """Every box's minimum gap ``Σth_i − σ_i`` over its sites (all sites, K's included: a minimum over
+    more sites is a lower bound of the minimum over the sites outside K, which is all the test needs)."""
+    L0, L1, L2 = w.g64.shape
+    _clear_tree(w)
+    row = np.empty(L2, np.float64)
+    for i0 in range(L0):
+        for i1 in range(L1):
+            _leaf_row(sigma, thr, w, i0, i1, row)
+    _upper_levels(w)
+
+
+@njit(inline="always", cache=True)
+def box_bound(w, ell, b, nk):
+    """``Σ_{k∈K} P̄_k T_ℓ[box − box_ℓ(k)]`` for the box ``b`` (flat index) of level ``ell``."""
+    lvl = w.lvl
+    n0, n1, n2, s0, s1, s2, off = lvl[ell, 0], lvl[ell, 1], lvl[ell, 2], lvl[ell, 3], lvl[ell, 4], lvl[ell, 5], \
+        lvl[ell, 6]
+    b0 = b // (n1 * n2)
+    r = b - b0 * n1 * n2
+    b1 = r // n2
+    b2 = r - b1 * n2
+    s = 0.0
+    for k in range(nk):
+        d0 = b0 - (w.kc[k, 0] >> s0)
+        if d0 < 0:
+            d0 += n0
+        d1 = b1 - (w.kc[k, 1] >> s1)
+        if d1 < 0:
+            d1 += n1
+        d2 = b2 - (w.kc[k, 2] >> s2)
+        if d2 < 0:
+            d2 += n2
+        s += w.pbar[k] * w.tab[off + (d0 * n1 + d1) * n2 + d2]
+    return s * (1.0 + _SLACK)
+
+
+@njit(inline="always", cache=True)
+def site_bound(w, i0, i1, i2, nk, skip):
+    """``Σ_{k∈K, k≠skip} |G_ik| P̄_k`` (``skip``: a position in K, or −1), with the slack."""
+    s = 0.0
+    for k in range(nk):
+        if k != skip:
+            s += abs(_g_at(w.g64, i0, i1, i2, w.kc[k, 0], w.kc[k, 1], w.kc[k, 2])) * w.pbar[k]
+    return s * (1.0 + _SLACK)
+
+
+@njit(inline="always", cache=True)
+def k_candidate(j, sigma, thr, w, nk):
+    """Whether the inactive K site ``j`` can pass its threshold before the horizon: its own pending strain
+    moves it by exactly ``G_jj P_j`` (frozen while inactive), the other sources by at most their bound."""
+    k = w.kpos[j]
+    x = float(threshold_at(thr, j)) - float(sigma[j]) - w.g64[0, 0, 0] * w.P[k]
+    return x < site_bound(w, w.kc[k, 0], w.kc[k, 1], w.kc[k, 2], nk, k)
+
+
+@njit(inline="always", cache=True)
+def _push(w, nst, ell, b):
+    w.stack[nst, 0] = ell
+    w.stack[nst, 1] = b
+    return nst + 1
+
+
+@njit(inline="always", cache=True)
+def _open_leaf(sigma, thr, w, b, nk, nc):
+    """Test the sites of the level-1 box ``b`` outside K exactly; returns the new candidate count."""
+    lvl = w.lvl
+    n1, n2, s0, s1, s2 = lvl[1, 1], lvl[1, 2], lvl[1, 3], lvl[1, 4], lvl[1, 5]
+    _, L1, L2 = w.g64.shape
+    b0 = b // (n1 * n2)
+    r = b - b0 * n1 * n2
+    b1 = r // n2
+    b2 = r - b1 * n2
+    for i0 in range(b0 << s0, (b0 + 1) << s0):
+        for i1 in range(b1 << s1, (b1 + 1) << s1):
+            for i2 in range(b2 << s2, (b2 + 1) << s2):
+                i = (i0 * L1 + i1) * L2 + i2
+                if w.kpos[i] >= 0:
+                    continue
+                w.st[0].leaf_tests += 1
+                x = float(threshold_at(thr, i)) - float(sigma[i])
+                if x < site_bound(w, i0, i1, i2, nk, -1):
+                    w.cand[nc] = i
+                    w.cpos[i] = nc
+                    nc += 1
+    return nc
+
+
+@njit(cache=True)
+def relist(sigma, thr, active, w, b):
+    """Rebuild the candidate list for the horizon of a strain budget ``b`` per active site: ``P̄_k =
+    |P_k| + b`` (active k) or ``|P_k|`` (inactive k); the tree's boxes are opened where their minimum gap
+    is below their bound; then K's inactive sites. Returns the count."""
+    st = w.st[0]
+    nk = st.nk
+    for c in range(st.nc):
+        w.cpos[w.cand[c]] = -1
+    for k in range(nk):
+        w.pbar[k] = abs(w.P[k]) + (b if active[w.klist[k]] else 0.0)
+    lvl = w.lvl
+    top = lvl.shape[0] - 1
+    nst = 0
+    for bx in range(lvl[top, 0] * lvl[top, 1] * lvl[top, 2]):
+        nst = _push(w, nst, top, bx)
+    nc = 0
+    nodes = 0
+    while nst > 0:
+        nst -= 1
+        ell = w.stack[nst, 0]
+        bx = w.stack[nst, 1]
+        nodes += 1
+        if w.tree[lvl[ell, 6] + bx] >= box_bound(w, ell, bx, nk):
+            continue
+        if ell == 1:
+            nc = _open_leaf(sigma, thr, w, bx, nk, nc)
+            continue
+        m1, m2 = lvl[ell - 1, 1], lvl[ell - 1, 2]
+        n1, n2 = lvl[ell, 1], lvl[ell, 2]
+        f0, f1, f2 = lvl[ell, 3] - lvl[ell - 1, 3], lvl[ell, 4] - lvl[ell - 1, 4], lvl[ell, 5] - lvl[ell - 1, 5]
+        b0 = bx // (n1 * n2)
+        r = bx - b0 * n1 * n2
+        b1 = r // n2
+        b2 = r - b1 * n2
+        for c0 in range(b0 << f0, (b0 << f0) + f0 + 1):
+            for c1 in range(b1 << f1, (b1 << f1) + f1 + 1):
+                for c2 in range(b2 << f2, (b2 << f2) + f2 + 1):
+                    nst = _push(w, nst, ell - 1, (c0 * m1 + c1) * m2 + c2)
+    for k in range(nk):
+        j = w.klist[k]
+        if active[j] == 0 and k_candidate(j, sigma, thr, w, nk):
+            w.cand[nc] = j
+            w.cpos[j] = nc
+            nc += 1
+    st.nc = nc
+    st.nodes += nodes
+    st.relists += 1
+    st.used = 0.0
+    return nc
+
+
+@njit(cache=True)
+def keep_unstable(sigma, thr, w):
+    """With no site active nothing moves: keep only the candidates above threshold now (exactly)."""
+    st = w.st[0]
+    nc = 0
+    de = np.zeros(0, np.float64)
+    for c in range(st.nc):
+        i = w.cand[c]
+        w.cpos[i] = -1
+        if _stress_now(i, sigma, w.g64, w.kc, w.P, st.nk, w.alist, w.kpos, de, 0) > threshold_at(thr, i):
+            w.cand[nc] = i
+            w.cpos[i] = nc
+            nc += 1
+    st.nc = nc
+    return nc
+
+
+@njit(cache=True)
+def add_columns_tree(sigma, thr, w, sites, amt, n, tree):
+    """``sigma += Σ_{k<n} amt[k] G(· − sites[k])`` in one pass, row by row along the last axis, and (if
+    ``tree``) the tree rebuilt from the new stress in the same pass."""
+    L0, L1, L2 = w.greal3.shape
+    if tree:
+        _clear_tree(w)
+    row = np.empty(L2, np.float64)
+    for i0 in range(L0):
+        for i1 in range(L1):
+            base = (i0 * L1 + i1) * L2
+            for k in range(n):
+                j0, j1, j2 = _coords(sites[k], L1, L2)
+                d0 = i0 - j0
+                if d0 < 0:
+                    d0 += L0
+                d1 = i1 - j1
+                if d1 < 0:
+                    d1 += L1
+                _row_add(sigma, base, w.greal3[d0, d1], amt[k], j2, L2)
+            if tree:
+                _leaf_row(sigma, thr, w, i0, i1, row)
+    if tree:
+        _upper_levels(w)
+
+
+@njit(cache=True)
+def flush(sigma, thr, eps, w, fft_threshold, tree):
+    """Add the pending strains to ε (run dtype amounts) and σ (columns, with the tree rebuilt in the same
+    pass if ``tree``; or leave them in ``deps`` and return True when |K| > ``fft_threshold``, for the caller's FFT,
+    after which the tree must be rebuilt); K becomes the active set."""
+    st = w.st[0]
+    nk = st.nk
+    tot = 0.0
+    for k in range(nk):
+        a = sigma.dtype.type(w.P[k])
+        w.amt[k] = a
+        eps[w.klist[k]] += a
+        tot += a
+    st.size += tot
+    fft = nk > fft_threshold
+    if fft:
+        for k in range(nk):
+            w.deps[w.klist[k]] = w.amt[k]
+        st.fft_syncs += 1
+    else:
+        add_columns_tree(sigma, thr, w, w.klist, w.amt, nk, tree)
+        st.columns += nk
+    st.syncs += 1
+    for k in range(nk):
+        w.kpos[w.klist[k]] = -1
+    _, L1, L2 = w.g64.shape
+    for a in range(st.m):
+        j = w.alist[a]
+        w.klist[a] = j
+        w.kpos[j] = a
+        w.kc[a, 0], w.kc[a, 1], w.kc[a, 2] = _coords(j, L1, L2)
+        w.P[a] = 0.0
+    st.nk = st.m
+    return fft
+
+
+# --------------------------------------------------------------------------- Python side
+class LocalAvalanche:
+    """The local exact avalanche on one lattice: its work bundle and the FFT hand-off.
+
+    ``budget``: the strain ``b`` an active site may gain before the candidate list is rebuilt (a cost
+    trade-off only: any b > 0 gives the same dynamics in law); ``kmax``: the most inactive sites K may hold (their
+    frozen strains loosen the bound) before a sync inside an avalanche. Counters of the run so far are in :attr:`counts`."""
+
+    COUNTS = ("events", "proposals", "activations", "deactivations", "relists", "budget_relists", "syncs",
+              "fft_syncs", "columns", "nodes", "leaf_tests")
+
+    def __init__(self, op, tau_on: float, tau_off: float, rng: np.ndarray, fft_threshold: int, max_events: int,
+                 loop=None, p_renew=(), budget: float = 0.5, kmax: int = 8):
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(1, user_api="blas")  # small eigh calls: as the exact scheme
+        self.op = op
+        self.tau_on, self.tau_off = float(tau_on), float(tau_off)
+        self.rng = rng
+        self.fft_threshold = int(fft_threshold)
+        self.max_events = int(max_events)
+        if loop is None:
+            from .codegen import specialize
+            from .laws import kept
+
+            loop = specialize("epframework.engine.schemes.local_template", {"renew": kept(), "initial": kept()})
+        self.loop = loop
+        self.p_renew = np.asarray(p_renew, dtype=np.float64)
+        self.budget = float(budget)
+        self.kmax = int(kmax)
+        self.w = make_work(op)
+        self.counts = dict.fromkeys(self.COUNTS, 0)
+
+    def run(self, sigma, thr, active, eps, trigger: int, thr_arr=None):
+        """Relax the avalanche started by activating ``trigger`` (at once) to its end; arguments and return
+        value as :meth:`epframework.engine.exact.ExactAvalanche.run`."""
+        if thr_arr is None:
+            thr_arr = thr if np.ndim(thr) else np.full(1, thr, dtype=sigma.dtype)
+        w = self.w
+        w.st[0] = 0
+        w.alist[0] = trigger
+        active[trigger] = 1
+        w.touched[0] = trigger
+        w.tflag[trigger] = 1
+        entry = 0
+        while True:
+            status = self.loop.avalanche(sigma, thr, thr_arr, active, eps, w, self.tau_on, self.tau_off, self.budget,
+                                         self.kmax, self.p_renew, self.rng, self.fft_threshold, self.max_events,
+                                         entry)
+            if status != NEED_FFT:
+                break
+            self.op.apply_fft(sigma, w.deps)
+            w.deps[:] = 0.0
+            if w.st[0]["final"]:
+                status = DONE
+                break
+            entry = 1
+        st = w.st[0]
+        nt = int(st["nt"])
+        w.tflag[w.touched[:nt]] = 0
+        for name in self.COUNTS:
+            self.counts[name] += int(st[name])
+        return status, float(st["size"]), int(st["events"]), float(st["t"]), nt

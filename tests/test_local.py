@@ -1,0 +1,364 @@
+"""The local exact scheme (``numerics.scheme: local``, ``epframework/engine/local.py``).
+
+The tree bound and the candidate list first (hypothesis, worst cases), then whole runs: the stress
+equals its exact recomputation after every avalanche, resume after a crash or SIGKILL is bit-identical,
+the statistics equal the exact scheme's, no compiled loop of a run goes through numba's compile path
+per call, and the loop loads from numba's cache in a fresh process.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from epframework.engine import Propagator
+from epframework.engine import local as lo
+from epframework.engine.propagator import pad3, reflect
+from epframework.lattice import lattice_q2
+
+
+def eshelby_gq(shape, kappa=1.0):
+    q2s = lattice_q2(shape)
+    if len(shape) == 2:
+        qx2, qy2 = q2s
+        num, q2 = 4.0 * qx2 * qy2, qx2 + qy2
+    else:
+        qx2, qy2, qz2 = q2s
+        q2 = qx2 + qy2 + qz2
+        num = 4.0 * qx2 * qy2 + qz2 * q2
+    with np.errstate(invalid="ignore", divide="ignore"):
+        g = -num / (q2 * q2)
+    g.flat[0] = -kappa
+    return g
+
+
+SHAPES = [(16, 8), (12, 10), (24, 6), (8, 8, 4), (6, 5, 4), (4, 8, 12), (7, 9)]
+
+
+def case(rng, shape, kind):
+    """A kernel (Eshelby of random κ down to 0, symmetrized random, or quenched-random-like: a random
+    symmetric G_q ≤ 0), a random K with some sites active, pending strains of random sign and size,
+    stresses U(0, 1), thresholds U(0.8, 1.2); the work bundle with K filled in."""
+    if kind == "eshelby":
+        op = Propagator(eshelby_gq(shape, float(rng.choice([0.0, 1e-6, rng.uniform(0, 1)]))))
+    elif kind == "symmetrized":
+        u = rng.uniform(0, 1, shape)
+        op = Propagator(-(u + reflect(u)) / 2)
+    else:  # quenched: a random kernel with a few large values
+        u = rng.pareto(1.5, shape)
+        op = Propagator(-(u + reflect(u)) / 2)
+    n = op.n
+    w = lo.make_work(op)
+    nk = int(rng.integers(1, min(12, n)))
+    ks = rng.choice(n, size=nk, replace=False)
+    active = np.zeros(n, np.uint8)
+    active[ks[rng.uniform(size=nk) < 0.5]] = 1
+    s3 = pad3(op.shape)
+    for k, j in enumerate(ks):
+        w.klist[k] = j
+        w.kpos[j] = k
+        w.kc[k] = np.unravel_index(j, s3)
+        w.P[k] = rng.choice([0.0, 1.0]) * rng.normal() * 10 ** rng.uniform(-3, 1)
+    w.st[0]["nk"] = nk
+    w.st[0]["m"] = int(active.sum())
+    sigma = rng.uniform(0.0, 1.0, n)
+    thr = rng.uniform(0.8, 1.2, n)
+    return op, w, ks, active, sigma, thr
+
+
+def abs_conv(op, w, ks, src):
+    """``Σ_k |G(i − k)| src_k`` at every site i, with no self term (site i = k gets 0 from k)."""
+    g = np.abs(w.g64).copy()
+    g[0, 0, 0] = 0.0
+    s3 = pad3(op.shape)
+    out = np.zeros(s3)
+    for k, j in enumerate(ks):
+        out += src[k] * np.roll(g, np.unravel_index(j, s3), axis=(0, 1, 2))
+    return out.ravel()
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**31), shape=st.sampled_from(SHAPES),
+       kind=st.sampled_from(["eshelby", "symmetrized", "quenched"]), b=st.floats(0.0, 3.0))
+def test_box_bound_is_at_least_every_sites_bound_and_the_list_holds_every_site_that_can_pass(seed, shape, kind, b):
+    """1. For every box of every level and every site i of it outside K, ``Σ_k |G_ik| P̄_k`` is at most
+    the box's bound ``Σ_k P̄_k T_ℓ[Δ_k]`` (the tables and the tiling are right, odd axes included).
+    2. After a listing with strain budget b, every site that some strain path with |P_k(t) − P_k| ≤ b
+    on the active sites of K can put above its threshold is listed: for i outside K the worst case is
+    ``σ_i + Σ_k G_ik P_k + b Σ_{k active} |G_ik|``, for an inactive j of K the same with its own term
+    ``G_jj P_j`` exact (active sites are never listed)."""
+    rng = np.random.default_rng(seed)
+    op, w, ks, active, sigma, thr = case(rng, shape, kind)
+    nk = len(ks)
+    lo.build_tree(sigma, thr, w)
+    nc = lo.relist(sigma, thr, active, w, b)
+    pbar = w.pbar[:nk].copy()
+    assert np.array_equal(pbar, np.abs(w.P[:nk]) + b * active[ks])
+    site_b = abs_conv(op, w, ks, pbar)
+    s3 = pad3(op.shape)
+    coords = np.indices(s3).reshape(3, -1)
+    out_k = w.kpos[: op.n] < 0
+    lvl = w.lvl
+    for ell in range(1, lvl.shape[0]):
+        n, s = lvl[ell, :3], lvl[ell, 3:6]
+        box = ((coords[0] >> s[0]) * n[1] + (coords[1] >> s[1])) * n[2] + (coords[2] >> s[2])
+        bb = np.array([lo.box_bound(w, ell, bx, nk) for bx in range(int(np.prod(n)))])
+        assert np.all(site_b[out_k] <= bb[box[out_k]] * (1 + 1e-12)), ell
+        gaps = np.full(int(np.prod(n)), np.inf)
+        np.minimum.at(gaps, box, thr - sigma)
+        assert np.array_equal(w.tree[lvl[ell, 6]: lvl[ell, 6] + gaps.size], gaps)
+    moved = sigma + op.convolve_exact(np.bincount(ks, weights=w.P[:nk], minlength=op.n))
+    worst = moved + abs_conv(op, w, ks, b * active[ks].astype(float))
+    can_pass = set(np.flatnonzero((worst > thr) & (active == 0)).tolist())
+    listed = set(w.cand[:nc].tolist())
+    assert can_pass <= listed, can_pass - listed
+    assert len(listed) == nc and all(w.cpos[w.cand[c]] == c for c in range(nc))
+    assert not any(active[list(listed)]) if listed else True
+
+
+def test_levels_tile_every_axis_exactly():
+    for shape3, top in [((1, 48, 32), 5), ((1, 33, 33), 1), ((128, 128, 4), 7), ((1, 1, 1), 1)]:
+        lvl = lo.levels(shape3)
+        assert lvl.shape[0] == top + 1
+        for row in lvl:
+            assert all(int(row[a]) << int(row[3 + a]) == shape3[a] for a in range(3))
+
+
+# --------------------------------------------------------------------------- whole runs
+def scene(path, shape=(16, 16), avalanches=300, scheme="local", **numerics):
+    return {
+        "lattice": {"shape": list(shape)},
+        "kernel": {"name": "eshelby", "kappa": 1.0},
+        "rule": {"name": "picard"},
+        "driver": {"name": "quasistatic", "avalanches": avalanches, "transient_strain": 1.0},
+        "observables": [{"name": "xmin"}, {"name": "avalanches"}, {"name": "stress"}],
+        "numerics": {"scheme": scheme, **numerics},
+        "output": {"path": str(path)},
+        "seed": 1,
+    }
+
+
+def driven(d, registry=None):
+    from epframework.config import validate_scene
+    from epframework.simulation import Simulation
+
+    sim = Simulation(validate_scene(d) if registry is None else registry.scene_model().model_validate(d),
+                     registry=registry) if registry is not None else Simulation(validate_scene(d))
+    sim.build()
+    return sim
+
+
+def step(sim):
+    load = sim.driver.load(sim.state, sim.rule)
+    ev = sim.rule.relax(sim.state, sim.op, load)
+    sim.state.counters["avalanches"] += 1
+    return ev
+
+
+@pytest.mark.parametrize("shape,dtype,fft", [((16, 16), "float64", "auto"), ((24, 20), "float32", 3),
+                                             ((8, 8, 4), "float64", 2)])
+def test_stress_equals_its_exact_recomputation_after_every_avalanche(tmp_path, shape, dtype, fft):
+    """σ = Σ(0) + γ + G ∗ ε after every avalanche (columns and FFT syncs, 2D and 3D), and the state
+    is stable at its end; every work array is at rest."""
+    sim = driven(scene(tmp_path / "r.h5", shape=shape, dtype=dtype, fft_threshold=fft))
+    av = sim.rule.scheme.av
+    tol = 1e-10 if dtype == "float64" else 1e-4
+    for _ in range(300):
+        step(sim)
+        assert sim.rule.resync(sim.state, sim.op, apply=False) < tol
+        assert np.all(sim.rule.distances(sim.state) >= -tol)
+        assert np.all(av.w.kpos == -1) and np.all(av.w.cpos == -1) and not av.w.tflag.any()
+        assert not sim.state["active"].any()
+    assert av.counts["syncs"] > 300 and av.counts["activations"] > 300
+
+
+@pytest.mark.parametrize("case", ["lattice_law_redrawn", "lattice_law_residual_noise"])
+def test_renewals_with_redraws_and_kicks_keep_the_stress_exact(tmp_path, case):
+    from lattice_laws import law_scene, registry
+
+    reg = registry()
+    rule = {"name": "lattice_law", "renewal": "redrawn", "threshold_std": 0.4} if case.endswith("redrawn") else \
+        {"name": "lattice_law", "renewal": "residual_noise", "noise_std": 0.05}
+    d = law_scene("picard", tmp_path / "r.h5", avalanches=200, rule=rule)
+    d["numerics"].update(scheme="local")
+    sim = driven(d, reg)
+    for _ in range(200):
+        step(sim)
+        assert sim.rule.resync(sim.state, sim.op, apply=False) < 1e-10
+        assert np.all(sim.rule.distances(sim.state) >= -1e-10)
+
+
+@pytest.mark.parametrize("dtype", ["float64", "float32"])
+def test_resume_after_a_crash_is_bit_identical(tmp_path, dtype):
+    from reliability_helpers import assert_identical, datasets, small_scene
+
+    from epframework.config import validate_scene
+    from epframework.simulation import Simulation, resume_run
+
+    class Stop(BaseException):
+        pass
+
+    def stop(sim):
+        if sim.state.counters["avalanches"] == 137:
+            raise Stop
+
+    ref = tmp_path / "ref.h5"
+    Simulation(validate_scene(small_scene(ref, scheme="local", dtype=dtype, fft_threshold=3))).run()
+    p = tmp_path / "crash.h5"
+    with pytest.raises(Stop):
+        Simulation(validate_scene(small_scene(p, scheme="local", dtype=dtype, fft_threshold=3))).run(progress=stop)
+    resume_run(p)
+    assert_identical(p, datasets(ref))
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="needs fork and POSIX signals")
+def test_sigkill_then_resume_is_bit_identical(tmp_path):
+    import random
+    import signal
+    import time
+
+    from reliability_helpers import assert_identical, datasets, small_scene
+
+    from epframework.config import validate_scene
+    from epframework.simulation import Simulation, resume_run
+
+    sc = validate_scene(small_scene(tmp_path / "ref.h5", shape=(24, 24), avalanches=300, every=20, scheme="local",
+                                    dtype="float32"))
+    Simulation(sc).run()
+    ref = datasets(tmp_path / "ref.h5")
+    rng = random.Random(7)
+    t0 = time.perf_counter()
+    Simulation(sc).run(output=str(tmp_path / "t.h5"))
+    duration = time.perf_counter() - t0
+    killed = 0
+    for i in range(8):
+        out = tmp_path / f"k{i}.h5"
+        pid = os.fork()
+        if pid == 0:
+            code = 0
+            try:
+                Simulation(sc).run(output=str(out), force=True)
+            except BaseException:
+                code = 3
+            os._exit(code)
+        time.sleep(rng.uniform(0.2, 0.9) * duration)
+        os.kill(pid, signal.SIGKILL)
+        _, status = os.waitpid(pid, 0)
+        if os.WIFSIGNALED(status):
+            killed += 1
+            if out.exists():
+                resume_run(out)
+            else:
+                Simulation(sc).run(output=str(out))
+        assert_identical(out, ref)
+    assert killed >= 4
+
+
+def _run_stats(path, scheme, shape, n):
+    import h5py
+
+    from epframework.config import validate_scene
+    from epframework.simulation import Simulation
+
+    d = scene(path, shape=shape, avalanches=n, scheme=scheme)
+    d["driver"]["transient_strain"] = 2.0
+    Simulation(validate_scene(d)).run()
+    with h5py.File(path) as f:
+        o = f["observables"]
+        steady = o["stress/steady"][()].astype(bool)
+        return {"x_min": o["xmin/x_min"][()], "stress": o["stress/stress"][()][steady], "size": o["avalanches/size"][()]}
+
+
+def test_statistics_equal_the_exact_schemes(tmp_path):
+    """L = 32, 4000 avalanches each from different streams of the same law: <x_min>, the flow stress
+    and the mean avalanche size agree within 3.5 combined block error bars (each a test at ~5e-4 for
+    a correct scheme; the two schemes use their random numbers differently, so runs are independent)."""
+    from epframework.analysis import block_sem
+
+    a = _run_stats(tmp_path / "a.h5", "exact", (32, 32), 4000)
+    b = _run_stats(tmp_path / "b.h5", "local", (32, 32), 4000)
+    for k in ("x_min", "stress", "size"):
+        err = math.hypot(block_sem(a[k]), block_sem(b[k]))
+        print(f"\n{k}: exact {a[k].mean():.6g}, local {b[k].mean():.6g} ± {err:.2g}")
+        assert abs(a[k].mean() - b[k].mean()) < 3.5 * err, k
+
+
+@pytest.mark.parametrize("scheme", ["local", pytest.param("exact", marks=pytest.mark.xfail(
+    reason="the exact loop is called without its three optional arguments (rate, t_end, tspan): numba's "
+           "dispatcher types omitted arguments only on its slow path", strict=True))])
+def test_the_loop_never_goes_through_the_compile_path_per_call(tmp_path, scheme):
+    """After warm-up, 50 avalanches of a tiny run call numba's ``Dispatcher._compile_for_args`` (the slow
+    path taken when the fast type match fails, ~1 ms a call) at most twice."""
+    from numba.core.dispatcher import Dispatcher
+
+    sim = driven(scene(tmp_path / "r.h5", shape=(12, 12), scheme=scheme))
+    for _ in range(30):
+        step(sim)
+    calls = []
+    orig = Dispatcher._compile_for_args
+
+    def counting(self, *a, **kw):
+        calls.append(self.py_func.__name__)
+        return orig(self, *a, **kw)
+
+    Dispatcher._compile_for_args = counting
+    try:
+        for _ in range(50):
+            step(sim)
+    finally:
+        Dispatcher._compile_for_args = orig
+    assert len(calls) <= 2, calls[:5]
+
+
+CACHE_PROBE = """
+import os, sys, json
+os.environ['EPFRAMEWORK_DISABLE_PLUGIN_AUTOLOAD'] = '1'
+from epframework.config import validate_scene
+from epframework.simulation import Simulation
+scene = validate_scene({'lattice': {'shape': [10, 8]}, 'kernel': {'name': 'eshelby'}, 'rule': {'name': 'picard'},
+                        'driver': {'name': 'quasistatic', 'avalanches': 20, 'transient_strain': 0.0},
+                        'numerics': {'scheme': 'local'}, 'output': {'path': os.path.join(sys.argv[1], 'r.h5')}})
+sim = Simulation(scene)
+sim.run(force=True)
+import epframework.engine.local as lo
+out = {}
+for name, d in [('avalanche', sim.rule.loop.avalanche), ('relist', lo.relist), ('flush', lo.flush)]:
+    out[name] = [sum(d.stats.cache_hits.values()), sum(d.stats.cache_misses.values())]
+print(json.dumps(out))
+"""
+
+
+def test_the_loop_loads_from_cache_in_a_fresh_process(tmp_path):
+    """Two fresh processes with an empty scheme cache: the second compiles nothing (the work bundle, a
+    namedtuple of arrays, is a type numba's cache keys)."""
+    env = dict(os.environ, EPFRAMEWORK_CACHE_DIR=str(tmp_path / "cache"))
+    stats = []
+    for i in range(2):
+        (tmp_path / f"run{i}").mkdir()
+        r = subprocess.run([sys.executable, "-c", CACHE_PROBE, str(tmp_path / f"run{i}")], capture_output=True,
+                           text=True, env=env)
+        assert r.returncode == 0, r.stderr
+        stats.append(json.loads(r.stdout.strip().splitlines()[-1]))
+    first, second = stats
+    assert first["avalanche"][1] >= 1
+    for name, (hits, misses) in second.items():  # relist and flush are compiled into the loop
+        assert misses == 0, (name, hits, misses)
+    assert second["avalanche"][0] >= 1
+
+
+def test_local_is_refused_under_a_time_driven_driver(tmp_path):
+    from epframework.config import validate_scene
+    from epframework.errors import SceneError
+    from epframework.simulation import Simulation
+
+    d = scene(tmp_path / "r.h5")
+    d["driver"] = {"name": "strain_rate", "rate": 1e-3, "duration": 1.0}
+    with pytest.raises((SceneError, ValueError), match="local"):
+        Simulation(validate_scene(d)).build()
