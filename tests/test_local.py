@@ -102,6 +102,7 @@ def test_box_bound_is_at_least_every_sites_bound_and_the_list_holds_every_site_t
     pbar = w.pbar[:nk].copy()
     assert np.array_equal(pbar, np.abs(w.P[:nk]) + b * active[ks])
     site_b = abs_conv(op, w, ks, pbar)
+    groups = lo.group_sources(w, nk)
     s3 = pad3(op.shape)
     coords = np.indices(s3).reshape(3, -1)
     out_k = w.kpos[: op.n] < 0
@@ -109,7 +110,7 @@ def test_box_bound_is_at_least_every_sites_bound_and_the_list_holds_every_site_t
     for ell in range(1, lvl.shape[0]):
         n, s = lvl[ell, :3], lvl[ell, 3:6]
         box = ((coords[0] >> s[0]) * n[1] + (coords[1] >> s[1])) * n[2] + (coords[2] >> s[2])
-        bb = np.array([lo.box_bound(w, ell, bx, nk) for bx in range(int(np.prod(n)))])
+        bb = np.array([lo.box_bound(w.lvl, w.tab, ell, bx, *groups) for bx in range(int(np.prod(n)))])
         assert np.all(site_b[out_k] <= bb[box[out_k]] * (1 + 1e-12)), ell
         gaps = np.full(int(np.prod(n)), np.inf)
         np.minimum.at(gaps, box, thr - sigma)

@@ -196,80 +196,124 @@ def build_tree(sigma, thr, w):
     _upper_levels(w)
 
 
-@njit(inline="always", cache=True)
-def box_bound(w, ell, b, nk):
-    """``Σ_{k∈K} P̄_k T_ℓ[box − box_ℓ(k)]`` for the box ``b`` (flat index) of level ``ell``."""
+@njit(cache=True)
+def group_sources(w, nk):
+    """Per level ℓ ≥ 1 the distinct boxes holding a source of K and the sum of their ``P̄``: ``(gb, gp,
+    ng)`` with ``gb[ℓ, g]`` the box coordinates of group g, ``gp[ℓ, g]`` its ``Σ P̄``, ``ng[ℓ]`` the count.
+    The box bound is linear in P̄ with one table entry per source box, so a group gives the same bound
+    as its sources, in one term."""
     lvl = w.lvl
-    n0, n1, n2, s0, s1, s2, off = lvl[ell, 0], lvl[ell, 1], lvl[ell, 2], lvl[ell, 3], lvl[ell, 4], lvl[ell, 5], \
-        lvl[ell, 6]
+    nl = lvl.shape[0]
+    gb = np.empty((nl, nk, 3), np.int64)
+    gp = np.zeros((nl, nk), np.float64)
+    ng = np.zeros(nl, np.int64)
+    for ell in range(1, nl):
+        s0, s1, s2 = lvl[ell, 3], lvl[ell, 4], lvl[ell, 5]
+        for k in range(nk):
+            c0, c1, c2 = w.kc[k, 0] >> s0, w.kc[k, 1] >> s1, w.kc[k, 2] >> s2
+            g = 0
+            while g < ng[ell] and not (gb[ell, g, 0] == c0 and gb[ell, g, 1] == c1 and gb[ell, g, 2] == c2):
+                g += 1
+            if g == ng[ell]:
+                gb[ell, g, 0], gb[ell, g, 1], gb[ell, g, 2] = c0, c1, c2
+                ng[ell] += 1
+            gp[ell, g] += w.pbar[k]
+    return gb, gp, ng
+
+
+@njit(inline="always", cache=True)
+def box_bound(lvl, tab, ell, b, gb, gp, ng):
+    """``Σ_{k∈K} P̄_k T_ℓ[box − box_ℓ(k)]`` for the box ``b`` (flat index) of level ``ell``, over the
+    source groups of :func:`group_sources`, with the slack."""
+    n0, n1, n2, off = lvl[ell, 0], lvl[ell, 1], lvl[ell, 2], lvl[ell, 6]
     b0 = b // (n1 * n2)
     r = b - b0 * n1 * n2
     b1 = r // n2
     b2 = r - b1 * n2
     s = 0.0
-    for k in range(nk):
-        d0 = b0 - (w.kc[k, 0] >> s0)
+    for g in range(ng[ell]):
+        d0 = b0 - gb[ell, g, 0]
         if d0 < 0:
             d0 += n0
-        d1 = b1 - (w.kc[k, 1] >> s1)
+        d1 = b1 - gb[ell, g, 1]
         if d1 < 0:
             d1 += n1
-        d2 = b2 - (w.kc[k, 2] >> s2)
+        d2 = b2 - gb[ell, g, 2]
         if d2 < 0:
             d2 += n2
-        s += w.pbar[k] * w.tab[off + (d0 * n1 + d1) * n2 + d2]
+        s += gp[ell, g] * tab[off + (d0 * n1 + d1) * n2 + d2]
     return s * (1.0 + _SLACK)
 
 
 @njit(inline="always", cache=True)
-def site_bound(w, i0, i1, i2, nk, skip):
+def site_bound(g64, kc, pbar, i0, i1, i2, nk, skip):
     """``Σ_{k∈K, k≠skip} |G_ik| P̄_k`` (``skip``: a position in K, or −1), with the slack."""
     s = 0.0
     for k in range(nk):
         if k != skip:
-            s += abs(_g_at(w.g64, i0, i1, i2, w.kc[k, 0], w.kc[k, 1], w.kc[k, 2])) * w.pbar[k]
+            s += abs(_g_at(g64, i0, i1, i2, kc[k, 0], kc[k, 1], kc[k, 2])) * pbar[k]
     return s * (1.0 + _SLACK)
 
 
-@njit(inline="always", cache=True)
+@njit(cache=True)
 def k_candidate(j, sigma, thr, w, nk):
     """Whether the inactive K site ``j`` can pass its threshold before the horizon: its own pending strain
     moves it by exactly ``G_jj P_j`` (frozen while inactive), the other sources by at most their bound."""
     k = w.kpos[j]
     x = float(threshold_at(thr, j)) - float(sigma[j]) - w.g64[0, 0, 0] * w.P[k]
-    return x < site_bound(w, w.kc[k, 0], w.kc[k, 1], w.kc[k, 2], nk, k)
+    return x < site_bound(w.g64, w.kc, w.pbar, w.kc[k, 0], w.kc[k, 1], w.kc[k, 2], nk, k)
 
 
-@njit(inline="always", cache=True)
-def _push(w, nst, ell, b):
-    w.stack[nst, 0] = ell
-    w.stack[nst, 1] = b
-    return nst + 1
-
-
-@njit(inline="always", cache=True)
-def _open_leaf(sigma, thr, w, b, nk, nc):
-    """Test the sites of the level-1 box ``b`` outside K exactly; returns the new candidate count."""
-    lvl = w.lvl
-    n1, n2, s0, s1, s2 = lvl[1, 1], lvl[1, 2], lvl[1, 3], lvl[1, 4], lvl[1, 5]
-    _, L1, L2 = w.g64.shape
-    b0 = b // (n1 * n2)
-    r = b - b0 * n1 * n2
-    b1 = r // n2
-    b2 = r - b1 * n2
-    for i0 in range(b0 << s0, (b0 + 1) << s0):
-        for i1 in range(b1 << s1, (b1 + 1) << s1):
-            for i2 in range(b2 << s2, (b2 + 1) << s2):
-                i = (i0 * L1 + i1) * L2 + i2
-                if w.kpos[i] >= 0:
-                    continue
-                w.st[0].leaf_tests += 1
-                x = float(threshold_at(thr, i)) - float(sigma[i])
-                if x < site_bound(w, i0, i1, i2, nk, -1):
-                    w.cand[nc] = i
-                    w.cpos[i] = nc
-                    nc += 1
-    return nc
+@njit(cache=True)
+def traverse(sigma, thr, g64, lvl, tree, tab, stack, kc, pbar, kpos, cand, cpos, nk, gb, gp, ng):
+    """The descent of :func:`relist` (explicit arrays: the hot loop). Returns (candidates, boxes
+    visited, sites tested)."""
+    _, L1, L2 = g64.shape
+    top = lvl.shape[0] - 1
+    nst = 0
+    for bx in range(lvl[top, 0] * lvl[top, 1] * lvl[top, 2]):
+        stack[nst, 0] = top
+        stack[nst, 1] = bx
+        nst += 1
+    nc = 0
+    nodes = 0
+    tests = 0
+    while nst > 0:
+        nst -= 1
+        ell = stack[nst, 0]
+        bx = stack[nst, 1]
+        nodes += 1
+        if tree[lvl[ell, 6] + bx] >= box_bound(lvl, tab, ell, bx, gb, gp, ng):
+            continue
+        n1, n2 = lvl[ell, 1], lvl[ell, 2]
+        b0 = bx // (n1 * n2)
+        r = bx - b0 * n1 * n2
+        b1 = r // n2
+        b2 = r - b1 * n2
+        if ell == 1:  # test the box's sites outside K exactly
+            s0, s1, s2 = lvl[1, 3], lvl[1, 4], lvl[1, 5]
+            for i0 in range(b0 << s0, (b0 + 1) << s0):
+                for i1 in range(b1 << s1, (b1 + 1) << s1):
+                    for i2 in range(b2 << s2, (b2 + 1) << s2):
+                        i = (i0 * L1 + i1) * L2 + i2
+                        if kpos[i] >= 0:
+                            continue
+                        tests += 1
+                        x = float(threshold_at(thr, i)) - float(sigma[i])
+                        if x < site_bound(g64, kc, pbar, i0, i1, i2, nk, -1):
+                            cand[nc] = i
+                            cpos[i] = nc
+                            nc += 1
+            continue
+        m1, m2 = lvl[ell - 1, 1], lvl[ell - 1, 2]
+        f0, f1, f2 = lvl[ell, 3] - lvl[ell - 1, 3], lvl[ell, 4] - lvl[ell - 1, 4], lvl[ell, 5] - lvl[ell - 1, 5]
+        for c0 in range(b0 << f0, (b0 << f0) + f0 + 1):
+            for c1 in range(b1 << f1, (b1 << f1) + f1 + 1):
+                for c2 in range(b2 << f2, (b2 << f2) + f2 + 1):
+                    stack[nst, 0] = ell - 1
+                    stack[nst, 1] = (c0 * m1 + c1) * m2 + c2
+                    nst += 1
+    return nc, nodes, tests
 
 
 @njit(cache=True)
@@ -283,34 +327,9 @@ def relist(sigma, thr, active, w, b):
         w.cpos[w.cand[c]] = -1
     for k in range(nk):
         w.pbar[k] = abs(w.P[k]) + (b if active[w.klist[k]] else 0.0)
-    lvl = w.lvl
-    top = lvl.shape[0] - 1
-    nst = 0
-    for bx in range(lvl[top, 0] * lvl[top, 1] * lvl[top, 2]):
-        nst = _push(w, nst, top, bx)
-    nc = 0
-    nodes = 0
-    while nst > 0:
-        nst -= 1
-        ell = w.stack[nst, 0]
-        bx = w.stack[nst, 1]
-        nodes += 1
-        if w.tree[lvl[ell, 6] + bx] >= box_bound(w, ell, bx, nk):
-            continue
-        if ell == 1:
-            nc = _open_leaf(sigma, thr, w, bx, nk, nc)
-            continue
-        m1, m2 = lvl[ell - 1, 1], lvl[ell - 1, 2]
-        n1, n2 = lvl[ell, 1], lvl[ell, 2]
-        f0, f1, f2 = lvl[ell, 3] - lvl[ell - 1, 3], lvl[ell, 4] - lvl[ell - 1, 4], lvl[ell, 5] - lvl[ell - 1, 5]
-        b0 = bx // (n1 * n2)
-        r = bx - b0 * n1 * n2
-        b1 = r // n2
-        b2 = r - b1 * n2
-        for c0 in range(b0 << f0, (b0 << f0) + f0 + 1):
-            for c1 in range(b1 << f1, (b1 << f1) + f1 + 1):
-                for c2 in range(b2 << f2, (b2 << f2) + f2 + 1):
-                    nst = _push(w, nst, ell - 1, (c0 * m1 + c1) * m2 + c2)
+    gb, gp, ng = group_sources(w, nk)
+    nc, nodes, tests = traverse(sigma, thr, w.g64, w.lvl, w.tree, w.tab, w.stack, w.kc, w.pbar, w.kpos, w.cand,
+                                w.cpos, nk, gb, gp, ng)
     for k in range(nk):
         j = w.klist[k]
         if active[j] == 0 and k_candidate(j, sigma, thr, w, nk):
@@ -319,6 +338,7 @@ def relist(sigma, thr, active, w, b):
             nc += 1
     st.nc = nc
     st.nodes += nodes
+    st.leaf_tests += tests
     st.relists += 1
     st.used = 0.0
     return nc

@@ -1,0 +1,224 @@
+"""Scaling of the local exact scheme against today's exact scheme, side by side, and `ep run` end to end.
+
+    python benchmarks/bench_scale.py                 # all sizes (long: minutes per size at L >= 512)
+    python benchmarks/bench_scale.py --sizes 2:128,2:256
+    python benchmarks/bench_scale.py --ep-run        # only the end-to-end part (L = 16, 32, 64)
+
+2D Picard (Eshelby, κ = 1) and 3D, quasistatic. Each size runs in its own subprocess (so that its peak
+resident memory, ru_maxrss, is its own). In it: the local scheme runs a transient to the strain given
+below, capped in wall time (at L ≥ 512 that is a *short* transient: the state is not yet the steady
+state, and its avalanches are smaller than steady ones; the JSON says how far it got); its state
+(stress, initial stress, plastic strain, thresholds, loaded strain) is copied into a run of the exact
+scheme (``ExactScheme`` as it is in this checkout: a later refactor of that scheme changes this baseline)
+and into a fresh run of the local scheme. The two then run M avalanches each, interleaved in chunks
+(exact, local, exact, ...) so that the machine's load falls on both alike; from the same state each
+follows its own trajectory. Times are the process's CPU time (``time.process_time``: the machine this
+was written on was shared and loaded, so wall times were 2–10× longer and erratic; the wall time is
+recorded too). Reported per scheme: ms per avalanche (load + relax), ms per unit plastic
+strain (less noisy: the two draw different avalanches), floor passes per avalanche (ms per avalanche
+over the time of one compiled read+write of the stress, measured in the same process), events per
+avalanche, the local scheme's counters (relists, tree nodes and leaf tests, syncs, columns). Writes
+benchmarks/results/bench_scale.json (merged with the rows already there).
+
+`ep run` end to end (what a user runs: build, transient, observables, output): the same scene under
+scheme local, exact and euler dt = 0.05 at L = 16, 32, 64, wall time of the subprocess.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import ROOT, Driven, scene  # noqa: E402
+
+# (dim, L, transient strain, avalanches per scheme, transient wall-time cap in s)
+SIZES = [
+    (2, 128, 1.0, 300, 90),
+    (2, 256, 0.9, 100, 150),
+    (2, 512, 0.9, 24, 240),
+    (2, 1024, 0.9, 6, 300),
+    (3, 32, 1.0, 60, 150),
+]
+COPY = ("sigma", "sigma0", "eps", "threshold", "active")
+OUT = ROOT / "benchmarks" / "results" / "bench_scale.json"
+
+
+def floor_pass_s(n: int) -> float:
+    """Seconds of one compiled read+write of a float64 stress array of n sites (best of 20)."""
+    from numba import njit
+
+    @njit(cache=False)
+    def rw(a):
+        for i in range(a.size):
+            a[i] += 1e-30
+
+    a = np.zeros(n)
+    rw(a)
+    best = float("inf")
+    for _ in range(20):
+        t0 = time.process_time()
+        for _ in range(10):
+            rw(a)
+        best = min(best, (time.process_time() - t0) / 10)
+    return best
+
+
+def bench_size(dim, L, transient, m, cap, only_local=False):
+    shape = (L,) * dim
+    loc = Driven(scene(shape, scheme="local"))
+    t_tr = loc.to_strain(transient, max_s=cap)
+    snap = {k: loc.state[k].copy() for k in COPY}
+    s0 = float(loc.c["strain"])
+    runs = {"local": Driven(scene(shape, scheme="local"))}
+    if not only_local:
+        runs = {"exact": Driven(scene(shape, scheme="exact")), **runs}
+    del loc
+    for d in runs.values():
+        for k in COPY:
+            d.state[k][...] = snap[k]
+        d.c["strain"] = s0
+    res = {k: {"s": 0.0, "wall": 0.0, "events": 0, "sizes": [], "c0": dict(d.sim.rule.scheme.av.counts)} for k, d in runs.items()}
+    chunk = max(1, m // 4)
+    done = 0
+    while done < m:
+        n = min(chunk, m - done)
+        for name, d in runs.items():
+            r = res[name]
+            for _ in range(n):
+                t0, w0 = time.process_time(), time.perf_counter()
+                _, ev = d.step()
+                r["s"] += time.process_time() - t0
+                r["wall"] += time.perf_counter() - w0
+                r["events"] += ev.steps
+                r["sizes"].append(ev.size)
+        done += n
+    fl = floor_pass_s(int(np.prod(shape)))
+    row = {"dim": dim, "L": L, "N": int(np.prod(shape)), "avalanches": m, "transient_strain": s0,
+           "transient_asked": transient, "transient_s": t_tr, "floor_pass_us": 1e6 * fl}
+    for name, r in res.items():
+        d = runs[name]
+        cnt = {k: (v - r["c0"][k]) / m for k, v in d.sim.rule.scheme.av.counts.items()}
+        ms = 1e3 * r["s"] / m
+        row[name] = {"ms_per_aval": ms, "wall_ms_per_aval": 1e3 * r["wall"] / m, "ms_per_strain": 1e3 * r["s"] / max(sum(r["sizes"]), 1e-300),
+                     "floor_passes_per_aval": ms * 1e-3 / fl, "events_per_aval": r["events"] / m,
+                     "mean_size": float(np.mean(r["sizes"])), "counts_per_aval": cnt}
+    if "exact" in row:
+        row["speedup"] = row["exact"]["ms_per_aval"] / row["local"]["ms_per_aval"]
+        row["speedup_per_strain"] = row["exact"]["ms_per_strain"] / row["local"]["ms_per_strain"]
+    row["peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    return row
+
+
+def one_avalanche_memory(dim, L):
+    """Peak resident memory of building a local run at this size and running a few avalanches from
+    its initial state (no steady state: a memory figure only)."""
+    d = Driven(scene((L,) * dim, scheme="local"))
+    t0 = time.perf_counter()
+    for _ in range(3):
+        d.step()
+    return {"dim": dim, "L": L, "N": L ** dim, "ms_3_avalanches_from_start": 1e3 * (time.perf_counter() - t0),
+            "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+            "work_bundle_mib": sum(a.nbytes for a in d.sim.rule.scheme.av.w if isinstance(a, np.ndarray)) / 2**20}
+
+
+EP_SCENE = """lattice: {{shape: [{L}, {L}]}}
+kernel: {{name: eshelby, kappa: 1.0}}
+rule: {{name: picard}}
+driver: {{name: quasistatic, avalanches: {n}, transient_strain: 1.0}}
+observables: [{{name: xmin}}, {{name: avalanches}}, {{name: stress}}]
+numerics: {{scheme: {scheme}, dt: 0.05}}
+output: {{path: {out}}}
+seed: 1
+"""
+
+
+def ep_run(tmp: Path):
+    ep = Path(sys.executable).parent / "ep"
+    rows = []
+    for L, n in [(16, 4000), (32, 2000), (64, 500)]:
+        row = {"L": L, "avalanches": n}
+        for scheme in ("local", "exact", "euler"):
+            sc = tmp / f"ep_{L}_{scheme}.yaml"
+            sc.write_text(EP_SCENE.format(L=L, n=n, scheme=scheme, out=tmp / f"ep_{L}_{scheme}.h5"))
+            t0 = time.perf_counter()
+            r = subprocess.run([str(ep), "run", str(sc), "--force", "--quiet"], capture_output=True, text=True)
+            row[f"{scheme}_s"] = time.perf_counter() - t0
+            if r.returncode != 0:
+                row[f"{scheme}_error"] = r.stderr.strip()[-300:]
+        row["euler_over_local"] = row["euler_s"] / row["local_s"]
+        row["exact_over_local"] = row["exact_s"] / row["local_s"]
+        print(json.dumps(row), flush=True)
+        rows.append(row)
+    return rows
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--sizes", default="", help="only these, e.g. 2:256,3:32")
+    ap.add_argument("--ep-run", action="store_true", help="only the end-to-end `ep run` timings")
+    ap.add_argument("--memory", default="", help="peak memory of a local run at these sizes, e.g. 2:2048")
+    ap.add_argument("--child", default="", help=argparse.SUPPRESS)
+    a = ap.parse_args()
+    if a.child:  # one size in this process
+        kind, *v = a.child.split(":")
+        if kind == "mem":
+            print(json.dumps(one_avalanche_memory(int(v[0]), int(v[1]))))
+        else:
+            Driven(scene((8, 8), scheme="exact")).to_strain(0.3)  # load the compiled code first
+            Driven(scene((8, 8), scheme="local")).to_strain(0.3)
+            dim, L = int(v[0]), int(v[1])
+            s = next(s for s in SIZES if s[:2] == (dim, L))
+            print(json.dumps(bench_size(*s)))
+        return
+    out = json.loads(OUT.read_text()) if OUT.exists() else {}
+    rows = {(r["dim"], r["L"]): r for r in out.get("rows", [])}
+    if a.ep_run:
+        import tempfile
+
+        with tempfile.TemporaryDirectory() as t:
+            out["ep_run"] = ep_run(Path(t))
+    else:
+        want = SIZES
+        if a.sizes:
+            keys = {tuple(int(x) for x in s.split(":")) for s in a.sizes.split(",")}
+            want = [s for s in SIZES if s[:2] in keys]
+        if a.memory:
+            want = []
+            mem = {(m["dim"], m["L"]): m for m in out.get("memory", [])}
+            for s in a.memory.split(","):
+                dim, L = (int(x) for x in s.split(":"))
+                r = subprocess.run([sys.executable, __file__, "--child", f"mem:{dim}:{L}"], capture_output=True,
+                                   text=True)
+                m = json.loads(r.stdout.strip().splitlines()[-1]) if r.returncode == 0 else \
+                    {"dim": dim, "L": L, "error": r.stderr[-300:]}
+                print(json.dumps(m), flush=True)
+                mem[(dim, L)] = m
+            out["memory"] = list(mem.values())
+        for dim, L, *_ in want:
+            r = subprocess.run([sys.executable, __file__, "--child", f"size:{dim}:{L}"], capture_output=True,
+                               text=True)
+            if r.returncode != 0:
+                print(r.stderr[-2000:], flush=True)
+                continue
+            row = json.loads(r.stdout.strip().splitlines()[-1])
+            rows[(dim, L)] = row
+            e, lo = row["exact"], row["local"]
+            print(f"{dim}D L={L}: exact {e['ms_per_aval']:.2f} ms/av ({e['floor_passes_per_aval']:.0f} passes, "
+                  f"S={e['mean_size']:.1f}), local {lo['ms_per_aval']:.2f} ms/av ({lo['floor_passes_per_aval']:.0f} "
+                  f"passes, S={lo['mean_size']:.1f}); x{row['speedup']:.1f} per avalanche, "
+                  f"x{row['speedup_per_strain']:.1f} per strain; {row['peak_rss_mib']:.0f} MiB", flush=True)
+        out["rows"] = sorted(rows.values(), key=lambda r: (r["dim"], r["L"]))
+    OUT.parent.mkdir(parents=True, exist_ok=True)
+    OUT.write_text(json.dumps(out, indent=1))
+    print(f"wrote {OUT}")
+
+
+if __name__ == "__main__":
+    main()
