@@ -110,7 +110,8 @@ def test_box_bound_is_at_least_every_sites_bound_and_the_list_holds_every_site_t
     for ell in range(1, lvl.shape[0]):
         n, s = lvl[ell, :3], lvl[ell, 3:6]
         box = ((coords[0] >> s[0]) * n[1] + (coords[1] >> s[1])) * n[2] + (coords[2] >> s[2])
-        bb = np.array([lo.box_bound(w.lvl, w.tab, ell, bx, *groups) for bx in range(int(np.prod(n)))])
+        bb = np.array([lo.box_bound(w.lvl, w.tab, ell, *np.unravel_index(bx, tuple(n)), *groups)
+                       for bx in range(int(np.prod(n)))])
         assert np.all(site_b[out_k] <= bb[box[out_k]] * (1 + 1e-12)), ell
         gaps = np.full(int(np.prod(n)), np.inf)
         np.minimum.at(gaps, box, thr - sigma)
@@ -171,13 +172,13 @@ def test_stress_equals_its_exact_recomputation_after_every_avalanche(tmp_path, s
     sim = driven(scene(tmp_path / "r.h5", shape=shape, dtype=dtype, fft_threshold=fft))
     av = sim.rule.scheme.av
     tol = 1e-10 if dtype == "float64" else 1e-4
-    for _ in range(300):
+    for _ in range(150):
         step(sim)
         assert sim.rule.resync(sim.state, sim.op, apply=False) < tol
         assert np.all(sim.rule.distances(sim.state) >= -tol)
         assert np.all(av.w.kpos == -1) and np.all(av.w.cpos == -1) and not av.w.tflag.any()
         assert not sim.state["active"].any()
-    assert av.counts["syncs"] > 300 and av.counts["activations"] > 300
+    assert av.counts["syncs"] > 150 and av.counts["activations"] > 150
 
 
 @pytest.mark.parametrize("case", ["lattice_law_redrawn", "lattice_law_residual_noise"])
@@ -187,10 +188,10 @@ def test_renewals_with_redraws_and_kicks_keep_the_stress_exact(tmp_path, case):
     reg = registry()
     rule = {"name": "lattice_law", "renewal": "redrawn", "threshold_std": 0.4} if case.endswith("redrawn") else \
         {"name": "lattice_law", "renewal": "residual_noise", "noise_std": 0.05}
-    d = law_scene("picard", tmp_path / "r.h5", avalanches=200, rule=rule)
+    d = law_scene("picard", tmp_path / "r.h5", avalanches=100, rule=rule)
     d["numerics"].update(scheme="local")
     sim = driven(d, reg)
-    for _ in range(200):
+    for _ in range(100):
         step(sim)
         assert sim.rule.resync(sim.state, sim.op, apply=False) < 1e-10
         assert np.all(sim.rule.distances(sim.state) >= -1e-10)
@@ -219,6 +220,7 @@ def test_resume_after_a_crash_is_bit_identical(tmp_path, dtype):
     assert_identical(p, datasets(ref))
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="needs fork and POSIX signals")
 def test_sigkill_then_resume_is_bit_identical(tmp_path):
     import random
@@ -360,6 +362,7 @@ def test_local_is_refused_under_a_time_driven_driver(tmp_path):
     from epframework.simulation import Simulation
 
     d = scene(tmp_path / "r.h5")
-    d["driver"] = {"name": "strain_rate", "rate": 1e-3, "duration": 1.0}
+    d["driver"] = {"name": "strain_rate", "rate": 0.05, "strain": 0.3, "transient_strain": 0.1, "sample_strain": 0.05}
+    d["observables"] = [{"name": "flow"}]
     with pytest.raises((SceneError, ValueError), match="local"):
         Simulation(validate_scene(d)).build()

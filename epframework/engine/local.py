@@ -45,7 +45,7 @@ LocalWork = namedtuple("LocalWork", [
     "lvl",      # int64 (levels, 8): per level n0, n1, n2 (boxes per axis), s0, s1, s2 (log2 box side), offset
     "tree",     # float64: per box of levels ≥ 1 the minimum gap Σth − σ over its sites (stale σ)
     "tab",      # float64: per level ≥ 1 the table T_ℓ[Δ] (same layout as the boxes)
-    "stack",    # int64 (2 × boxes): the traversal's stack (level, box)
+    "stack",    # int64 (depth × 8 + top boxes, 4): the descent's stack (level, box coordinates)
     "alist", "sa",            # active sites and their stresses now
     "klist", "kpos", "kc",    # K, the position of a site in K (or −1), K's coordinates (nk × 3)
     "P", "pbar",              # pending strain of K's sites, and its bound until the horizon
@@ -121,7 +121,7 @@ def make_work(op, dtype=None) -> LocalWork:
     rdt = op.dtype if dtype is None else dtype
     return LocalWork(
         g64=g64, greal3=op.greal3, lvl=lvl, tree=np.zeros(nb, np.float64), tab=bound_tables(g64, lvl),
-        stack=np.zeros((2 * nb + 64, 2), np.int64),
+        stack=np.zeros((8 * (lvl.shape[0] + 1) + int(np.prod(lvl[-1, :3])), 4), np.int64),
         alist=np.zeros(n, np.int64), sa=np.zeros(n, np.float64), klist=np.zeros(n, np.int64),
         kpos=np.full(n, -1, np.int64), kc=np.zeros((n, 3), np.int64), P=np.zeros(n, np.float64),
         pbar=np.zeros(n, np.float64), cand=np.zeros(n, np.int64), cpos=np.full(n, -1, np.int64),
@@ -222,14 +222,10 @@ def group_sources(w, nk):
 
 
 @njit(inline="always", cache=True)
-def box_bound(lvl, tab, ell, b, gb, gp, ng):
-    """``Σ_{k∈K} P̄_k T_ℓ[box − box_ℓ(k)]`` for the box ``b`` (flat index) of level ``ell``, over the
+def box_bound(lvl, tab, ell, b0, b1, b2, gb, gp, ng):
+    """``Σ_{k∈K} P̄_k T_ℓ[box − box_ℓ(k)]`` for the box ``(b0, b1, b2)`` of level ``ell``, over the
     source groups of :func:`group_sources`, with the slack."""
     n0, n1, n2, off = lvl[ell, 0], lvl[ell, 1], lvl[ell, 2], lvl[ell, 6]
-    b0 = b // (n1 * n2)
-    r = b - b0 * n1 * n2
-    b1 = r // n2
-    b2 = r - b1 * n2
     s = 0.0
     for g in range(ng[ell]):
         d0 = b0 - gb[ell, g, 0]
@@ -271,25 +267,21 @@ def traverse(sigma, thr, g64, lvl, tree, tab, stack, kc, pbar, kpos, cand, cpos,
     _, L1, L2 = g64.shape
     top = lvl.shape[0] - 1
     nst = 0
-    for bx in range(lvl[top, 0] * lvl[top, 1] * lvl[top, 2]):
-        stack[nst, 0] = top
-        stack[nst, 1] = bx
-        nst += 1
+    for c0 in range(lvl[top, 0]):
+        for c1 in range(lvl[top, 1]):
+            for c2 in range(lvl[top, 2]):
+                stack[nst, 0], stack[nst, 1], stack[nst, 2], stack[nst, 3] = top, c0, c1, c2
+                nst += 1
     nc = 0
     nodes = 0
     tests = 0
-    while nst > 0:
+    while nst > 0:  # boxes on the stack by their coordinates (no division)
         nst -= 1
-        ell = stack[nst, 0]
-        bx = stack[nst, 1]
+        ell, b0, b1, b2 = stack[nst, 0], stack[nst, 1], stack[nst, 2], stack[nst, 3]
         nodes += 1
-        if tree[lvl[ell, 6] + bx] >= box_bound(lvl, tab, ell, bx, gb, gp, ng):
+        if tree[lvl[ell, 6] + (b0 * lvl[ell, 1] + b1) * lvl[ell, 2] + b2] >= box_bound(lvl, tab, ell, b0, b1, b2, gb,
+                                                                                      gp, ng):
             continue
-        n1, n2 = lvl[ell, 1], lvl[ell, 2]
-        b0 = bx // (n1 * n2)
-        r = bx - b0 * n1 * n2
-        b1 = r // n2
-        b2 = r - b1 * n2
         if ell == 1:  # test the box's sites outside K exactly
             s0, s1, s2 = lvl[1, 3], lvl[1, 4], lvl[1, 5]
             for i0 in range(b0 << s0, (b0 + 1) << s0):
@@ -305,13 +297,11 @@ def traverse(sigma, thr, g64, lvl, tree, tab, stack, kc, pbar, kpos, cand, cpos,
                             cpos[i] = nc
                             nc += 1
             continue
-        m1, m2 = lvl[ell - 1, 1], lvl[ell - 1, 2]
         f0, f1, f2 = lvl[ell, 3] - lvl[ell - 1, 3], lvl[ell, 4] - lvl[ell - 1, 4], lvl[ell, 5] - lvl[ell - 1, 5]
         for c0 in range(b0 << f0, (b0 << f0) + f0 + 1):
             for c1 in range(b1 << f1, (b1 << f1) + f1 + 1):
                 for c2 in range(b2 << f2, (b2 << f2) + f2 + 1):
-                    stack[nst, 0] = ell - 1
-                    stack[nst, 1] = (c0 * m1 + c1) * m2 + c2
+                    stack[nst, 0], stack[nst, 1], stack[nst, 2], stack[nst, 3] = ell - 1, c0, c1, c2
                     nst += 1
     return nc, nodes, tests
 
