@@ -234,7 +234,47 @@ def exact_bench_section(b):
     return lines
 
 
-def render(res, bench=None, bench_exact=None):
+def local_scale_section(b):
+    """The local scheme against the exact scheme (benchmarks/bench_scale.py)."""
+    lines = ["", "### The local scheme against the exact scheme, by size", "",
+             "From `python benchmarks/bench_scale.py` (benchmarks/results/bench_scale.json): 2D Picard, Eshelby "
+             "κ = 1, and 3D; per size, one process: the local scheme runs a transient (capped in wall time, so at "
+             "L ≥ 512 a short one: the loaded strain reached is in the table, the stress is not yet flat there), "
+             "its state is copied into a run of the exact scheme and a fresh run of the local scheme, and the two "
+             "run M avalanches each, interleaved in 4 chunks. Times are CPU times of the process (the 2-core "
+             "machine was shared and loaded, load average 7–9: wall times were 2–10× longer and erratic). "
+             "passes = ms per avalanche over one compiled read+write of the stress at that size (floor µs, "
+             "measured in the same process); × = exact over local, per avalanche and per unit of plastic strain "
+             "(the two draw different avalanches; at small M the mean sizes differ by tens of %). Local counters "
+             "per avalanche: relists (candidate listings), boxes visited, columns added to σ.", "",
+             "| system | L | M | strain | floor µs | exact ms/aval | passes | S | local ms/aval | passes | S | "
+             "relists | boxes | columns | × per aval | × per strain | peak MiB |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in b.get("rows", []):
+        e, lo = r["exact"], r["local"]
+        c = lo["counts_per_aval"]
+        lines.append(f"| {r['dim']}D | {r['L']} | {r['avalanches']} | {r['transient_strain']:.2f} | "
+                     f"{r['floor_pass_us']:.1f} | {e['ms_per_aval']:.3g} | {e['floor_passes_per_aval']:.0f} | "
+                     f"{e['mean_size']:.1f} | {lo['ms_per_aval']:.3g} | {lo['floor_passes_per_aval']:.0f} | "
+                     f"{lo['mean_size']:.1f} | {c['relists']:.0f} | {c['nodes']:.0f} | {c['columns']:.0f} | "
+                     f"{r['speedup']:.1f} | {r['speedup_per_strain']:.1f} | {r['peak_rss_mib']:.0f} |")
+    for m in b.get("memory", []):
+        if "peak_rss_mib" in m:
+            lines += ["", f"Memory at {m['dim']}D L = {m['L']} (N = {m['N']}): a local run built and three avalanches "
+                      f"from its initial state peak at {m['peak_rss_mib']:.0f} MiB resident (the local scheme's work "
+                      f"bundle: {m['work_bundle_mib']:.0f} MiB)."]
+    if b.get("ep_run"):
+        lines += ["", "`ep run` end to end (build, transient to strain 1, observables xmin, avalanches, stress, "
+                  "output), wall time of the process, same scene under each scheme:", "",
+                  "| L | avalanches | local s | exact s | Euler dt = 0.05 s | Euler / local | exact / local |",
+                  "|---|---|---|---|---|---|---|"]
+        for r in b["ep_run"]:
+            lines.append(f"| {r['L']} | {r['avalanches']} | {r['local_s']:.1f} | {r['exact_s']:.1f} | {r['euler_s']:.1f} | "
+                         f"{r['euler_over_local']:.2f} | {r['exact_over_local']:.2f} |")
+    return lines
+
+
+def render(res, bench=None, bench_exact=None, bench_scale=None):
     rows, limits = analyse(res)
     best = choose_dt(rows)
     lines = ["# Performance", "",
@@ -272,6 +312,8 @@ def render(res, bench=None, bench_exact=None):
                               f"P(x<0.05) {pct(*r['p_low_limit'])}%" for r in erows) + "."]
     if bench_exact:
         lines += exact_bench_section(bench_exact)
+    if bench_scale:
+        lines += local_scale_section(bench_scale)
     lines += ["", "### The dt → 0 limit", "",
               "Weighted linear fit `value(dt) = value(0) + slope·dt` of the float64 runs with dt ≤ 0.05 "
               "(forward Euler is first order); the bias of a dt is `slope·dt / value(0)` — it uses all "
@@ -375,7 +417,9 @@ def main():
     bench = json.loads(bpath.read_text()) if bpath.exists() else None
     epath = RESULTS / "bench_exact.json"
     bench_exact = json.loads(epath.read_text()) if epath.exists() else None
-    text, best = render(res, bench, bench_exact)
+    spath = RESULTS / "bench_scale.json"
+    bench_scale = json.loads(spath.read_text()) if spath.exists() else None
+    text, best = render(res, bench, bench_exact, bench_scale)
     DOC.write_text(text)
     print(f"wrote {DOC}; chosen dt: {best['dt'] if best else None}")
 
