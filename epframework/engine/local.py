@@ -7,7 +7,8 @@ each deactivation), with three changes of bookkeeping (the argument is in docs/a
 
 - the stale stress σ and the pending strains ``P_k`` of the set K (sites active at some time in the
   avalanche) are kept for the whole avalanche; σ and ε are brought up to date once, at its end (|K|
-  kernel columns, or one FFT), or when |K| would pass ``kmax`` (a sync, after which K = A);
+  kernel columns, or one FFT); inside it only the strains of K's inactive sites are moved into σ and
+  ε, when there are more than ``kmax`` of them (a sync; the active sites keep theirs);
 - the candidate list is built from a *tree bound* instead of a Cauchy–Schwarz bound that needs
   ``Σ_{k∈K} G_ik²`` at every site: a pyramid of boxes holds, per box, the minimum over its sites of the
   gap ``Σth_i − σ_i`` (stale σ), and per level ℓ a table ``T_ℓ[Δ]`` holds the largest ``|G(r)|`` over the
@@ -378,38 +379,47 @@ def add_columns_tree(sigma, thr, w, sites, amt, n, tree):
 
 
 @njit(cache=True)
-def flush(sigma, thr, eps, w, fft_threshold, tree):
-    """Add the pending strains to ε (run dtype amounts) and σ (columns, with the tree rebuilt in the same
-    pass if ``tree``; or leave them in ``deps`` and return True when |K| > ``fft_threshold``, for the caller's FFT,
-    after which the tree must be rebuilt); K becomes the active set."""
+def flush(sigma, thr, eps, active, w, fft_threshold, tree):
+    """Move the inactive sites of K into σ and ε: their pending strains, as run-dtype amounts, go to ε
+    and to σ (columns, with the tree rebuilt in the same pass if ``tree``; or left in ``deps``, returning
+    True, when there are more than ``fft_threshold``, for the caller's FFT, after which the tree must be
+    rebuilt); they leave K. The active sites stay in K with their pending strains."""
     st = w.st[0]
     nk = st.nk
+    sites = np.empty(nk, np.int64)
+    n = 0
     tot = 0.0
     for k in range(nk):
-        a = sigma.dtype.type(w.P[k])
-        w.amt[k] = a
-        eps[w.klist[k]] += a
-        tot += a
+        j = w.klist[k]
+        if active[j] == 0:
+            a = sigma.dtype.type(w.P[k])
+            w.amt[n] = a
+            sites[n] = j
+            eps[j] += a
+            tot += a
+            n += 1
     st.size += tot
-    fft = nk > fft_threshold
+    fft = n > fft_threshold
     if fft:
-        for k in range(nk):
-            w.deps[w.klist[k]] = w.amt[k]
+        for k in range(n):
+            w.deps[sites[k]] = w.amt[k]
         st.fft_syncs += 1
     else:
-        add_columns_tree(sigma, thr, w, w.klist, w.amt, nk, tree)
-        st.columns += nk
+        add_columns_tree(sigma, thr, w, sites, w.amt, n, tree)
+        st.columns += n
     st.syncs += 1
-    for k in range(nk):
-        w.kpos[w.klist[k]] = -1
-    _, L1, L2 = w.g64.shape
-    for a in range(st.m):
-        j = w.alist[a]
-        w.klist[a] = j
-        w.kpos[j] = a
-        w.kc[a, 0], w.kc[a, 1], w.kc[a, 2] = _coords(j, L1, L2)
-        w.P[a] = 0.0
-    st.nk = st.m
+    q = 0
+    for k in range(nk):  # K keeps its active sites, in order
+        j = w.klist[k]
+        if active[j] == 0:
+            w.kpos[j] = -1
+            continue
+        w.klist[q] = j
+        w.kpos[j] = q
+        w.kc[q, 0], w.kc[q, 1], w.kc[q, 2] = w.kc[k, 0], w.kc[k, 1], w.kc[k, 2]
+        w.P[q] = w.P[k]
+        q += 1
+    st.nk = q
     return fft
 
 

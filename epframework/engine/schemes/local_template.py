@@ -201,16 +201,16 @@ def avalanche(sigma, thr, thr_arr, active, eps, w, tau_on, tau_off, budget, kmax
             st.budget_relists += 1
             respec = False
             again = True
-        if st.nk - st.m > kmax and st.m > 0:  # too many frozen sources: sync (K = A)
+        if st.nk - st.m > kmax and st.m > 0:  # too many frozen sources: move them into σ
             st.t = t
-            if flush(sigma, thr, eps, w, fft_threshold, True):
+            if flush(sigma, thr, eps, active, w, fft_threshold, True):
                 st.final = 0
                 return NEED_FFT
             again = True
         if again:
             relist(sigma, thr, active, w, budget)
     st.t = t
-    if flush(sigma, thr, eps, w, fft_threshold, False):
+    if flush(sigma, thr, eps, active, w, fft_threshold, False):
         st.final = 1
         return NEED_FFT
     return DONE
