@@ -258,14 +258,29 @@ def local_scale_section(b):
                      f"{e['mean_size']:.1f} | {lo['ms_per_aval']:.3g} | {lo['floor_passes_per_aval']:.0f} | "
                      f"{lo['mean_size']:.1f} | {c['relists']:.0f} | {c['nodes']:.0f} | {c['columns']:.0f} | "
                      f"{r['speedup']:.1f} | {r['speedup_per_strain']:.1f} | {r['peak_rss_mib']:.0f} |")
+    if b.get("notes"):
+        lines += ["", f"Notes: {b['notes']}"]
     for m in b.get("memory", []):
         if "peak_rss_mib" in m:
             lines += ["", f"Memory at {m['dim']}D L = {m['L']} (N = {m['N']}): a local run built and three avalanches "
                       f"from its initial state peak at {m['peak_rss_mib']:.0f} MiB resident (the local scheme's work "
                       f"bundle: {m['work_bundle_mib']:.0f} MiB)."]
+    lines += ["", "What limits the local scheme: its work per event does not grow with N, but it is not small. "
+              "Each listing visits on the order of 10³ boxes in steady state (the boxes around every source of K "
+              "fail at every level: a neighbouring box is as close as one lattice spacing, where |G| ≈ 0.2) and "
+              "sums one term per distinct source box at that level (10–30 in a large avalanche), so a listing "
+              "costs 10⁴–10⁵ table look-ups, about one to ten floor passes at L = 256–512, and there is one per "
+              "activation. The exact scheme pays one O(N) sweep per site entering K instead; at L = 256–512 the local "
+              "scheme is 1.4–1.6× faster per unit strain, far from the 10× aimed at; its lead should grow with "
+              "N (a pass grows, a listing does not), but L ≥ 1024 was not measured in steady state here. Its O(N) work per avalanche is the tree's build, the syncs (columns of the "
+              "inactive sources when K holds more than 8 of them, with the tree rebuilt in the same pass) and the "
+              "final columns. What would make a listing cheaper: grouping far sources at a coarser level "
+              "(Barnes–Hut: one term per well-separated coarse box), and not re-listing at every activation."]
     if b.get("ep_run"):
         lines += ["", "`ep run` end to end (build, transient to strain 1, observables xmin, avalanches, stress, "
-                  "output), wall time of the process, same scene under each scheme:", "",
+                  "output), wall time of the process, same scene under each scheme; at these sizes the process's "
+                  "start (imports, loading the compiled loops) is a large share, and the wall times carry the "
+                  "machine's load:", "",
                   "| L | avalanches | local s | exact s | Euler dt = 0.05 s | Euler / local | exact / local |",
                   "|---|---|---|---|---|---|---|"]
         for r in b["ep_run"]:
