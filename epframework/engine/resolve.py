@@ -23,6 +23,7 @@ from typing import Mapping
 from ..errors import SceneError
 from .avalanche import EulerScheme, EventScheme, ExactScheme
 from .laws import Piece
+from .local import LocalScheme
 from .scheme import Scheme
 from .timed import KineticMonteCarlo, TimedEuler, TimedExact, TimedScheme
 
@@ -46,6 +47,9 @@ class SchemeRow:
 SCHEMES: list[SchemeRow] = [
     SchemeRow("exact", TS, ExactScheme, TimedExact, ("rate", "stress"), auto=True, default=EulerScheme),
     SchemeRow("euler", TS, None, TimedEuler, ("rate", "stress")),
+    # the exact dynamics with local work (quasistatic avalanches only); not auto: it is 1.4-1.6x faster than
+    # exact per unit strain at L = 256-512 today, and auto must resolve a run the same way on resume
+    SchemeRow("local", TS, LocalScheme, None, ()),
     SchemeRow("euler", ED, None, KineticMonteCarlo, ("stress",)),
 ]
 
