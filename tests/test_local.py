@@ -148,10 +148,10 @@ def scene(path, shape=(16, 16), avalanches=300, scheme="local", **numerics):
 
 
 def driven(d, registry=None):
-    from epframework.config import validate_scene
+    from epframework.config import scene_model, validate_scene
     from epframework.simulation import Simulation
 
-    sim = Simulation(validate_scene(d) if registry is None else registry.scene_model().model_validate(d),
+    sim = Simulation(validate_scene(d) if registry is None else scene_model(registry).model_validate(d),
                      registry=registry) if registry is not None else Simulation(validate_scene(d))
     sim.build()
     return sim
@@ -293,9 +293,7 @@ def test_statistics_equal_the_exact_schemes(tmp_path):
         assert abs(a[k].mean() - b[k].mean()) < 3.5 * err, k
 
 
-@pytest.mark.parametrize("scheme", ["local", pytest.param("exact", marks=pytest.mark.xfail(
-    reason="the exact loop is called without its three optional arguments (rate, t_end, tspan): numba's "
-           "dispatcher types omitted arguments only on its slow path", strict=True))])
+@pytest.mark.parametrize("scheme", ["local", "exact", "euler"])
 def test_the_loop_never_goes_through_the_compile_path_per_call(tmp_path, scheme):
     """After warm-up, 50 avalanches of a tiny run call numba's ``Dispatcher._compile_for_args`` (the slow
     path taken when the fast type match fails, ~1 ms a call) at most twice."""

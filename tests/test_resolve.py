@@ -2,7 +2,7 @@
 refusal is one line naming the field."""
 import pytest
 
-from epframework.engine import ExactScheme, resolve
+from epframework.engine import ExactScheme, LocalScheme, resolve
 from epframework.engine.avalanche import EulerScheme, EventScheme
 from epframework.engine.timed import KineticMonteCarlo, TimedEuler, TimedExact
 from epframework.errors import SceneError
@@ -20,7 +20,8 @@ def test_the_rows_of_the_engine():
     assert r("auto", TS, "picard").name == "euler"  # the law not known yet
     assert r("auto", TS, "picard", own=EventScheme).name == "euler"
     assert r("euler", "deterministic", "probe").avalanche is None  # a family of its own: its own scheme
-    assert resolve.scheme_names(TS) == ("euler", "exact") and resolve.scheme_names(ED) == ("euler",)
+    assert resolve.scheme_names(TS) == ("euler", "exact", "local") and resolve.scheme_names(ED) == ("euler",)
+    assert r("local", TS, "picard").avalanche is LocalScheme and r("local", TS, "picard").timed is None
     assert EulerScheme.law_family == TS
 
 
@@ -38,14 +39,14 @@ def test_refusals_are_one_line_naming_the_field(args, kw, start):
 
 
 def test_a_new_scheme_is_one_row(monkeypatch):
-    class Local(ExactScheme):
-        name = "local"
+    class Probe(ExactScheme):
+        name = "probe"
 
-    monkeypatch.setattr(resolve, "SCHEMES", [*resolve.SCHEMES, resolve.SchemeRow("local", TS, Local)])
-    choice = resolve.resolve_scheme("local", TS, "picard")
-    assert choice.name == "local" and choice.avalanche is Local and choice.timed is None
-    assert resolve.scheme_names(TS) == ("euler", "exact", "local")
+    monkeypatch.setattr(resolve, "SCHEMES", [*resolve.SCHEMES, resolve.SchemeRow("probe", TS, Probe)])
+    choice = resolve.resolve_scheme("probe", TS, "picard")
+    assert choice.name == "probe" and choice.avalanche is Probe and choice.timed is None
+    assert resolve.scheme_names(TS) == ("euler", "exact", "local", "probe")
     with pytest.raises(SceneError, match=r"^driver\.strain_rate: .*has no time-driven scheme"):
-        resolve.resolve_scheme("local", TS, "picard", mode="rate", driver_name="strain_rate")
-    with pytest.raises(SceneError, match=r"^numerics\.scheme: 'local' is not available"):
-        resolve.resolve_scheme("local", ED, "event_driven")
+        resolve.resolve_scheme("probe", TS, "picard", mode="rate", driver_name="strain_rate")
+    with pytest.raises(SceneError, match=r"^numerics\.scheme: 'probe' is not available"):
+        resolve.resolve_scheme("probe", ED, "event_driven")
