@@ -47,7 +47,7 @@ def make_runs(root: Path) -> dict[str, Path]:
     ep.run(QS, output=paths["qs"], progress=False)
     ep.run(CREEP, output=paths["creep_run"], progress=False)
     _sweep(root, "fss", {**QS, "driver": {**QS["driver"], "avalanches": 200}}, {"lattice.shape": [[8, 8], [12, 12]]})
-    _sweep(root, "flow", FLOW, {"driver.rate": [0.1, 0.3], "seed": [1, 2]})
+    _sweep(root, "flow", FLOW, {"driver.rate": [0.1, 0.2], "seed": [1, 2]})  # whole steps of dt per segment
     _sweep(root, "creep", CREEP, {"driver.stress": [0.4, 0.9]})
     _sweep(root, "thermal", THERMAL, {"rule.temperature": [0.05, 0.2]})
     (root / "done").write_text("")

@@ -62,7 +62,7 @@ def test_each_protocol_is_recognized_by_its_control(runs):
     assert kinds == {"flow": "flow_curve", "creep": "creep", "thermal": "thermal"}
     flow = sweep_summary(runs["flow"])
     assert flow["control"] == {"key": "driver.rate", "role": "imposed_strain_rate", "units": "1/tau"}
-    assert [r["driver.rate"] for r in flow["rows"]] == [0.1, 0.3] and {r["seeds"] for r in flow["rows"]} == {2}
+    assert [r["driver.rate"] for r in flow["rows"]] == [0.1, 0.2] and {r["seeds"] for r in flow["rows"]} == {2}
     # steady plastic strain rate = γ̇/κ (κ = 1) within a few error bars
     for r in flow["rows"]:
         assert abs(r["plastic_rate"] - r["driver.rate"]) < 4 * r["plastic_rate_err"] + 0.05 * r["driver.rate"]
