@@ -133,6 +133,10 @@ def format_summary(info: dict[str, Any]) -> str:
     nm = info.get("numerics", {})
     scheme = nm.get("scheme") or sc["numerics"].get("scheme", "euler")
     step = f"dt {sc['numerics']['dt']}" if scheme == "euler" else "continuous time (no dt)"
+    from .config import NumericsConfig
+
+    if scheme != "euler" and sc["numerics"].get("dt") != NumericsConfig.model_fields["dt"].default:
+        step += f"; the scene's numerics.dt {sc['numerics']['dt']} is ignored"  # a setting the scheme does not use
     lines.append(f"  scene: lattice {sc['lattice']['shape']}, kernel {sc['kernel']['name']}, rule {sc['rule']['name']}, "
                  f"driver {sc['driver']['name']}, scheme {scheme} ({step}), {sc['numerics']['dtype']}")
     lines.append("  ± is one standard error: block averages of the run's series (correlated samples); "

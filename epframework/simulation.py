@@ -271,15 +271,6 @@ class Simulation:
             raise
         return str(path)
 
-    def _note_ignored_settings(self) -> None:
-        """One line for a setting the scene gives that the resolved scheme does not use (``numerics.dt``
-        under the exact scheme, which integrates in continuous time), so a user is not misled by it."""
-        num = self.scene.numerics
-        scheme = self.ctx.numerics.scheme
-        if scheme != "euler" and "dt" in num.model_fields_set:
-            log.warning("numerics.dt: %s is ignored: scheme %s integrates in continuous time (numerics.scheme: "
-                        "euler runs with a time step)", num.dt, scheme)
-
     def _run(self, writer, resume: bool, progress) -> None:
         from . import checkpoint
 
@@ -287,8 +278,6 @@ class Simulation:
             self.fixed_fft_threshold = checkpoint.stored_fft_threshold(writer.path)
         self.build()  # a refused kernel (positive Fourier mode...) stops here: nothing is written
         self.preflight()
-        if not resume:
-            self._note_ignored_settings()
         try:
             if resume:
                 try:

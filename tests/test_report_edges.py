@@ -40,3 +40,13 @@ def test_show_of_a_time_driven_run_counts_segments(tmp_path):
     assert r.exit_code == 0, r.output
     text = CliRunner().invoke(main, ["show", str(out)]).output
     assert "scheme euler (dt 0.05)" in text and "segments)" in text and " avalanches)" not in text
+
+
+def test_show_says_when_the_scene_sets_a_dt_the_scheme_ignores(tmp_path):
+    out = tmp_path / "dt.h5"
+    r = CliRunner().invoke(main, ["run", "configs/picard2d.yaml", "--set", "lattice.shape=[8,8]", "--set",
+                                  "driver.avalanches=50", "--set", "driver.prepare=null", "--set",
+                                  "driver.transient_strain=0.2", "--set", "numerics.dt=0.05", "--output", str(out), "-q"])
+    assert r.exit_code == 0, r.output
+    text = CliRunner().invoke(main, ["show", str(out)]).output
+    assert "scheme exact (continuous time (no dt); the scene's numerics.dt 0.05 is ignored)" in text

@@ -13,9 +13,9 @@ from .avalanche import EulerScheme, EventScheme, ExactScheme, euler_credit  # no
 from .codegen import specialize  # noqa: F401
 from .lattice import EventDrivenRule, LatticeRule  # noqa: F401
 from .laws import Piece, switch_probability  # noqa: F401
+from .local import LocalScheme  # noqa: F401
 from .propagator import Propagator, add_column, add_columns_scan, initial_stress, scan_unstable, stream_pass  # noqa: F401
 from .resolve import SCHEMES, SchemeChoice, SchemeRow, resolve_scheme  # noqa: F401
 from .rng import normal, uniform  # noqa: F401
 from .scheme import NEED_FFT, Scheme, check_law, compared_threshold, resolve_fft_threshold, run_with_fft  # noqa: F401
-from .local import LocalScheme  # noqa: F401
 from .timed import ARRESTED, KineticMonteCarlo, TimedEuler, TimedExact, TimedLoad, TimedScheme  # noqa: F401
