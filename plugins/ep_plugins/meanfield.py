@@ -38,7 +38,7 @@ class LinWyart(WalkerRule):
     ``x_i ≤ 0``, the most unstable one yields (an avalanche; each yield kicks every other site).
 
     Eq. 8 is a fixed-stress dynamics. With ``zero_sum`` (default) the kicks of each yield are
-    re-centred to zero sum over the N − 1 others, so ``Σ x`` (the stress ``Σ = 1 − <x>``) is conserved
+    re-centred to zero sum over the N − 1 others, so ``Σ x`` (the stress ``Σ = 1 − ⟨x⟩``) is conserved
     exactly; ``initial_min`` and ``initial_max`` set it (x uniform in (initial_min, initial_max) at the
     start, ``initial_min`` = 0 by default; below 0 the first event is the relaxation of a quench from a
     partly unstable state to an arrested one, when ``window`` is null). Below the yield

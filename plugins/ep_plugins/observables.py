@@ -282,7 +282,7 @@ class AvalanchesConfig(PluginConfig):
 class Avalanches(Observable):
     """Per measured avalanche: ``size`` (S = Σ_i ε_i accumulated), ``steps``, ``duration`` and
     ``n_sites`` (distinct sites that yielded). The group's attributes ``n_sites_total`` and ``kappa``
-    give the steady-state identity ``<x_min> = κ <S> / N`` in the summary. Rules whose ``size`` is not the
+    give the steady-state identity ``⟨x_min⟩ = κ ⟨S⟩ / N`` in the summary. Rules whose ``size`` is not the
     plastic strain (``event_driven``: the number of failures) give it as ``extra["plastic_strain"]``;
     it is then recorded as ``plastic_strain`` and used for the identity."""
 

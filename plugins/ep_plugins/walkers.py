@@ -305,7 +305,7 @@ class WalkerRule(ActivationRule):
         return state["x"]
 
     def mean_stress(self, state) -> float:
-        """Walkers carry no stress; ``x_i = Σth − Σ_i`` with ``Σth = 1`` gives ``<Σ> = 1 − <x>``."""
+        """Walkers carry no stress; ``x_i = Σth − Σ_i`` with ``Σth = 1`` gives ``⟨Σ⟩ = 1 − ⟨x⟩``."""
         return 1.0 - float(np.mean(state["x"]))
 
 
