@@ -142,8 +142,9 @@ def run(ctx: click.Context, scene_path: str | None, overrides: tuple[str, ...], 
             prog.close()
             prog = None
         c = sim.state.counters
+        what = "steps" if sim.ctx.numerics.scheme == "euler" else "events"  # the exact schemes count events
         click.echo(f"wrote {path}: {int(c['measured'])} measured of {int(c['avalanches'])} avalanches, "
-                   f"{int(c['steps'])} steps, {sim.wall_s:.1f} s", err=True)
+                   f"{int(c['steps'])} {what}, {sim.wall_s:.1f} s", err=True)
     except Interrupted as e:
         if prog is not None:
             prog.close()

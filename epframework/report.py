@@ -20,8 +20,8 @@ def distance_metrics(path: str) -> dict[str, Any] | None:
         m = run_metrics(path)
     except (KeyError, ValueError, ZeroDivisionError):
         return None
-    return {"P0": {"value": m["P0"], "err": m["P0_err"], "window": "x in [0.05, 0.5] <x_min>"},
-            "P_xmin": {"value": m["P_xmin"], "err": m["P_xmin_err"], "window": "x in [<x_min>/√2, √2 <x_min>]"},
+    return {"P0": {"value": m["P0"], "err": m["P0_err"], "window": "x in [0.05, 0.5]·⟨x_min⟩"},
+            "P_xmin": {"value": m["P_xmin"], "err": m["P_xmin_err"], "window": "x in [⟨x_min⟩/√2, √2·⟨x_min⟩]"},
             "theta": {"value": m["theta"], "err": m["theta_err"], "range": m["theta_range"]},
             "note": "errors: Poisson counts of one run (a lower bound); sweeps use the spread between seeds"}
 
@@ -132,7 +132,7 @@ def format_summary(info: dict[str, Any]) -> str:
     sc = info["scene"]
     nm = info.get("numerics", {})
     scheme = nm.get("scheme") or sc["numerics"].get("scheme", "euler")
-    step = f"dt {sc['numerics']['dt']}" if scheme == "euler" else "continuous time (no dt)"
+    step = f"dt {sc['numerics']['dt']}" if scheme == "euler" else "continuous time, no dt"
     from .config import NumericsConfig
 
     if scheme != "euler" and sc["numerics"].get("dt") != NumericsConfig.model_fields["dt"].default:
@@ -154,7 +154,7 @@ def format_summary(info: dict[str, Any]) -> str:
                  if math.isfinite(th["value"]) else
                  f"θ not fitted (fewer than 3 filled bins in x in [{th['range'][0]:.3g}, {th['range'][1]:.3g}])")
         lines.append(f"  P(x): P0 = {_num(dm['P0']['value'], dm['P0']['err'])} ({dm['P0']['window']}), "
-                     f"P(<x_min>) = {_num(dm['P_xmin']['value'], dm['P_xmin']['err'])}, {theta}; "
+                     f"P(⟨x_min⟩) = {_num(dm['P_xmin']['value'], dm['P_xmin']['err'])}, {theta}; "
                      "Poisson errors (a lower bound: the x_i are correlated)")
     pr = info.get("preparation")
     if pr and pr.get("prepare_strain") is not None:

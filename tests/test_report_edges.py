@@ -27,7 +27,7 @@ def test_show_names_the_scheme_run_the_meaning_of_pm_and_units(tmp_path):
                                   "driver.transient_strain=0.5", "--output", str(out), "-q"])
     assert r.exit_code == 0, r.output
     text = CliRunner().invoke(main, ["show", str(out)]).output
-    assert "scheme exact (continuous time (no dt))" in text and "dt 0.01" not in text
+    assert "scheme exact (continuous time, no dt)" in text and "dt 0.01" not in text
     assert "± is one standard error" in text and "a lower bound" in text
     assert "duration = " in text and " τ" in text and "xmin: " in text and " μ" in text
     assert "recomputed every 1000 avalanches" in text
@@ -49,4 +49,4 @@ def test_show_says_when_the_scene_sets_a_dt_the_scheme_ignores(tmp_path):
                                   "driver.transient_strain=0.2", "--set", "numerics.dt=0.05", "--output", str(out), "-q"])
     assert r.exit_code == 0, r.output
     text = CliRunner().invoke(main, ["show", str(out)]).output
-    assert "scheme exact (continuous time (no dt); the scene's numerics.dt 0.05 is ignored)" in text
+    assert "scheme exact (continuous time, no dt; the scene's numerics.dt 0.05 is ignored)" in text

@@ -18,8 +18,6 @@ observables:
   - name: distance_histogram
   - name: avalanches
   - name: stress
-numerics:
-  dt: 0.05
 output:
   path: random_thresholds.h5
 seed: 1
