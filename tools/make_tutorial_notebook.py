@@ -1,15 +1,19 @@
 """Write docs/tutorial.ipynb from docs/tutorial.md: prose becomes markdown cells, ```python blocks code cells.
 
-    python tools/make_tutorial_notebook.py          # rewrite the notebook (unexecuted)
-    python tools/make_tutorial_notebook.py --check  # exit 1 if the notebook is not in sync with the page
+    python tools/make_tutorial_notebook.py            # rewrite the notebook (unexecuted)
+    python tools/make_tutorial_notebook.py --check    # exit 1 if the notebook is not in sync with the page
+    python tools/make_tutorial_notebook.py --execute  # run it at the page's sizes; its printed output goes
+                                                      # into the page under each code block (a few minutes)
 
 The page is the source; the notebook is generated so that the two never drift apart
 (``tests/test_tutorial.py`` checks it and executes the notebook on small sizes).
 """
 from __future__ import annotations
 
+import os
 import re
 import sys
+import tempfile
 from pathlib import Path
 
 import nbformat
@@ -17,6 +21,14 @@ import nbformat
 ROOT = Path(__file__).resolve().parents[1]
 MD = ROOT / "docs" / "tutorial.md"
 NB = ROOT / "docs" / "tutorial.ipynb"
+# What a code cell printed when the page was last executed (--execute): shown on the page under its block,
+# left out of the notebook (which prints its own).
+OUTPUT = re.compile(r"\n*<!-- output:begin -->\n.*?<!-- output:end -->\n?", re.S)
+
+
+def strip_outputs(text: str) -> str:
+    """The page without its recorded outputs."""
+    return OUTPUT.sub("\n", text)
 
 
 def notebook(text: str) -> nbformat.NotebookNode:
@@ -24,7 +36,7 @@ def notebook(text: str) -> nbformat.NotebookNode:
     nb = nbformat.v4.new_notebook()
     nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
     nb.metadata["language_info"] = {"name": "python"}
-    parts = re.split(r"```python\n(.*?)```\n?", text, flags=re.S)
+    parts = re.split(r"```python\n(.*?)```\n?", strip_outputs(text), flags=re.S)
     for i, part in enumerate(parts):
         part = part.strip("\n")
         if not part:
@@ -36,8 +48,37 @@ def notebook(text: str) -> nbformat.NotebookNode:
     return nb
 
 
+def execute() -> int:
+    """Run the notebook at the page's sizes (in a temporary directory) and write what each code cell printed
+    on stdout (not the progress bars of stderr) under its block on the page, between output markers (figures are not recorded)."""
+    import nbclient
+
+    nb = notebook(MD.read_text())
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    with tempfile.TemporaryDirectory() as tmp:
+        nbclient.NotebookClient(nb, timeout=1800, kernel_name="python3",
+                                resources={"metadata": {"path": tmp}}).execute()
+    printed = [("".join(o.get("text", "") for o in c.get("outputs", []) if o.output_type == "stream" and o.get("name") == "stdout")).rstrip()
+               for c in nb.cells if c.cell_type == "code"]
+    blocks = re.split(r"(```python\n.*?```\n?)", strip_outputs(MD.read_text()), flags=re.S)
+    out, k = [], 0
+    for part in blocks:
+        out.append(part)
+        if part.startswith("```python"):
+            if printed[k]:
+                out.append("\n<!-- output:begin -->\nPrinted when this page was last executed "
+                           "(`python tools/make_tutorial_notebook.py --execute`):\n\n```text\n"
+                           + printed[k] + "\n```\n<!-- output:end -->\n")
+            k += 1
+    MD.write_text(re.sub(r"\n{3,}", "\n\n", "".join(out)))
+    print(f"wrote the outputs of {sum(map(bool, printed))} cells into {MD.relative_to(ROOT)}")
+    return 0
+
+
 def main(argv: list[str]) -> int:
     """Write (or with ``--check`` compare) the notebook."""
+    if "--execute" in argv:
+        execute()
     nb = notebook(MD.read_text())
     text = nbformat.writes(nb) + "\n"
     if "--check" in argv:
