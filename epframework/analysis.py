@@ -347,6 +347,32 @@ def fit_herschel_bulkley(rates: Any, stress: Any, err: Any) -> dict[str, Any]:
             "dof": int(r.size - 3)}
 
 
+def fit_arrhenius(temperature: Any, rate: Any, err: Any) -> dict[str, Any]:
+    """Weighted least-squares fit of ``ln γ̇ = ln A − E/T`` to thermal rates (``rate`` ± ``err`` at the
+    temperatures ``temperature``): linear in ``1/T``, with the errors of ``ln γ̇`` taken as ``err/rate`` (first
+    order) and the parameter errors from them (``absolute_sigma``). Returns ``E``, ``A`` with their errors,
+    ``chi2`` and ``dof``; rows with a rate ≤ 0 or not finite are left out, and two temperatures or more are
+    needed (``ValueError`` otherwise)."""
+    t, y, e = (np.asarray(v, dtype=np.float64) for v in (temperature, rate, err))
+    ok = np.isfinite(t) & (t > 0) & np.isfinite(y) & (y > 0)
+    t, y, e = t[ok], y[ok], e[ok]
+    if t.size < 2:
+        raise ValueError(f"an Arrhenius fit needs 2 temperatures or more with a positive rate (has {t.size})")
+    s = e / y
+    pos = s[np.isfinite(s) & (s > 0)]
+    s = np.where(np.isfinite(s) & (s > 0), s, pos.min() if pos.size else 1.0)  # no zero weight
+    x, ly, w = 1.0 / t, np.log(y), 1.0 / s**2
+    if np.unique(t).size < 2:
+        raise ValueError("an Arrhenius fit needs 2 different temperatures")
+    a = np.array([[w.sum(), (w * x).sum()], [(w * x).sum(), (w * x * x).sum()]])
+    b = np.array([(w * ly).sum(), (w * x * ly).sum()])
+    cov = np.linalg.inv(a)
+    c0, c1 = cov @ b  # ln A, −E
+    chi2 = float(np.sum(w * (ly - c0 - c1 * x) ** 2))
+    return {"E": float(-c1), "E_err": float(math.sqrt(cov[1, 1])), "A": float(math.exp(c0)),
+            "A_err": float(math.exp(c0) * math.sqrt(cov[0, 0])), "chi2": chi2, "dof": int(t.size - 2)}
+
+
 def combine_seeds(means: Any, sems: Any) -> tuple[float, float]:
     """Mean over seeds of per-seed means and its error: the spread between seeds (std/√n) with two or
     more, never below ``sqrt(Σ sem²)/n`` from the seeds' own errors; the one seed's own error with one."""

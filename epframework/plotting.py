@@ -308,11 +308,19 @@ def thermal_figure(summary: dict[str, Any]) -> Any:
     others = [k for k in summary["columns"] if k not in (ckey, *_flow_columns())]
     fig, (a,) = _grid(1, (6.0, 4.4))
     a.set_yscale("log")
+    fits = {repr(f["values"]): f for f in summary.get("fits", [])}
     for i, (values, rows) in enumerate(_series(summary["rows"], others)):
+        color = _colors()[i % len(_colors())]
         errorbars(a, [r[ckey] for r in rows], [r["plastic_rate"] for r in rows], [r["plastic_rate_err"] for r in rows],
-                  label=_series_label(values), color=_colors()[i % len(_colors())])
+                  label=_series_label(values), color=color)
+        f = fits.get(repr(values), {})
+        if "E" in f:  # the Arrhenius fit over the measured temperatures
+            ts = [r[ckey] for r in rows if r[ckey] > 0]
+            t = np.linspace(min(ts), max(ts), 100)
+            a.plot(t, f["A"] * np.exp(-f["E"] / t), "-", color=color, lw=1,
+                   label=f"A exp(−E/T), E = {f['E']:.3g} ± {f['E_err']:.1g}")
     a.set(xlabel=axis_label("T", cu), ylabel=axis_label("\\dot\\gamma_{\\mathrm{pl}}", "1/tau"))
-    _letter(a, 0, "thermal: steady plastic strain rate", "mean over seeds")
+    _letter(a, 0, "thermal: steady plastic strain rate", "mean over seeds; line: Arrhenius fit")
     a.grid(True, which="major", alpha=0.25)
     a.legend(fontsize=7)
     return fig

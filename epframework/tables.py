@@ -11,7 +11,8 @@ A sweep directory is tabulated by the scene keys its runs differ in (seeds poole
   arrested, and the mean arrest strain and time. The *control* is the key whose plugin declares it
   (``Plugin.controls``): a sweep over an imposed strain rate is a **flow curve** (with the
   Herschel–Bulkley fit ``Σ = Σ_y + A γ̇^(1/β)`` per series, :func:`epframework.analysis.fit_herschel_bulkley`),
-  over an imposed stress a **creep** sweep, over a temperature **thermal** rates.
+  over an imposed stress a **creep** sweep, over a temperature **thermal** rates (with an Arrhenius fit
+  ``γ̇ = A exp(−E/T)`` per series, :func:`epframework.analysis.fit_arrhenius`).
 
 A directory whose runs are of both kinds, or none, is refused in one line naming why.
 """
@@ -26,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from .analysis import combine_seeds, fit_herschel_bulkley
+from .analysis import combine_seeds, fit_arrhenius, fit_herschel_bulkley
 from .errors import RunError
 from .interfaces import (
     CONTROL_STRAIN_RATE,
@@ -168,8 +169,8 @@ def sweep_summary(directory: str | Path, skipped: list[str] | None = None, **kw:
     """The table of a sweep directory, whatever its protocol (module docstring): ``{"directory", "kind"
     ("fss", "flow_curve", "creep", "thermal" or "time_driven"), "keys" (the keys that differ), "control"
     (the key the sweep varies, with its role and units, or None), "columns", "units", "rows" (one dict per
-    row: the keys' values, then the columns), "fits" (per series of a flow curve: the Herschel–Bulkley fit,
-    or why there is none), "skipped"}``; ``kw`` go to :func:`epframework.fss.sweep_table`."""
+    row: the keys' values, then the columns), "fits" (per series of a flow curve: the Herschel–Bulkley fit;
+    of thermal rates: the Arrhenius fit; or why there is none), "skipped"}``; ``kw`` go to :func:`epframework.fss.sweep_table`."""
     directory = Path(directory)
     skipped = [] if skipped is None else skipped
     runs = read_runs(directory, skipped)
@@ -220,6 +221,15 @@ def sweep_summary(directory: str | Path, skipped: list[str] | None = None, **kw:
             entry: dict[str, Any] = {"values": values}
             try:
                 entry.update(fit_herschel_bulkley(rates, [r["steady_stress"] for r in rs], [r["steady_stress_err"] for r in rs]))
+            except ValueError as e:
+                entry["why_no_fit"] = str(e)
+            fits.append(entry)
+    if kind_name == "thermal" and ckey:
+        for values, rs in _series(rows, others):
+            entry = {"values": values}
+            try:
+                entry.update(fit_arrhenius([r[ckey] for r in rs], [r["plastic_rate"] for r in rs],
+                                           [r["plastic_rate_err"] for r in rs]))
             except ValueError as e:
                 entry["why_no_fit"] = str(e)
             fits.append(entry)
@@ -327,8 +337,12 @@ def as_text(summary: dict[str, Any]) -> str:
     lines += ["  ".join(c.rjust(w) for c, w in zip(b, width, strict=True)) for b in body]
     for f in summary["fits"]:
         where = _label(f["values"]) or "all runs"
+        fit_name = "Arrhenius fit" if summary["kind"] == "thermal" else "Herschel–Bulkley fit"
         if "why_no_fit" in f:
-            lines.append(f"  Herschel–Bulkley fit ({where}): none: {f['why_no_fit']}")
+            lines.append(f"  {fit_name} ({where}): none: {f['why_no_fit']}")
+        elif "E" in f:
+            lines.append(f"  Arrhenius fit ({where}): plastic rate = A exp(−E/T), E = {f['E']:.4g} ± {f['E_err']:.2g}, "
+                         f"A = {f['A']:.4g} ± {f['A_err']:.2g}, χ²/dof = {f['chi2']:.3g}/{f['dof']}")
         elif "sigma_y" in f:
             lines.append(f"  Herschel–Bulkley fit ({where}): Σ_y = {f['sigma_y']:.5g} ± {f['sigma_y_err']:.2g}, "
                          f"A = {f['A']:.4g} ± {f['A_err']:.2g}, β = {f['beta']:.4g} ± {f['beta_err']:.2g}, "

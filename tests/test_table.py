@@ -14,7 +14,7 @@ from protocol_runs import make_runs
 from epframework import analysis
 from epframework.cli import main
 from epframework.fss import sweep_table
-from epframework.tables import sweep_summary
+from epframework.tables import as_text, sweep_summary
 
 
 @pytest.fixture(scope="module")
@@ -73,6 +73,9 @@ def test_each_protocol_is_recognized_by_its_control(runs):
     thermal = sweep_summary(runs["thermal"])["rows"]
     assert thermal[0]["rule.temperature"] < thermal[1]["rule.temperature"]
     assert thermal[0]["plastic_rate"] < thermal[1]["plastic_rate"]  # hotter flows faster
+    fit = sweep_summary(runs["thermal"])["fits"][0]
+    assert fit["E"] > 0 and fit["dof"] == 0  # two temperatures: the Arrhenius line through both, E > 0
+    assert "Arrhenius fit" in as_text(sweep_summary(runs["thermal"]))
 
 
 @pytest.mark.slow
@@ -115,6 +118,28 @@ def test_herschel_bulkley_fit_recovers_its_parameters():
     assert f["dof"] == 4 and f["chi2"] < 1e-6
     with pytest.raises(ValueError, match="3 strain rates"):
         analysis.fit_herschel_bulkley(rates[:2], stress[:2], err[:2])
+
+
+def test_arrhenius_fit_recovers_its_parameters_and_its_error():
+    t = np.array([0.05, 0.07, 0.1, 0.15, 0.2])
+    rate = 3.0 * np.exp(-0.4 / t)
+    f = analysis.fit_arrhenius(t, rate, 0.01 * rate)
+    assert f["E"] == pytest.approx(0.4, rel=1e-10) and f["A"] == pytest.approx(3.0, rel=1e-9)
+    assert f["dof"] == 3 and f["chi2"] < 1e-16
+    # the error on E is that of a straight line in 1/T with errors 0.01 on ln(rate): sqrt(Σw / det)
+    x, w = 1 / t, np.full(t.size, 1e4)
+    det = w.sum() * (w * x * x).sum() - (w * x).sum() ** 2
+    assert f["E_err"] == pytest.approx(np.sqrt(w.sum() / det), rel=1e-9)
+    rng = np.random.default_rng(1)  # noisy rates: E within a few of its own error bars
+    noisy = rate * np.exp(0.05 * rng.standard_normal(t.size))
+    g = analysis.fit_arrhenius(t, noisy, 0.05 * noisy)
+    assert abs(g["E"] - 0.4) < 4 * g["E_err"]
+    with pytest.raises(ValueError, match="2 temperatures"):
+        analysis.fit_arrhenius(t[:1], rate[:1], rate[:1])
+    with pytest.raises(ValueError, match="2 temperatures or more with a positive rate"):
+        analysis.fit_arrhenius(t[:2], [0.0, -1.0], [1.0, 1.0])  # arrested: no positive rate
+    with pytest.raises(ValueError, match="2 different temperatures"):
+        analysis.fit_arrhenius([0.1, 0.1], [1.0, 2.0], [0.1, 0.1])
 
 
 def test_seeds_combine_with_their_spread_never_below_their_own_errors():

@@ -232,7 +232,15 @@ def plot(fc, fl, cr, th, creep_L, thermal_L, path):
     T = np.array(sorted(th))
     r = np.array([th[t][0] for t in T])
     e = np.array([th[t][1] for t in T])
-    a3.errorbar(1 / T, r, e, fmt="o", capsize=2)
+    a3.errorbar(1 / T, r, e, fmt="o", capsize=2, label="mean ± sem of seeds")
+    try:
+        f = analysis.fit_arrhenius(T, r, e)
+        x = np.linspace((1 / T).min(), (1 / T).max(), 100)
+        a3.plot(x, f["A"] * np.exp(-f["E"] * x), "-", lw=1,
+                label=f"A exp(−E/T): E = {f['E']:.3g} ± {f['E_err']:.1g}, χ²/dof = {f['chi2']:.2g}/{f['dof']}")
+    except ValueError as exc:
+        a3.text(0.02, 0.02, f"no Arrhenius fit: {exc}", transform=a3.transAxes, fontsize=7)
+    a3.legend(fontsize=7)
     a3.set_yscale("log")
     a3.set_xlabel("1/T")
     a3.set_ylabel("steady strain rate")
