@@ -78,7 +78,7 @@ def one_site_step_us(d, nsteps):
         rng = np.array([1, 2, 3, 4], np.uint64)
         tflag = np.zeros(n, np.uint8)
         t0 = time.perf_counter()
-        r.loop.avalanche(sigma, thr.dtype.type(thr[0]), thr, active, eps, sc.deps, alist, sc.aold, sc.amt, sc.cand, sc.touched, tflag,
+        r.loop.avalanche(sigma, thr.dtype.type(thr[0]), thr, thr, active, eps, sc.deps, alist, sc.aold, sc.amt, sc.cand, sc.touched, tflag,
                          sc.kick_i, sc.kick_a, d.sim.op.greal3, sc.dt, off, off, r.params["relax"],
                          r.params["renew"], rng, 10**9, nsteps, 0, ints, acc)
         return time.perf_counter() - t0

@@ -70,26 +70,36 @@ class EulerScheme(Scheme):
 
     def run(self, rule, state, op, load):
         """Integrate one avalanche from the load's trigger site in dt steps until no site is active, and return its
-        Event."""
+        Event. A load with no trigger (``trigger = -1``: a strain step that brought no site to its threshold)
+        relaxes whatever is unstable at fixed strain: with no site active and none unstable it changes nothing
+        and draws nothing (an Event of size 0 and one step)."""
         sigma, eps, active, thr_arr = state["sigma"], state["eps"], state["active"], state["threshold"]
         thr = compared_threshold(rule, state)
+        lo = state["threshold_minus"] if getattr(rule, "two_sided", False) else thr_arr  # unused when one-sided
         k = load.trigger
         ints, acc, alist, deps = self.ints, self.acc, self.alist, self.deps
         p = rule.params
-        active[k] = 1  # the weakest site is activated at once, no stochastic delay
-        alist[0] = k
-        self.touched[0] = k
-        self.tflag[k] = 1
-        ints[:] = (1, 1, 0, 0, 0, 0)
+        if k >= 0:
+            active[k] = 1  # the weakest site is activated at once, no stochastic delay
+            alist[0] = k
+            self.touched[0] = k
+            self.tflag[k] = 1
+            ints[:] = (1, 1, 0, 0, 0, 0)
+            entry = 0
+        else:  # no trigger: entered as after an FFT step, which lists the unstable sites first
+            ints[:] = (0, 0, 0, 0, 0, 0)
+            entry = 1
         acc[0] = 0.0
         loop = rule.loop.avalanche
 
         def call(entry):
-            return loop(sigma, thr, thr_arr, active, eps, deps, alist, self.aold, self.amt, self.cand, self.touched,
-                        self.tflag, self.kick_i, self.kick_a, op.greal3, self.dt, p["onset"], p["offset"],
-                        p["relax"], p["renew"], rule.rng, self.fft_threshold, self.max_steps, entry, ints, acc)
+            return loop(sigma, thr, thr_arr, lo, active, eps, deps, alist, self.aold, self.amt, self.cand,
+                        self.touched, self.tflag, self.kick_i, self.kick_a, op.greal3, self.dt, p["onset"],
+                        p["offset"], p["relax"], p["renew"], rule.rng, self.fft_threshold, self.max_steps, entry,
+                        ints, acc)
 
-        status = run_with_fft(call, op, sigma, deps, lambda: alist[: ints[0]], euler_credit(eps, deps, acc))
+        status = run_with_fft(call, op, sigma, deps, lambda: alist[: ints[0]], euler_credit(eps, deps, acc),
+                              entry=entry)
         self.columns += int(ints[4])
         self.fft_steps += int(ints[5])
         nt = int(ints[1])

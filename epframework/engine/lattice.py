@@ -49,6 +49,7 @@ class LatticeRule(ActivationRule):
     Scheme: ClassVar[type[BaseScheme]] = EulerScheme
     ENGINE_ARRAYS: ClassVar[tuple[str, ...]] = ("sigma", "sigma0", "threshold", "eps")
     pins_sites: ClassVar[bool] = True  # lattice.pinned: threshold +∞ on those sites
+    two_sided: bool = False  # set by setup: the law yields below −Σth⁻ too (state array threshold_minus)
     #: state and scheme buffers (measured with the kernel's: ~170 bytes per site for a 2D exact run at L = 1024)
     bytes_per_site: ClassVar[int] = 160
     provides: ClassVar[tuple[str, ...]] = ENGINE_ARRAYS + EulerScheme.arrays
@@ -74,12 +75,20 @@ class LatticeRule(ActivationRule):
         return cls.law_family
 
     @classmethod
+    def two_sided_of(cls, config: Any) -> bool:
+        """Whether a rule with this config yields in both directions (its config's ``two_sided``; default:
+        no). Its law's onset piece must then say ``two_sided=True``: the scheme lists a site as unstable
+        when ``Σ_i > Σth⁺_i`` or ``Σ_i < −Σth⁻_i`` (state arrays ``threshold`` and ``threshold_minus``)."""
+        return bool(getattr(config, "two_sided", False))
+
+    @classmethod
     def check_scheme(cls, scene: Any, driver_cls: type) -> str:
         """Validation of a scene: refuse, in one line naming the field, a ``numerics.scheme``, law family
         and driver that cannot run together (:func:`~epframework.engine.resolve.resolve_scheme`);
         return the scheme ``auto`` would resolve to when the law is not known yet."""
         timed = bool(getattr(driver_cls, "timed", False))
-        kw = dict(mode=getattr(driver_cls, "timed_mode", None) or None, timed=timed, driver_name=scene.driver.name)
+        kw = dict(mode=getattr(driver_cls, "timed_mode", None) or None, timed=timed, driver_name=scene.driver.name,
+                  two_sided=cls.two_sided_of(scene.rule), reverses=bool(getattr(driver_cls, "reverses", False)))
         law_family, name = cls.law_family_of(scene.rule), scene.rule.name
         choice = resolve_scheme(scene.numerics.scheme, law_family, name, **kw)
         if choice.avalanche is not None:  # a scheme of its own for some laws only: check the law's pieces
@@ -106,7 +115,7 @@ class LatticeRule(ActivationRule):
         timed = bool(mode) or bool(getattr(getattr(ctx, "driver", None), "timed", False))
         return resolve_scheme(getattr(ctx.numerics, "scheme", "euler"), self.law_family, self.plugin_name(),
                               mode=mode, timed=timed, driver_name=driver, own=type(self.make_scheme()),
-                              pieces=pieces)
+                              pieces=pieces, two_sided=self.two_sided_of(self.config))
 
     def auto_scheme(self, ctx: Any) -> str:
         """What ``numerics.scheme: auto`` runs (engine/resolve.py): ``exact`` under a quasistatic driver
@@ -126,6 +135,11 @@ class LatticeRule(ActivationRule):
         """Initial thresholds (flat, any float dtype), or None to let the law's initial piece draw them."""
         return None
 
+    def initial_thresholds_minus(self, ctx: Any) -> np.ndarray | None:
+        """Initial negative thresholds Σth⁻ (positive numbers, flat) of a two-sided rule, or None to let the
+        law's initial piece draw them (after the positive ones, from the same stream ``thresholds``)."""
+        return None
+
     # ------------------------------------------------------------------ engine
     def setup(self, ctx, op):
         """Check that the kernel is a lattice Propagator, build the law's compiled loop, the scheme and the state
@@ -136,8 +150,14 @@ class LatticeRule(ActivationRule):
         self.op = op
         n, dtype = ctx.n_sites, ctx.dtype
         pieces = dict(self.law(ctx))
+        two_sided = self.two_sided_of(self.config)
+        onset = pieces.get("onset")
+        if two_sided != bool(getattr(onset, "two_sided", False)):
+            raise RunError(f"rule.{self.plugin_name()}: two_sided is {two_sided} but its onset piece says "
+                           f"two_sided={not two_sided} (a rule's law must build its onset with the config's two_sided)")
+        self.two_sided = two_sided
         choice = resolve_scheme(getattr(ctx.numerics, "scheme", "euler"), self.law_family, self.plugin_name(),
-                                own=type(self.make_scheme()))
+                                own=type(self.make_scheme()), two_sided=two_sided)
         self.scheme = choice.avalanche() if choice.avalanche is not None else self.make_scheme()
         check_law(self.plugin_name(), self.scheme, pieces, self.law_family)
         renew = pieces.get("renew")
@@ -163,6 +183,18 @@ class LatticeRule(ActivationRule):
             thr[pinned] = np.inf
             st.infinite_ok["threshold"] = pinned
         st.add("threshold", thr)
+        if two_sided:  # the negative thresholds Σth⁻ (positive numbers): unstable when Σ_i < −Σth⁻_i
+            lo = self.initial_thresholds_minus(ctx)
+            if lo is None:
+                lo = np.zeros(n, dtype=dtype)
+                self.loop.initial_thresholds(self.params["initial"], ctx.streams.compiled("thresholds"), s0, lo)
+            else:
+                lo = np.ascontiguousarray(lo, dtype=dtype).reshape(n)
+            if pinned.size:
+                lo[pinned] = np.inf
+                st.infinite_ok["threshold_minus"] = pinned
+            st.add("threshold_minus", lo, units="mu", description="negative yield threshold Σth⁻ of each site "
+                   "(positive; the site yields when Σ < −Σth⁻)")
         # plastic strain in float64 whatever the stress dtype: Σ is recomputed exactly from it (resync)
         st.add("eps", np.zeros(n, dtype=np.float64))
         self.rng = ctx.streams.compiled("rule")

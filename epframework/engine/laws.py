@@ -71,7 +71,9 @@ class Piece:
     ``kicks`` (renew only): see :mod:`epframework.engine.laws`. ``initial`` (renew only): the renew-like
     piece that sets the initial thresholds, once per site (default: the renewal itself). ``name``: how
     errors and docs call it. ``rate`` (onset, offset): the switching rate 1/τ of a rate law, for the exact
-    continuous-time scheme (which integrates those slots itself instead of calling them).
+    continuous-time scheme (which integrates those slots itself instead of calling them). ``two_sided``
+    (onset only): the onset is offered to a site below its negative threshold too, ``Σ_i < −thr⁻_i``
+    (state array ``threshold_minus``; yielding in both directions), not only above ``thr_i``.
     """
 
     fn: Any
@@ -82,6 +84,7 @@ class Piece:
     kicks: bool = False
     initial: "Piece | None" = None
     rate: float = 0.0
+    two_sided: bool = False
 
     def __post_init__(self):
         py = getattr(self.fn, "py_func", None)
@@ -137,9 +140,11 @@ def rate_onset(p, rng, s, t, dt):
     return uniform(rng) < -math.expm1(-r * dt)
 
 
-def delayed(tau_on: float, dt: float) -> Piece:
-    """Onset with stochastic delay: rate 1/τon once above threshold."""
-    return Piece(delayed_onset, (switch_probability(tau_on, dt),), name="delayed", rate=1.0 / tau_on)
+def delayed(tau_on: float, dt: float, two_sided: bool = False) -> Piece:
+    """Onset with stochastic delay: rate 1/τon once above threshold (``two_sided``: or below the negative
+    threshold, ``Σ_i < −thr⁻_i``)."""
+    return Piece(delayed_onset, (switch_probability(tau_on, dt),), name="delayed", rate=1.0 / tau_on,
+                 two_sided=bool(two_sided))
 
 
 def immediate() -> Piece:

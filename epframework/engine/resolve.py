@@ -14,6 +14,11 @@ whose scheme fits the law (:meth:`Scheme.fits`) when the rule runs the family's 
 :meth:`LatticeRule.check_scheme`: the law family, the driver's mode and, when the law can be built
 from the scene, its pieces) and by the build (:meth:`LatticeRule.setup`, :meth:`LatticeRule.prepare_timed`);
 a combination that cannot run is refused in one line naming the field. A new scheme is one row.
+
+Two-sided yield (a law whose onset is offered below the negative threshold too, ``rule.<name>.two_sided:
+true``): only rows with ``two_sided`` run it; another scheme is refused in one line naming
+``numerics.scheme``, and ``auto`` skips such rows (it resolves to ``euler``). A driver that loads in
+both directions (``Driver.reverses``, e.g. ``cyclic``) needs a two-sided law.
 """
 from __future__ import annotations
 
@@ -42,11 +47,12 @@ class SchemeRow:
     modes: tuple[str, ...] = ()  # the time-driven modes it runs
     auto: bool = False  # numerics.scheme auto picks it (quasistatic drivers) when the law fits
     default: type[Scheme] | None = None  # the family's default scheme (auto picks a row only for rules running it)
+    two_sided: bool = False  # it runs two-sided laws (sites that yield below their negative threshold too)
 
 
 SCHEMES: list[SchemeRow] = [
     SchemeRow("exact", TS, ExactScheme, TimedExact, ("rate", "stress"), auto=True, default=EulerScheme),
-    SchemeRow("euler", TS, None, TimedEuler, ("rate", "stress")),
+    SchemeRow("euler", TS, None, TimedEuler, ("rate", "stress"), two_sided=True),
     # the exact dynamics with local work (quasistatic avalanches only); not auto: it is 1.4-1.6x faster than
     # exact per unit strain at L = 256-512 today, and auto must resolve a run the same way on resume
     SchemeRow("local", TS, LocalScheme, None, ()),
@@ -84,11 +90,13 @@ def _row(name: str, law_family: str) -> SchemeRow | None:
 
 
 def _auto(law_family: str, rule_name: str, own: type[Scheme] | None, pieces: Mapping[str, Piece] | None,
-          timed: bool) -> str:
+          timed: bool, two_sided: bool = False) -> str:
     if timed:
         return "euler"
     for r in SCHEMES:
         if not (r.auto and r.law_family == law_family and r.avalanche is not None):
+            continue
+        if two_sided and not r.two_sided:
             continue
         if own is not None and r.default is not None and own is not r.default:
             continue  # a scheme of the rule's own, which this one would replace
@@ -106,19 +114,32 @@ def _auto(law_family: str, rule_name: str, own: type[Scheme] | None, pieces: Map
 
 def resolve_scheme(requested: str, law_family: str, rule_name: str, *, mode: str | None = None,
                    driver_name: str = "", timed: bool | None = None, own: type[Scheme] | None = None,
-                   pieces: Mapping[str, Piece] | None = None) -> SchemeChoice:
+                   pieces: Mapping[str, Piece] | None = None, two_sided: bool | None = None,
+                   reverses: bool = False) -> SchemeChoice:
     """Decide the scheme of a scene: ``requested`` (``numerics.scheme``: auto, euler, exact, …) for a law
     of ``law_family`` (rule ``rule_name``), under a driver ``driver_name`` that is time-driven
     (``timed``) in ``mode`` (``rate`` or ``stress``; ``None``: not known, e.g. a driver that does not
     declare it), for a rule whose own scheme is ``own`` and whose law is ``pieces`` (``None``: not
-    known yet). Raises SceneError, in one line naming the field, for a combination that cannot run."""
+    known yet), two-sided (``two_sided``; ``None``: as the law's onset piece says, one-sided when the law
+    is not known) under a driver that ``reverses`` the load. Raises SceneError, in one line naming the
+    field, for a combination that cannot run."""
     timed = bool(mode) if timed is None else timed
+    if two_sided is None:
+        onset = pieces.get("onset") if pieces is not None else None
+        two_sided = bool(getattr(onset, "two_sided", False))
+    if reverses and not two_sided:
+        raise SceneError(f"driver.{driver_name}: loads in both directions, so sites must yield below their "
+                         f"negative threshold too; rule.{rule_name} is one-sided (set rule.{rule_name}.two_sided: "
+                         f"true where the rule has it)")
     if requested == "auto":
-        requested = _auto(law_family, rule_name, own, pieces, timed)
+        requested = _auto(law_family, rule_name, own, pieces, timed, two_sided)
     row = _row(requested, law_family)
     if row is None:
         raise SceneError(f"numerics.scheme: {requested!r} is not available for rule {rule_name!r} "
                          f"(law family {law_family}; it has: {', '.join(scheme_names(law_family))})")
+    if two_sided and not row.two_sided:
+        raise SceneError(f"numerics.scheme: {row.name} does not run two-sided yield (rule.{rule_name}.two_sided: "
+                         f"true); use euler or auto")
     if timed:
         if row.timed is None:
             raise SceneError(f"driver.{driver_name}: rule.{rule_name} ({law_family} law, scheme {row.name}) has no "

@@ -94,6 +94,7 @@ class TimedEuler(TimedScheme):
         b, ints, acc, p = self.base, self.ints, self.acc, rule.params
         sigma, eps, active, thr_arr = state["sigma"], state["eps"], state["active"], state["threshold"]
         thr = compared_threshold(rule, state)  # as the avalanche scheme: a scalar threshold when uniform
+        lo = state["threshold_minus"] if getattr(rule, "two_sided", False) else thr_arr  # unused when one-sided
         nsteps = max(1, int(round(load.duration / self.dt)))
         sites = np.flatnonzero(active)
         na = sites.size
@@ -105,7 +106,7 @@ class TimedEuler(TimedScheme):
         inc = float(load.rate) * self.dt
 
         def call(entry):
-            return loop(sigma, thr, thr_arr, active, eps, b.deps, b.alist, b.aold, b.amt, b.cand, b.touched, b.tflag,
+            return loop(sigma, thr, thr_arr, lo, active, eps, b.deps, b.alist, b.aold, b.amt, b.cand, b.touched, b.tflag,
                         b.kick_i, b.kick_a, op.greal3, self.dt, p["onset"], p["offset"], p["relax"], p["renew"],
                         rule.rng, b.fft_threshold, inc, nsteps, entry, ints, acc)
 

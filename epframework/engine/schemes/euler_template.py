@@ -11,8 +11,10 @@ from epframework.engine.laws import linear_relax as law_relax  # law
 from epframework.engine.laws import rate_offset as law_offset  # law
 from epframework.engine.laws import uniform_threshold as law_initial  # law
 from epframework.engine.propagator import add_column, add_columns_scan, scan_unstable, threshold_at
+from epframework.engine.two_sided import add_columns_scan_two_sided, scan_unstable_two_sided, unstable_two_sided
 
 ONSET_EVERY_SITE = False  # flag
+ONSET_TWO_SIDED = False  # flag
 RENEW_CHANGES_THRESHOLD = False  # flag
 RENEW_KICKS = False  # flag
 
@@ -25,10 +27,31 @@ def initial_thresholds(p, rng, sigma, thr):
 
 
 @njit(inline="always", cache=True)
-def stop(i, active, p_renew, rng, sigma, thr_arr, kick_i, kick_a, nk):
-    """Site ``i`` stops yielding and is renewed; a renewal's extra plastic strain is queued (``kick_*``)."""
+def unstable(s, thr, lo, i):
+    """Whether site ``i`` of stress ``s`` is beyond its threshold: ``s > thr_i``, or (two-sided law)
+    ``s < −lo_i`` too."""
+    if ONSET_TWO_SIDED:
+        return unstable_two_sided(s, thr, lo, i)
+    return s > threshold_at(thr, i)
+
+
+@njit(inline="always", cache=True)
+def scan(sigma, thr, lo, cand):
+    """List the unstable sites into ``cand`` (increasing order); return the count."""
+    if ONSET_TWO_SIDED:
+        return scan_unstable_two_sided(sigma, thr, lo, cand)
+    return scan_unstable(sigma, thr, cand)
+
+
+@njit(inline="always", cache=True)
+def stop(i, active, p_renew, rng, sigma, thr_arr, lo, kick_i, kick_a, nk):
+    """Site ``i`` stops yielding and is renewed; a renewal's extra plastic strain is queued (``kick_*``).
+    A two-sided law whose renewal writes thresholds renews the negative one too (``lo``, the same piece
+    called again, after the positive one; what that second call returns is not a kick)."""
     active[i] = 0
     a = law_renew(p_renew, rng, i, sigma, thr_arr)
+    if ONSET_TWO_SIDED and RENEW_CHANGES_THRESHOLD:
+        law_renew(p_renew, rng, i, sigma, lo)
     if RENEW_KICKS and a != 0.0:
         kick_i[nk] = i
         kick_a[nk] = a
@@ -50,7 +73,7 @@ def start(i, active, alist, na, tflag, touched, nt):
 
 
 @njit(cache=True, nogil=True)  # nogil: the run's heartbeat thread reports a long avalanche meanwhile
-def avalanche(sigma, thr, thr_arr, active, eps, deps, alist, aold, amt, cand, touched, tflag, kick_i, kick_a, greal3,
+def avalanche(sigma, thr, thr_arr, lo, active, eps, deps, alist, aold, amt, cand, touched, tflag, kick_i, kick_a, greal3,
               dt, p_onset, p_offset, p_relax, p_renew, rng, fft_threshold, max_steps, entry, ints, acc):
     """Forward-Euler avalanche: relax the active sites, propagate, switch; until nothing is active or unstable.
 
@@ -67,7 +90,9 @@ def avalanche(sigma, thr, thr_arr, active, eps, deps, alist, aold, amt, cand, to
     The random draws happen for the same sites in the same order as in a full scan of the lattice.
     ``thr_arr`` is the threshold array (renewals write it); ``thr`` is the same array, or its value when
     every site has the same threshold and the law never changes it (the caller checks both at the start
-    of the avalanche; one memory stream less in the column passes, same comparisons).
+    of the avalanche; one memory stream less in the column passes, same comparisons). ``lo`` is the
+    negative threshold array of a two-sided law (``ONSET_TWO_SIDED``: a site is unstable when Σ_i > thr_i
+    or Σ_i < −lo_i; unused otherwise, any array).
     ints = [n_active, n_touched, steps, n_cand, columns, fft_steps]; acc = [size]. Returns 0 (done),
     1 (propagate by FFT, then re-enter) or 2 (max_steps reached).
     """
@@ -79,7 +104,7 @@ def avalanche(sigma, thr, thr_arr, active, eps, deps, alist, aold, amt, cand, to
     size = acc[0]
     skip_prop = entry == 1
     if skip_prop:
-        nc = scan_unstable(sigma, thr, cand)
+        nc = scan(sigma, thr, lo, cand)
     while True:
         if not skip_prop and na > 0:
             for k in range(na):
@@ -100,7 +125,10 @@ def avalanche(sigma, thr, thr_arr, active, eps, deps, alist, aold, amt, cand, to
                 a = amt[k]
                 eps[j] += a
                 size += a
-            nc = add_columns_scan(sigma, greal3, alist, amt, na, thr, cand)
+            if ONSET_TWO_SIDED:
+                nc = add_columns_scan_two_sided(sigma, greal3, alist, amt, na, thr, lo, cand)
+            else:
+                nc = add_columns_scan(sigma, greal3, alist, amt, na, thr, cand)
             cols += na
         skip_prop = False
         steps += 1
@@ -117,15 +145,15 @@ def avalanche(sigma, thr, thr_arr, active, eps, deps, alist, aold, amt, cand, to
                 if ka < nold and aold[ka] == i:
                     ka += 1
                     if law_offset(p_offset, rng, sigma[i], threshold_at(thr, i), dt):
-                        nk = stop(i, active, p_renew, rng, sigma, thr_arr, kick_i, kick_a, nk)
+                        nk = stop(i, active, p_renew, rng, sigma, thr_arr, lo, kick_i, kick_a, nk)
                         renewed += 1
-                        if sigma[i] > threshold_at(thr, i):
+                        if unstable(sigma[i], thr, lo, i):
                             nc += 1
                     else:
                         alist[na] = i
                         na += 1
                 else:
-                    if sigma[i] > threshold_at(thr, i):
+                    if unstable(sigma[i], thr, lo, i):
                         nc += 1
                     if law_onset(p_onset, rng, sigma[i], threshold_at(thr, i), dt):
                         na, nt = start(i, active, alist, na, tflag, touched, nt)
@@ -142,7 +170,7 @@ def avalanche(sigma, thr, thr_arr, active, eps, deps, alist, aold, amt, cand, to
                     if ic == ia:
                         kc += 1
                     if law_offset(p_offset, rng, sigma[i], threshold_at(thr, i), dt):
-                        nk = stop(i, active, p_renew, rng, sigma, thr_arr, kick_i, kick_a, nk)
+                        nk = stop(i, active, p_renew, rng, sigma, thr_arr, lo, kick_i, kick_a, nk)
                         renewed += 1
                     else:
                         alist[na] = i
@@ -165,7 +193,7 @@ def avalanche(sigma, thr, thr_arr, active, eps, deps, alist, aold, amt, cand, to
                     nt += 1
             cols += nk
         if na == 0 and ((RENEW_KICKS and nk > 0) or (RENEW_CHANGES_THRESHOLD and renewed > 0)):
-            nc = scan_unstable(sigma, thr, cand)  # cand must list the sites above their new thresholds
+            nc = scan(sigma, thr, lo, cand)  # cand must list the sites above their new thresholds
         if na == 0 and nc == 0:
             status = 0
             break
@@ -182,7 +210,7 @@ def avalanche(sigma, thr, thr_arr, active, eps, deps, alist, aold, amt, cand, to
 
 
 @njit(cache=True, nogil=True)
-def drive(sigma, thr, thr_arr, active, eps, deps, alist, aold, amt, cand, touched, tflag, kick_i, kick_a, greal3,
+def drive(sigma, thr, thr_arr, lo, active, eps, deps, alist, aold, amt, cand, touched, tflag, kick_i, kick_a, greal3,
           dt, p_onset, p_offset, p_relax, p_renew, rng, fft_threshold, inc, nsteps, entry, ints, acc):
     """``nsteps`` steps of ``dΣ_i/dt = γ̇ + Σ_j G_ij ε̇_j`` (``inc = γ̇ dt``), no separation into avalanches.
 
@@ -209,7 +237,7 @@ def drive(sigma, thr, thr_arr, active, eps, deps, alist, aold, amt, cand, touche
             e = 0 if ints[0] > 0 else 1
             ints[2] = 0
             if inc != 0.0:
-                if not ONSET_EVERY_SITE and ints[0] == 0 and scan_unstable(sigma, thr, cand) == 0:
+                if not ONSET_EVERY_SITE and ints[0] == 0 and scan(sigma, thr, lo, cand) == 0:
                     x = threshold_at(thr, 0) - sigma[0]
                     for i in range(1, sigma.size):
                         v = threshold_at(thr, i) - sigma[i]
@@ -230,7 +258,7 @@ def drive(sigma, thr, thr_arr, active, eps, deps, alist, aold, amt, cand, touche
                 ints[8] = 1
             else:
                 ints[8] = nsteps - done
-        st = avalanche(sigma, thr, thr_arr, active, eps, deps, alist, aold, amt, cand, touched, tflag, kick_i, kick_a,
+        st = avalanche(sigma, thr, thr_arr, lo, active, eps, deps, alist, aold, amt, cand, touched, tflag, kick_i, kick_a,
                        greal3, dt, p_onset, p_offset, p_relax, p_renew, rng, fft_threshold, ints[8], e, ints, acc)
         entry = 0
         if st == 1:
