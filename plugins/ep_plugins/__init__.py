@@ -43,4 +43,9 @@ def ep_register_plugins():
     from .rheology import Flow, ImposedStress, StrainRate, Thermal
 
     plugins += [StrainRate, ImposedStress, Thermal, Flow]
+
+    # athermal quasistatic cyclic shear (two-sided yield; docs/physics.md, Cyclic shear)
+    from .cyclic import Cyclic, CyclicObservable
+
+    plugins += [Cyclic, CyclicObservable]
     return plugins
