@@ -1,6 +1,8 @@
-# 2D Picard model under athermal quasistatic cyclic shear between ±γmax (docs/physics.md, Cyclic shear).
-# Sites yield in both directions (rule.picard.two_sided); the run ends at the first absorbing state (the
-# plastic strain at γ = 0 recurs after p cycles) or after driver.cyclic.cycles cycles. Runs in about a minute.
+# 2D Picard model under athermal quasistatic cyclic shear between ±γmax (docs/physics.md, section 1,
+# "Two-sided yield and athermal quasistatic cyclic shear"). Sites yield in both directions
+# (rule.picard.two_sided); the run ends at the first absorbing state (the plastic strain at γ = 0 recurs
+# after p cycles) or after driver.cyclic.cycles cycles. About a minute at this size and amplitude (measured:
+# no absorbing state within 100 cycles at γmax = 1.0, 16 s; at 0.8 the cycles were elastic after 5).
 description: 2D Picard model, Eshelby kernel, athermal quasistatic cyclic shear
 lattice:
   shape: [32, 32]
@@ -10,8 +12,8 @@ kernel: {name: eshelby, kappa: 1.0}
 rule: {name: picard, tau_on: 1.0, tau_off: 1.0, sigma_th: 1.0, two_sided: true}
 driver:
   name: cyclic
-  amplitude: 0.5
-  cycles: 100
+  amplitude: 1.0
+  cycles: 300
   max_period: 4
   tolerance: 0.0  # stroboscopic states compared bitwise
 observables:

@@ -44,7 +44,7 @@ def ep_register_plugins():
 
     plugins += [StrainRate, ImposedStress, Thermal, Flow]
 
-    # athermal quasistatic cyclic shear (two-sided yield; docs/physics.md, Cyclic shear)
+    # athermal quasistatic cyclic shear (two-sided yield; docs/physics.md, section 1)
     from .cyclic import Cyclic, CyclicObservable
 
     plugins += [Cyclic, CyclicObservable]

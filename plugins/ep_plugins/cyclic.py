@@ -7,7 +7,8 @@ triggered; the avalanche relaxes at fixed strain. A step that would pass a turni
 γ = 0 on the way up) stops exactly there, with no trigger. The state at γ = 0 on the way up after
 each cycle is the *stroboscopic* state: its plastic strain field is compared with those of the last
 ``max_period`` cycles, and a recurrence (``max|ε_k − ε_(k−p)| ≤ tolerance``, 0: bitwise) is an
-absorbing state of period p, which ends the run (docs/physics.md, Cyclic shear).
+absorbing state of period p, which ends the run (docs/physics.md, "Two-sided yield and athermal quasistatic
+cyclic shear").
 """
 from __future__ import annotations
 
