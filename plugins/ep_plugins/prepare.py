@@ -74,6 +74,7 @@ class FlowPreparation:
         ints, acc, p = self.ints, self.acc, rule.params
         sigma, eps, active, thr_arr = state["sigma"], state["eps"], state["active"], state["threshold"]
         thr = compared_threshold(rule, state)  # as the avalanche scheme: a scalar threshold when uniform
+        lo = state["threshold_minus"] if getattr(rule, "two_sided", False) else thr_arr  # unused when one-sided
         nsteps = max(1, int(round(load.duration / self.dt)))
         sites = np.flatnonzero(active)  # every buffer rebuilt from the state: a resumed segment is the same
         na = sites.size
@@ -84,7 +85,7 @@ class FlowPreparation:
         inc = float(load.rate) * self.dt
 
         def call(entry):
-            return self.loop(sigma, thr, thr_arr, active, eps, self.deps, self.alist, self.aold, self.amt,
+            return self.loop(sigma, thr, thr_arr, lo, active, eps, self.deps, self.alist, self.aold, self.amt,
                              self.cand, self.touched, self.tflag, self.kick_i, self.kick_a, op.greal3, self.dt,
                              p["onset"], p["offset"], p["relax"], p["renew"], self.rng, self.fft_threshold, inc,
                              nsteps, entry, ints, acc)
