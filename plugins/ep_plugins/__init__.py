@@ -48,4 +48,9 @@ def ep_register_plugins():
     from .cyclic import Cyclic, CyclicObservable
 
     plugins += [Cyclic, CyclicObservable]
+
+    # oscillatory shear and stress relaxation after a step strain (docs/rheology.md)
+    from .oscillatory import Oscillatory, OscillatoryObservable, Relaxation, StepStrain
+
+    plugins += [Oscillatory, OscillatoryObservable, StepStrain, Relaxation]
     return plugins
