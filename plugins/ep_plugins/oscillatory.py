@@ -388,8 +388,9 @@ REL_META = {
 
 
 class Relaxation(Observable):
-    """σ(t) after the step of the ``step_strain`` driver, one row at every time of the grid: ``time``, ``stress``, ``plastic_strain``, ``modulus`` G(t) = (σ(t) − σ(0−))/γ0,
-    ``arrested``; fixed ``strain`` γ0, ``stress_before`` σ(0−) and ``stress_initial`` σ(0+) (written at the end).
+    """The stress σ(t) after the step of the ``step_strain`` driver, one row at every time of the grid: ``time``, ``stress``, ``plastic_strain``, ``modulus`` G(t) = (σ(t) − σ(0−))/γ0,
+    ``arrested``; fixed ``strain`` γ0, ``stress_before`` σ(0−), ``stress_initial`` σ(0+), ``stress_final`` and
+    ``time_final`` (written at the end).
     Summary: ``stress_before``, ``stress_initial``, ``stress_final``,
     ``relaxed_fraction`` = 1 − G(t_end) = (σ(0+) − σ(t_end))/γ0, ``time_final``, ``arrested``, ``arrest_time``."""
 
@@ -407,6 +408,8 @@ class Relaxation(Observable):
         rec.describe("strain", "1", "the strain step γ0")
         rec.describe("stress_before", "mu", "mean stress just before the step, σ(0−)")
         rec.describe("stress_initial", "mu", "mean stress just after the step, σ(0+) = σ(0−) + γ0")
+        rec.describe("stress_final", "mu", "mean stress at the end of the run")
+        rec.describe("time_final", "tau", "time at the end of the run (the arrest, if it arrested)")
         rec.write("strain", np.float64(self.gamma0))
 
     def _row(self, state, arrested=False):
@@ -423,6 +426,8 @@ class Relaxation(Observable):
         c = state.counters
         self.rec.write("stress_before", np.float64(c["step_stress_before"]))
         self.rec.write("stress_initial", np.float64(c["step_stress_after"]))
+        self.rec.write("stress_final", np.float64(self.rule.mean_stress(state)))
+        self.rec.write("time_final", np.float64(c["time"]))
 
     def after_avalanche(self, state, load, event):
         """The row at the end of a segment."""
