@@ -23,8 +23,10 @@ def _fail(e: Exception, debug: bool) -> None:
 class _Progress:
     """A tqdm bar on a terminal; a plain line every ``every_s`` seconds otherwise (logs)."""
 
-    def __init__(self, total: int, transient: float, every_s: float, bar: bool | None = None):
+    def __init__(self, total: int, transient: float, every_s: float, bar: bool | None = None,
+                 counter: str = "measured", unit: str = "aval"):
         self.total, self.transient, self.every_s = total, transient, every_s
+        self.counter = counter  # the counter that goes up to total (the driver's config may name another one)
         self.tty = sys.stderr.isatty() if bar is None else bar  # a Jupyter cell shows tqdm's text bar too
         self.bar = None
         self.last = time.monotonic()
@@ -32,10 +34,13 @@ class _Progress:
         if self.tty:
             from tqdm import tqdm
 
-            self.bar = tqdm(total=total, unit="aval", dynamic_ncols=True, file=sys.stderr)
+            self.bar = tqdm(total=total, unit=unit, dynamic_ncols=True, file=sys.stderr)
 
     def __call__(self, sim) -> None:
         c = sim.state.counters
+        if self.counter != "measured":
+            self._count(c, int(c.get(self.counter, 0)))
+            return
         measured = int(c["measured"])
         if self.bar is not None:
             if measured == 0:
@@ -52,6 +57,16 @@ class _Progress:
             rate = c["avalanches"] / max(now - self.t0, 1e-9)
             click.echo(f"[ep] {phase}: {measured}/{self.total} measured, {int(c['avalanches'])} avalanches, "
                        f"{rate:.0f}/s", err=True)
+
+    def _count(self, c, done: int) -> None:
+        """Progress of a driver that counts something else than measured events (``progress_counter``)."""
+        if self.bar is not None:
+            self.bar.update(done - self.bar.n)
+            return
+        now = time.monotonic()
+        if now - self.last >= self.every_s:
+            self.last = now
+            click.echo(f"[ep] {done}/{self.total} {self.counter}, {int(c['avalanches'])} avalanches", err=True)
 
     def heartbeat(self, sim, avalanche: int, seconds: float) -> None:
         """Called from the run's watcher thread while one avalanche lasts long (a runaway one shows)."""
@@ -171,8 +186,10 @@ def run(ctx: click.Context, scene_path: str | None, overrides: tuple[str, ...], 
 
 
 def _progress_for(scene, bar: bool | None = None) -> _Progress:
+    counter = getattr(scene.driver, "progress_counter", "measured")  # a driver's config may count e.g. cycles
     return _Progress(scene.driver.avalanches, getattr(scene.driver, "transient_strain", math.nan),
-                     scene.output.progress_every_s, bar=bar)
+                     scene.output.progress_every_s, bar=bar, counter=counter,
+                     unit="aval" if counter == "measured" else counter)
 
 
 @main.command()

@@ -221,7 +221,9 @@ class Driver(Plugin, ABC):
     """The protocol: brings the system to the next event and decides what is measured.
 
     The config of every driver has ``avalanches`` (number of measured events). ``finished`` and
-    ``steady`` read the counters of the state; ``load`` is the one verb.
+    ``steady`` read the counters of the state; ``load`` is the one verb. A config may name, as
+    ``progress_counter``, the counter that ``ep run``'s progress bar counts up to ``avalanches``
+    (default ``measured``; ``cyclic``: ``cycle``).
     """
 
     family = "driver"

@@ -300,3 +300,20 @@ def test_refusals_in_one_line(tmp_path):
     d = copy.deepcopy(base)
     d["rule"]["sigma_th_minus"] = float("inf")
     assert _refused(d).startswith("rule.picard.sigma_th_minus")
+
+
+def test_the_progress_bar_counts_cycles(tmp_path, capsys):
+    """ep run's bar for a cyclic run goes up to driver.cycles with the counter ``cycle``, not with the avalanches."""
+    from types import SimpleNamespace
+
+    from epframework.cli import _progress_for
+
+    scene = validate_scene(cyclic_scene(tmp_path / "p.h5", cycles=7))
+    prog = _progress_for(scene, bar=True)
+    assert prog.total == 7 and prog.counter == "cycle"
+    for cycle, avalanches in ((0, 50), (2, 400), (7, 900)):
+        prog(SimpleNamespace(state=SimpleNamespace(counters={"cycle": cycle, "avalanches": avalanches,
+                                                              "measured": avalanches, "strain": 0.0})))
+        assert prog.bar.n == cycle
+    prog.close()
+    assert "cycle" in capsys.readouterr().err

@@ -50,6 +50,11 @@ class CyclicConfig(PluginConfig):
         """What progress bars count against: the cycles (the number of avalanches is not known beforehand)."""
         return self.cycles
 
+    @property
+    def progress_counter(self) -> str:
+        """The counter progress bars count up to :attr:`avalanches`: the cycles done (counter ``cycle``)."""
+        return "cycle"
+
 
 class Cyclic(Driver):
     """Athermal quasistatic cyclic shear between ±``amplitude`` (module docstring).
