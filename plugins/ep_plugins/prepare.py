@@ -82,9 +82,10 @@ class FlowPreparation:
         ints[0] = na
         acc[:] = 0.0
         inc = float(load.rate) * self.dt
+        lo = state["threshold_minus"] if getattr(rule, "two_sided", False) else thr_arr  # unused when one-sided
 
         def call(entry):
-            return self.loop(sigma, thr, thr_arr, active, eps, self.deps, self.alist, self.aold, self.amt,
+            return self.loop(sigma, thr, thr_arr, lo, active, eps, self.deps, self.alist, self.aold, self.amt,
                              self.cand, self.touched, self.tflag, self.kick_i, self.kick_a, op.greal3, self.dt,
                              p["onset"], p["offset"], p["relax"], p["renew"], self.rng, self.fft_threshold, inc,
                              nsteps, entry, ints, acc)
