@@ -227,8 +227,9 @@ class OscillatoryObservable(Observable):
         self.rule, self.n_sites = ctx.rule, ctx.n_sites
         self.n = drv.config.samples_per_cycle
         self.amplitude = float(drv.config.amplitude)
+        per_cycle = ("storage_modulus", "loss_modulus", "cycle_stress", *(f"harmonic{m}" for m in HARMONICS))
         for name, (units, desc) in OSC_META.items():
-            rec.describe(name, units, desc)
+            rec.describe(name, units, desc, dims=("cycle",) if name in per_cycle else None)
         rec.describe("amplitude", "1", "strain amplitude γ0")
         rec.describe("omega", "1/tau", "angular frequency run (2π over samples_per_cycle segments of whole steps)")
         rec.describe("samples_per_cycle", "1", "segments per cycle")
