@@ -83,7 +83,6 @@ class FlowPreparation:
         ints[0] = na
         acc[:] = 0.0
         inc = float(load.rate) * self.dt
-        lo = state["threshold_minus"] if getattr(rule, "two_sided", False) else thr_arr  # unused when one-sided
 
         def call(entry):
             return self.loop(sigma, thr, thr_arr, lo, active, eps, self.deps, self.alist, self.aold, self.amt,
