@@ -139,6 +139,13 @@ class NumericsConfig(CoreConfig):
     max_steps: PositiveInt = Field(
         10_000_000, description="an avalanche that takes more integration steps than this stops the run"
     )
+    max_work: PositiveFloat = Field(
+        1e10,
+        description="exact scheme: an avalanche (or a time-driven segment) that does more work than this, in "
+        "kernel evaluations (a few ns each: 1e10 is a minute or so), stops the run; it bounds the cost, "
+        "which numerics.max_steps (events) does not: an event costs more the more sites are active "
+        "(docs/architecture.md, The exact scheme)",
+    )
 
     @field_validator("dt")
     @classmethod

@@ -40,3 +40,13 @@ class Interrupted(RunError):
         # rebuilt from its own arguments (the default would call __init__ with the message alone), so that
         # it crosses process boundaries (Dask workers, process pools) intact
         return (type(self), (self.signum, self.path, self.avalanches))
+
+
+class AvalancheStopped(Exception):
+    """A scheme gave a long avalanche up because the run is being stopped (a signal), with the state
+    put back to where the avalanche began; the run checkpoints there (not a user-facing error).
+    ``events``, ``active``: how far the avalanche had come."""
+
+    def __init__(self, events: int, active: int):
+        super().__init__(f"avalanche given up after {events} events ({active} sites active)")
+        self.events, self.active = events, active

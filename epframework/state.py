@@ -148,6 +148,9 @@ class Context:
     #: numerics.fft_threshold resolved once per run (auto / measured / a number) before the rule's
     #: setup, and stored with the run so a resume uses the same value; None: no FFT path
     fft_threshold: int | None = None
+    #: called by a scheme that pauses inside a long avalanche (the exact scheme), ``watch(events,
+    #: active_sites)``; True asks it to give the avalanche up (the run is being stopped). None: not watched
+    watch: Any = None
 
     @property
     def n_sites(self) -> int:

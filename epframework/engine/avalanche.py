@@ -19,8 +19,17 @@ import numpy as np
 from ..errors import RunError, SceneError
 from ..interfaces import Event
 from . import laws
+from .exact import I_EVENTS, I_M, TOO_MUCH_WORK
 from .laws import Piece
-from .scheme import DONE, TOO_MANY_STEPS, Scheme, compared_threshold, resolve_fft_threshold, run_with_fft
+from .scheme import (
+    DONE,
+    TOO_MANY_STEPS,
+    AvalancheStopped,
+    Scheme,
+    compared_threshold,
+    resolve_fft_threshold,
+    run_with_fft,
+)
 
 
 def euler_credit(eps, deps, acc):
@@ -125,9 +134,29 @@ class ExactScheme(Scheme):
     template = "epframework.engine.schemes.exact_template"
     arrays = ("active",)
     integrated = ("onset", "offset", "relax")  # slots the scheme solves itself (never called)
+    _kept: dict[str, np.ndarray]  # what an avalanche changes, noted before it (see keep)
 
-    @staticmethod
-    def rates(rule_name: str, pieces: Mapping[str, Piece]) -> tuple[float, float]:
+    #: the largest τoff/τon the scheme runs: the trigger alone stays active τoff on average, and every
+    #: candidate gets a proposal every τon meanwhile; above 1000 those (rejected) proposals dominate the
+    #: cost (docs/architecture.md, The exact scheme: limits)
+    MAX_OFF_ON = 1e3
+    #: stress scales at least this large keep the unit floor of the strain budget (see stress_scale)
+    SCALE_FLOOR_FROM = 1e-2
+    #: from this many active sites on, a stop at numerics.max_work blames the active block's spectrum
+    MANY_ACTIVE = 100
+
+    @classmethod
+    def stress_scale(cls, s: float) -> float:
+        """The stress scale of the strain budget ``B = 2 × scale`` and the drive's margin: the largest
+        |stress| or |threshold| ``s``, with a floor of 1 from ``SCALE_FLOOR_FROM`` on (the budgets of
+        scenes of order-one stress, as they always were) and ``s`` itself below (a scene in small stress
+        units: an absolute budget of 2 would make every site a candidate); 1 where ``s`` is 0."""
+        if s >= cls.SCALE_FLOOR_FROM:
+            return max(s, 1.0)
+        return s if s > 0.0 else 1.0
+
+    @classmethod
+    def rates(cls, rule_name: str, pieces: Mapping[str, Piece]) -> tuple[float, float]:
         """Return (τon, τoff) of a law the scheme can integrate, or raise SceneError naming the piece."""
         want = {"onset": laws.delayed_onset, "offset": laws.rate_offset, "relax": laws.linear_relax}
         for slot, fn in want.items():
@@ -135,7 +164,13 @@ class ExactScheme(Scheme):
             if p.fn is not fn or (slot != "relax" and not p.rate > 0.0):
                 raise SceneError(f"numerics.scheme: exact integrates only delayed onset, continuous relaxation and "
                                  f"rate offset; rule.{rule_name} has {slot} {p.name!r} (use scheme euler)")
-        return 1.0 / pieces["onset"].rate, 1.0 / pieces["offset"].rate
+        tau_on, tau_off = 1.0 / pieces["onset"].rate, 1.0 / pieces["offset"].rate
+        if tau_off > cls.MAX_OFF_ON * tau_on:
+            raise SceneError(f"rule.{rule_name}: tau_on = {tau_on:g} is below tau_off/{cls.MAX_OFF_ON:g} = "
+                             f"{tau_off / cls.MAX_OFF_ON:g}: the exact scheme proposes an activation every tau_on "
+                             f"to every site near its threshold, nearly all rejected, at least tau_off/tau_on = "
+                             f"{tau_off / tau_on:.3g} per site and avalanche (use numerics.scheme: euler)")
+        return tau_on, tau_off
 
     @classmethod
     def fits(cls, rule_name, pieces):
@@ -153,11 +188,54 @@ class ExactScheme(Scheme):
         # result; it scales with the stress (strain accrues at a rate ~ Σ), so that a scene in other
         # stress units (σ_th = 1e18) costs as many events as one with σ_th = 1
         st = ctx.state
-        scale = max([1.0] + [float(np.max(np.abs(a), where=np.isfinite(a), initial=0.0))
-                             for a in (st["threshold"], st["sigma"])])
+        scale = self.stress_scale(max(float(np.max(np.abs(a), where=np.isfinite(a), initial=0.0))
+                                      for a in (st["threshold"], st["sigma"])))
+        self.scale = scale
+        self.max_work = float(ctx.numerics.max_work)
         self.av = ExactAvalanche(rule.op, tau_on, tau_off, rule.rng, self.fft_threshold, self.max_steps,
-                                 loop=rule.loop, p_renew=rule.params["renew"], budget=2.0 * scale)
+                                 loop=rule.loop, p_renew=rule.params["renew"], budget=2.0 * scale,
+                                 max_work=self.max_work)
         ctx.state.add("active", np.zeros(ctx.n_sites, dtype=np.uint8))
+        self.ctx = ctx
+        self._kept = {}
+
+    def keep(self, rule, state):
+        """Note what an avalanche (or a segment) changes, when the run is watched (``ctx.watch``: a
+        :class:`~epframework.simulation.Simulation`), so that one given up at a stop request is undone
+        (:meth:`undo`); set the watcher. One copy of the stress, the plastic strain, the active flags,
+        the rule's random stream (and the thresholds, if the law redraws them) per avalanche."""
+        watch = self.ctx.watch
+        self.av.watch = watch
+        if watch is None:
+            return
+        names = ("sigma", "eps", "active") + (("threshold",) if rule.loop.RENEW_CHANGES_THRESHOLD else ())
+        kept = self._kept
+        for name in names:
+            a = state[name]
+            b = kept.get(name)
+            if b is None or b.shape != a.shape or b.dtype != a.dtype:
+                b = kept[name] = np.empty_like(a)
+            np.copyto(b, a)
+        kept["rng"] = rule.rng.copy()
+
+    def undo(self, rule, state):
+        """Put back what :meth:`keep` noted (an avalanche given up)."""
+        for name, b in self._kept.items():
+            np.copyto(rule.rng if name == "rng" else state[name], b)
+
+    def too_much_work(self, what: str, op, segment: bool = False) -> str:
+        """The one line of an avalanche (``segment``: a time-driven segment) stopped at ``numerics.max_work``."""
+        m = int(self.av.ints[I_M])
+        msg = (f"{what} did more than numerics.max_work = {self.max_work:g} kernel evaluations "
+               f"({int(self.av.ints[I_EVENTS])} events, {m} sites active)")
+        if m >= self.MANY_ACTIVE:
+            return msg + (f"; the exact scheme diagonalizes the active block at every event (cost ∝ {m}³): it is "
+                          "for few sites active at a time (numerics.scheme: euler)")
+        if segment:
+            return msg + "; shorten the segment (driver.sample_strain or sample_time) or raise numerics.max_work"
+        if op.kappa <= 0.0:
+            return msg + "; with κ = 0 stress is conserved and avalanches need not end — use κ > 0"
+        return msg + f"; κ = {op.kappa:g}: raise numerics.max_work if avalanches this long are expected"
 
     @property
     def columns(self) -> int:
@@ -172,9 +250,16 @@ class ExactScheme(Scheme):
         """Relax one avalanche exactly, from the load's trigger site to a stable state."""
         thr_arr = state["threshold"]
         thr = compared_threshold(rule, state)
-        status, size, events, duration, nt = self.av.run(state["sigma"], thr, state["active"], state["eps"],
-                                                         int(load.trigger), thr_arr)
+        self.keep(rule, state)
+        try:
+            status, size, events, duration, nt = self.av.run(state["sigma"], thr, state["active"], state["eps"],
+                                                             int(load.trigger), thr_arr)
+        except AvalancheStopped:
+            self.undo(rule, state)
+            raise
         n_av = int(state.counters["avalanches"])
+        if status == TOO_MUCH_WORK:
+            raise RunError(self.too_much_work(f"avalanche {n_av}", op))
         if status != DONE:
             raise RunError(f"avalanche {n_av} did not stop within numerics.max_steps = {self.max_steps} events; "
                            + ("with κ = 0 stress is conserved and avalanches need not end — raise numerics.max_steps "

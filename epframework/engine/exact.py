@@ -50,16 +50,21 @@ from numba import njit
 
 from .propagator import _row_add, threshold_at
 from .rng import uniform
-from .scheme import run_with_fft
+from .scheme import AvalancheStopped, run_with_fft
 
-# status codes
-DONE, NEED_FFT, TOO_MANY_EVENTS = 0, 1, 2
-# ints[...]
-I_M, I_NK, I_NC, I_NT, I_EVENTS, I_PROPOSALS, I_ACT, I_DEACT, I_SYNCS, I_COLUMNS, I_FFT, I_BUDGET = range(12)
-N_INTS = 12
-# flts[...]: time, plastic strain, ‖P_K‖₂, time of the last sync, strain loaded by the drive (γ̇ t)
-F_T, F_SIZE, F_PNORM, F_TS, F_LOADED = range(5)
-N_FLTS = 5
+# status codes (PAUSED: the work quota ``ints[I_QUOTA]`` is reached; call again with entry 2 to go on)
+# TOO_MUCH_WORK: the avalanche's work would pass ``ints[I_LIMIT]``
+DONE, NEED_FFT, TOO_MANY_EVENTS, PAUSED, TOO_MUCH_WORK = 0, 1, 2, 3, 4
+# ints[...]; I_WORK: the work done so far (kernel evaluations, see the loop), I_QUOTA: the work at which the
+# loop pauses, I_PHASE: where it paused (0 between events, 1 within the thinning of an interval), I_LIMIT:
+# the most work the avalanche may do
+(I_M, I_NK, I_NC, I_NT, I_EVENTS, I_PROPOSALS, I_ACT, I_DEACT, I_SYNCS, I_COLUMNS, I_FFT, I_BUDGET, I_WORK, I_QUOTA,
+ I_PHASE, I_LIMIT) = range(16)
+N_INTS = 16
+# flts[...]: time, plastic strain, ‖P_K‖₂, time of the last sync, strain loaded by the drive (γ̇ t); at a pause
+# within the thinning: the last proposal's time and the interval's deactivation time
+F_T, F_SIZE, F_PNORM, F_TS, F_LOADED, F_TP, F_TOFF = range(7)
+N_FLTS = 7
 
 _SLACK = 1e-6  # relative safety margin of the candidate bound (covers round-off, float32 kernel values)
 
@@ -372,6 +377,7 @@ def _finish_sync(sigma, greal3, csites, camt, ncol, q, g2_3, thr, kpos, cpos, kl
     ints[I_NC] = sync_pass(sigma, greal3, csites, camt, ncol, q, g2_3, alist, m, True, thr, kpos, b2, cand, cpos,
                            drift, shift)
     ints[I_COLUMNS] += ncol + m
+    ints[I_WORK] += sigma.size * (ncol + m + 1)  # the sweep: every site, once per column and once more
 
 
 # --------------------------------------------------------------------------- Python side
@@ -389,9 +395,13 @@ class ExactAvalanche:
     COUNTS = ("events", "proposals", "activations", "deactivations", "syncs", "budget_syncs", "fft_syncs",
               "columns")
     _SLOTS = (I_EVENTS, I_PROPOSALS, I_ACT, I_DEACT, I_SYNCS, I_BUDGET, I_FFT, I_COLUMNS)
+    #: work (kernel evaluations) between two pauses of the compiled loop: a few ms to some tens of ms, so
+    #: that a signal or a progress line is seen within a fraction of a second, at a cost well below 1%
+    #: of the loop (a pause is one return to Python and one block spectrum)
+    PAUSE_WORK = 1 << 22
 
     def __init__(self, op, tau_on: float, tau_off: float, rng: np.ndarray, fft_threshold: int, max_events: int,
-                 loop=None, p_renew=(), budget: float = 2.0):
+                 loop=None, p_renew=(), budget: float = 2.0, max_work: float = math.inf, watch=None):
         from threadpoolctl import threadpool_limits
 
         from .propagator import pad3
@@ -435,6 +445,9 @@ class ExactAvalanche:
         self.ints = np.zeros(N_INTS, np.int64)
         self.flts = np.zeros(N_FLTS, np.float64)
         self.counts = dict.fromkeys(self.COUNTS, 0)
+        self.max_work = float(max_work)  # an avalanche (segment) that does more work returns TOO_MUCH_WORK
+        self.watch = watch  # watch(events, active_sites) at every pause: True gives the avalanche up
+        self.work = 0  # the work of the last avalanche or segment (kernel evaluations)
 
     def run(self, sigma, thr, active, eps, trigger: int, thr_arr=None):
         """Relax the avalanche started by activating ``trigger`` (at once) to its end; ``thr`` is the
@@ -458,8 +471,36 @@ class ExactAvalanche:
         # the drive's defaults passed explicitly: numba types omitted optional arguments only on its slow
         # compile path (Dispatcher._compile_for_args), ~1 ms per avalanche
         call = self._call(sigma, thr, thr_arr, active, eps, 0.0, math.inf, math.inf)
-        status = run_with_fft(call, self.op, sigma, self.deps, self._pending)
+        status = self._run(call, sigma, 0)
         return (status, *self._finish())
+
+    def _run(self, call, sigma, entry):
+        """``run_with_fft`` in quotas of :attr:`PAUSE_WORK`: at every pause the watcher is told the events
+        and the active sites (and may give the avalanche up: :class:`AvalancheStopped`, the work arrays
+        cleaned), and an avalanche past :attr:`max_work` ends with ``TOO_MUCH_WORK``."""
+        ints = self.ints
+        ints[I_QUOTA] = self.PAUSE_WORK
+        ints[I_LIMIT] = int(min(self.max_work, 2.0 ** 62))
+        while True:
+            status = run_with_fft(call, self.op, sigma, self.deps, self._pending, entry=entry)
+            self.work = int(ints[I_WORK])
+            if status != PAUSED:
+                return status
+            if self.watch is not None and self.watch(int(ints[I_EVENTS]), int(ints[I_M])):
+                self._abandon()
+                raise AvalancheStopped(int(ints[I_EVENTS]), int(ints[I_M]))
+            if self.work > self.max_work:
+                return TOO_MUCH_WORK
+            ints[I_QUOTA] = self.work + self.PAUSE_WORK
+            entry = 2
+
+    def _abandon(self):
+        """Leave the work arrays as an avalanche's end does (the caller puts the state back)."""
+        ints = self.ints
+        self.kpos[self.klist[: ints[I_NK]]] = -1
+        self.cpos[self.cand[: ints[I_NC]]] = -1
+        self.tflag[self.touched[: ints[I_NT]]] = 0
+        self.deps[:] = 0
 
     def _call(self, sigma, thr, thr_arr, active, eps, *drive):
         """The compiled loop as a function of its entry (``drive``: rate, end time, time span of a segment)."""
@@ -509,7 +550,7 @@ class ExactAvalanche:
         self.tflag[sites] = 1
         # entry 1: a sync with nothing pending: K = A, q and the candidates from the current state
         call = self._call(sigma, thr, thr_arr, active, eps, float(rate), float(duration), float(tspan))
-        status = run_with_fft(call, self.op, sigma, self.deps, self._pending, entry=1)
+        status = self._run(call, sigma, 1)
         # the sites still active stay in K and some sites in the candidate list: leave the lookups clean
         self.kpos[self.klist[: ints[I_NK]]] = -1
         self.cpos[self.cand[: ints[I_NC]]] = -1

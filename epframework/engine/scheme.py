@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any, Callable, ClassVar, Mapping
 
 import numpy as np
 
-from ..errors import SceneError
+from ..errors import AvalancheStopped, SceneError  # noqa: F401 (re-exported for the schemes)
 from ..interfaces import Event, Load
 from .codegen import template_slots
 from .laws import Piece

@@ -34,8 +34,9 @@ from ..errors import RunError, SceneError
 from ..interfaces import Event, Load
 from .avalanche import euler_credit
 from .codegen import specialize
+from .exact import TOO_MUCH_WORK
 from .laws import Piece
-from .scheme import DONE, Scheme, compared_threshold, run_with_fft
+from .scheme import DONE, AvalancheStopped, Scheme, compared_threshold, run_with_fft
 
 if TYPE_CHECKING:  # pragma: no cover
     from .lattice import LatticeRule
@@ -145,10 +146,33 @@ class TimedExact(TimedScheme):
     modes = ("rate", "stress")
     drive_margin = 0.1  # × the budget's stress scale: the drive's largest stress increase between syncs
 
+    #: the smallest γ̇ τon / scale (scale: the budget's stress scale) the scheme runs: at rest every site
+    #: within the drive's margin of its threshold gets a proposal every τon, rejected until the drive has
+    #: brought it there, about scale/(γ̇ τon) per site while the drive loads one stress scale
+    MIN_RATE_TAU_ON = 1e-7
+
     def setup(self, rule, ctx):
-        """Use the exact scheme's buffers (free between segments)."""
+        """Use the exact scheme's buffers (free between segments); under imposed stress the budget's stress
+        scale is at least the imposed stress; refuse a strain rate so small that rejected proposals
+        would take the run."""
         self.base = rule.scheme
         self.av = rule.scheme.av
+        drv = getattr(ctx.scene, "driver", None) if ctx.scene is not None else None
+        name = getattr(drv, "name", "")
+        imposed = getattr(drv, "stress", None)
+        if isinstance(imposed, (int, float)) and math.isfinite(imposed) and abs(imposed) > self.base.scale:
+            # the stress driver shifts every stress to it after this setup: a budget of the old scale
+            # would sync at every 1/|stress| of the time (the scale of other scenes is not changed)
+            self.base.scale = self.base.stress_scale(abs(float(imposed)))
+            self.av.budget = 2.0 * self.base.scale
+        rate = getattr(drv, "rate", None)
+        tau_on = self.av.tau_on
+        if isinstance(rate, (int, float)) and 0.0 < rate * tau_on < self.MIN_RATE_TAU_ON * self.base.scale:
+            raise SceneError(f"driver.{name}.rate = {rate:g}: with numerics.scheme exact every site near its "
+                             f"threshold gets about scale/(rate·tau_on) = {self.base.scale / (rate * tau_on):.3g} "
+                             f"rejected proposals while the drive loads it by the stress scale {self.base.scale:g}; "
+                             f"it runs rate ≥ {self.MIN_RATE_TAU_ON * self.base.scale / tau_on:g} (the γ̇ → 0 limit "
+                             "is driver quasistatic)")
         self.margin = self.drive_margin * self.av.budget / 2.0  # av.budget = 2 × the stress scale
 
     def run(self, rule, state, op, load):
@@ -157,10 +181,17 @@ class TimedExact(TimedScheme):
         thr = compared_threshold(rule, state)
         rate, duration = float(load.rate), float(load.duration)
         tspan = self.margin / rate if rate > 0.0 else math.inf
-        status, size, events, t, nt, loaded = self.av.segment(state["sigma"], thr, state["active"], state["eps"],
-                                                              rate, duration, tspan, thr_arr)
+        self.base.keep(rule, state)
+        try:
+            status, size, events, t, nt, loaded = self.av.segment(state["sigma"], thr, state["active"],
+                                                                  state["eps"], rate, duration, tspan, thr_arr)
+        except AvalancheStopped:
+            self.base.undo(rule, state)
+            raise
         c = state.counters
         n = int(c["avalanches"])
+        if status == TOO_MUCH_WORK:
+            raise RunError(self.base.too_much_work(f"segment {n}", op, segment=True))
         if status != DONE:
             raise RunError(f"segment {n}: more than numerics.max_steps = {self.base.max_steps} events within one "
                            "segment; shorten the segment (driver.sample_strain or sample_time) or raise "

@@ -17,6 +17,8 @@ from epframework.engine.exact import (  # noqa: F401
     F_PNORM,
     F_SIZE,
     F_T,
+    F_TOFF,
+    F_TP,
     F_TS,
     I_ACT,
     I_BUDGET,
@@ -24,14 +26,20 @@ from epframework.engine.exact import (  # noqa: F401
     I_DEACT,
     I_EVENTS,
     I_FFT,
+    I_LIMIT,
     I_M,
     I_NC,
     I_NK,
     I_NT,
+    I_PHASE,
     I_PROPOSALS,
+    I_QUOTA,
     I_SYNCS,
+    I_WORK,
     NEED_FFT,
+    PAUSED,
     TOO_MANY_EVENTS,
+    TOO_MUCH_WORK,
     _coords,
     _finish_sync,
     _g_at,
@@ -65,7 +73,16 @@ def avalanche(sigma, thr, thr_arr, active, eps, greal3, g64, g2_3, q, alist, sa,
               entry, ints, flts, rate=0.0, t_end=math.inf, tspan=math.inf):
     """Run (entry 0: start at the trigger site ``alist[0]``, already active; entry 1: continue after
     the caller added ``G ∗ deps`` to ``sigma`` for a sync, or start a segment from the active sites
-    ``alist[:ints[I_M]]`` with their stresses in ``sa``) the avalanche to its end, exactly.
+    ``alist[:ints[I_M]]`` with their stresses in ``sa``; entry 2: go on after a pause) the avalanche to
+    its end, exactly.
+
+    Work: ``ints[I_WORK]`` counts kernel evaluations (a proposal: one per site of K and per active site;
+    an event: ``m²`` for the active block, ``m³`` for its spectrum; a sweep of the lattice: one per site
+    and column). When it reaches ``ints[I_QUOTA]`` the loop returns ``PAUSED``, between two events or
+    after a rejected proposal (``ints[I_PHASE]`` says which; the proposal's time and the interval's
+    deactivation time are kept in ``flts``): entry 2 goes on from there with the same operations and
+    the same random numbers as if it had not paused (the interval's spectrum and horizon are
+    recomputed from the same values), so a paused avalanche is bit for bit the one that was not.
 
     Time-driven segments: every stress is driven at ``rate`` (γ̇ ≥ 0), the run stops at time ``t_end``
     (after a sync; the active sites stay active), and a sync comes at least every ``tspan`` (finite
@@ -78,7 +95,9 @@ def avalanche(sigma, thr, thr_arr, active, eps, greal3, g64, g2_3, q, alist, sa,
     ``thr_arr``: the threshold array (the law's renewal writes it; ``thr`` is that array, or its value
     when it is uniform and never written); ``p_renew``: the renewal's parameters. A sync whose pending strain spans more than ``fft_threshold`` sites returns ``NEED_FFT``
     with the amounts in ``deps`` (run dtype; already added to ``eps``): the caller adds ``G ∗ deps`` to
-    ``sigma``, zeroes ``deps`` and calls again with entry 1. Returns ``DONE`` or ``TOO_MANY_EVENTS``.
+    ``sigma``, zeroes ``deps`` and calls again with entry 1. Returns ``DONE``, ``PAUSED`` or
+    ``TOO_MANY_EVENTS`` (or ``TOO_MUCH_WORK``: the active block's spectrum would take the work past
+    ``ints[I_LIMIT]``).
     """
     m = ints[I_M]
     g00 = float(g64[0, 0, 0])
@@ -97,7 +116,8 @@ def avalanche(sigma, thr, thr_arr, active, eps, greal3, g64, g2_3, q, alist, sa,
                      klist, 1, active, g00, P, shift)
         ints[I_NC] = nc
         ints[I_COLUMNS] += 1
-    else:
+        ints[I_WORK] += sigma.size
+    elif entry == 1:
         _finish_sync(sigma, greal3, klist, amt, 0, q, g2_3, thr, kpos, cpos, klist, kc, P, alist, m, budget, cand,
                      ints, flts, rate, shift)
     t = flts[F_T]
@@ -106,15 +126,32 @@ def avalanche(sigma, thr, thr_arr, active, eps, greal3, g64, g2_3, q, alist, sa,
     nt = ints[I_NT]
     lam = np.zeros(0, np.float64)
     vec = np.zeros((0, 0), np.float64)
-    respec = True  # the active set changed: its block's spectrum is needed anew
+    respec = True  # the active set changed: its block's spectrum is needed anew (after a pause: recomputed)
+    resume = entry == 2 and ints[I_PHASE] == 1  # paused within the thinning: the interval goes on
+    ints[I_PHASE] = 0
     while True:
         if t >= t_end:
             break  # the segment's end (synced there)
+        if not resume and ints[I_WORK] >= ints[I_QUOTA]:  # pause between two events
+            ints[I_M] = m
+            ints[I_NK] = nk
+            ints[I_NC] = nc
+            ints[I_NT] = nt
+            flts[F_T] = t
+            return PAUSED
         # ---- interval data for the current active set
         t_sync = min(flts[F_TS] + tspan, t_end)  # the drive's next sync (∞ for an avalanche)
         if m > 0:
             if respec:
+                if ints[I_WORK] + m * m * m > ints[I_LIMIT]:  # the spectrum would pass the work bound: stop first
+                    ints[I_M] = m
+                    ints[I_NK] = nk
+                    ints[I_NC] = nc
+                    ints[I_NT] = nt
+                    flts[F_T] = t
+                    return TOO_MUCH_WORK
                 lam, vec = block_spectrum(g64, alist, m)
+                ints[I_WORK] += m * m * m
             c = np.empty(m, np.float64)
             d = np.zeros(m, np.float64)  # the drive γ̇ 1 in the eigenbasis
             for kk in range(m):
@@ -127,7 +164,7 @@ def avalanche(sigma, thr, thr_arr, active, eps, greal3, g64, g2_3, q, alist, sa,
                     for a in range(m):
                         s += vec[a, kk]
                     d[kk] = rate * s
-            t_off = t + exponential(rng, tau_off / m)
+            t_off = flts[F_TOFF] if resume else t + exponential(rng, tau_off / m)
             rest = budget - flts[F_PNORM]
             if rest <= 0.0:
                 tau_b = 0.0
@@ -148,7 +185,8 @@ def avalanche(sigma, thr, thr_arr, active, eps, greal3, g64, g2_3, q, alist, sa,
         de = np.zeros(m, np.float64)
         snew = np.empty(m, np.float64)
         # ---- thinning: proposals at rate nc/τon until one is accepted or the horizon comes
-        tp = t
+        tp = flts[F_TP] if resume else t
+        resume = False
         site = -1
         val = 0.0
         while nc > 0:
@@ -156,6 +194,7 @@ def avalanche(sigma, thr, thr_arr, active, eps, greal3, g64, g2_3, q, alist, sa,
             if tp >= horizon:
                 break
             ints[I_PROPOSALS] += 1
+            ints[I_WORK] += nk + m + 1
             i = cand[int(uniform(rng) * nc)]
             if driven:
                 advance(lam, vec, c, d, tp - t, snew, de)
@@ -173,6 +212,16 @@ def avalanche(sigma, thr, thr_arr, active, eps, greal3, g64, g2_3, q, alist, sa,
                 ints[I_NT] = nt
                 flts[F_T] = t
                 return TOO_MANY_EVENTS
+            if ints[I_WORK] >= ints[I_QUOTA]:  # pause after this rejection: the interval goes on at entry 2
+                ints[I_M] = m
+                ints[I_NK] = nk
+                ints[I_NC] = nc
+                ints[I_NT] = nt
+                ints[I_PHASE] = 1
+                flts[F_T] = t
+                flts[F_TP] = tp
+                flts[F_TOFF] = t_off
+                return PAUSED
         if ints[I_EVENTS] >= max_events:  # stop before this event: the state is that of the last one
             ints[I_M] = m
             ints[I_NK] = nk
@@ -196,6 +245,7 @@ def avalanche(sigma, thr, thr_arr, active, eps, greal3, g64, g2_3, q, alist, sa,
             flts[F_PNORM] = math.sqrt(pn)
         t = t1
         ints[I_EVENTS] += 1
+        ints[I_WORK] += m * m + 1
         do_sync = False
         respec = True
         if site >= 0:  # ---- activation
@@ -224,6 +274,7 @@ def avalanche(sigma, thr, thr_arr, active, eps, greal3, g64, g2_3, q, alist, sa,
                 nc = _relist(sigma, greal3, q, g2_3, alist_new, 1, thr, kpos, (budget * (1.0 + _SLACK)) ** 2,
                              cand, cpos, nc, klist, nk, active, g00, P, shift)
                 ints[I_COLUMNS] += 1
+                ints[I_WORK] += sigma.size
         elif horizon == t_off:  # ---- deactivation of a uniformly chosen active site
             ints[I_DEACT] += 1
             a = int(uniform(rng) * m)
