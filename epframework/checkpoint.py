@@ -49,6 +49,8 @@ class Checkpointed(Protocol):
     #: run time and engine statistics of the sessions before this one (set by :func:`restore`)
     wall_before: float
     stats_before: dict[str, float]
+    #: the load of an avalanche given up at a signal (stored as ``pending_load``), or None
+    pending_load: Any
 
     def labelled_observables(self) -> list[tuple[str, Observable]]:
         """The observables with the labels that name their groups and checkpoint entries."""
@@ -146,6 +148,8 @@ def digest(g: Any) -> str:
     feed("scene", _plain(root.get("scene")), "seed", _plain(root.get("seed")))
     for k in DIGEST_ATTRS:
         feed(k, _plain(g.attrs.get(k)))
+    if "pending_load" in g.attrs:  # only where there is one: the digests of every other checkpoint stay
+        feed("pending_load", _plain(g.attrs["pending_load"]))
     names: list[str] = []
     f = g.file
     f.visit(names.append)
@@ -211,9 +215,39 @@ def writer_for(sim: Checkpointed, reason: str):
         thr = sim.ctx.fft_threshold
         a["fft_threshold"] = int(thr) if thr is not None else -1
         a["engine_stats"] = np.bytes_(json.dumps(sim.engine_stats()))
+        pending = sim.pending_load
+        if pending is not None:  # an avalanche given up at a signal: the resumed run relaxes this load first
+            a["pending_load"] = np.bytes_(json.dumps(pending_load_record(pending)))
+        elif "pending_load" in a:
+            del a["pending_load"]
         a["sha256"] = np.bytes_(digest(g))  # read back from the group: exactly what a resume will check
 
     return write
+
+
+def _load_types() -> dict[str, type]:
+    from .engine.timed import TimedLoad
+    from .interfaces import Load
+
+    return {"Load": Load, "TimedLoad": TimedLoad}
+
+
+def pending_load_record(load: Any) -> dict[str, Any]:
+    """The load of an avalanche given up at a signal, as stored in the checkpoint (``pending_load``)."""
+    import dataclasses
+
+    name = type(load).__name__
+    if _load_types().get(name) is not type(load) or not dataclasses.is_dataclass(load):
+        raise RunError(f"cannot checkpoint a load of type {name} in the middle of its avalanche")
+    return {"type": name, "fields": {f.name: getattr(load, f.name) for f in dataclasses.fields(load)}}
+
+
+def pending_load_from(d: Any) -> Any:
+    """The load stored by :func:`pending_load_record`."""
+    cls = _load_types().get(str(d.get("type"))) if isinstance(d, dict) else None
+    if cls is None or not isinstance(d.get("fields"), dict):
+        raise RunError(f"pending_load is malformed: {d!r}"[:200])
+    return cls(**d["fields"])
 
 
 def restore(sim: Checkpointed, g: Any) -> dict[str, dict[str, int]]:
@@ -270,6 +304,7 @@ def _restore(sim: Checkpointed, g: Any) -> dict[str, dict[str, int]]:
     for label, obs in sim.labelled_observables():
         obs.load_state_dict(obs_saved.get(label, {}))
     sim.wall_before = float(g.attrs.get("wall_s", 0.0))
+    sim.pending_load = pending_load_from(json.loads(g.attrs["pending_load"])) if "pending_load" in g.attrs else None
     sim.stats_before = {k: v for k, v in json.loads(g.attrs.get("engine_stats", "{}")).items()
                         if isinstance(v, (int, float))}
     return json.loads(g.attrs["lengths"])

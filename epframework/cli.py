@@ -54,8 +54,11 @@ class _Progress:
                        f"{rate:.0f}/s", err=True)
 
     def heartbeat(self, sim, avalanche: int, seconds: float) -> None:
-        """Called from the run's watcher thread while one avalanche lasts long (a runaway one shows)."""
-        msg = f"[ep] avalanche {avalanche} still running after {seconds:.0f} s"
+        """Called from the run's watcher thread while one avalanche lasts long (a runaway one shows), with
+        its events and active sites where the scheme tells them (the exact scheme, at its pauses)."""
+        p = getattr(sim, "avalanche_progress", None)
+        how = f": {p[0]} events so far, {p[1]} sites active" if p is not None else ""
+        msg = f"[ep] avalanche {avalanche} still running after {seconds:.0f} s{how}"
         if self.bar is not None:
             self.bar.write(msg, file=sys.stderr)
         else:

@@ -121,7 +121,8 @@ def run(scene: Any, overrides: Mapping[str, Any] | list[str] | None = None, outp
         prog = _progress_for(sc, bar=watched())
     sim = Simulation(sc)
     try:
-        path = sim.run(output=str(output), force=force, progress=prog, handle_signals=False)
+        path = sim.run(output=str(output), force=force, progress=prog, handle_signals=False,
+                       heartbeat=prog.heartbeat if prog is not None else None)
     finally:
         if prog is not None:
             prog.close()

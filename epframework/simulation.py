@@ -15,7 +15,7 @@ from typing import Any, Callable
 import numpy as np
 
 from . import __version__
-from .errors import EPError, Interrupted, RunError, SceneError
+from .errors import AvalancheStopped, EPError, Interrupted, RunError, SceneError
 from .interfaces import kernel_kappa
 from .registry import Registry, get_registry
 from .state import Context, State, Streams
@@ -114,6 +114,12 @@ class Simulation:
         self.drift_max = 0.0  # largest stress drift found by the exact recomputations
         self.resync_s = 0.0
         self.avalanche_started: float | None = None  # monotonic time the running avalanche began
+        #: (events, active sites) of the running avalanche at the scheme's last pause (exact scheme), or None
+        self.avalanche_progress: tuple[int, int] | None = None
+        #: the load of an avalanche given up at a stop request (its state put back to before it): the
+        #: checkpoint keeps it and a resumed run relaxes it first, without loading again
+        self.pending_load: Any = None
+        self.ctx.watch = self._watch_avalanche
         self.fixed_fft_threshold: int | None = None  # a resumed run's stored value (set before build)
         self.stats_before: dict[str, float] = {}  # engine statistics of earlier sessions (resumed runs)
 
@@ -124,6 +130,12 @@ class Simulation:
         from .config import observable_label
 
         return [(observable_label(c), o) for c, o in zip(self.scene.observables, self.observables, strict=True)]
+
+    def _watch_avalanche(self, events: int, active: int) -> bool:
+        """Called by a scheme that pauses inside a long avalanche: note its progress (for the heartbeat)
+        and say whether the run is being stopped (the scheme then gives the avalanche up)."""
+        self.avalanche_progress = (events, active)
+        return self._stop_signal is not None
 
     def request_stop(self, signum: int) -> None:
         """Ask the run to stop after the running avalanche, with a checkpoint (as SIGINT/SIGTERM do);
@@ -390,17 +402,27 @@ class Simulation:
         since_flush = 0
         every = self.scene.numerics.recompute_every
         obs_recs = [r for r in writer.recorders if r.gpath.startswith("/observables/")]
-        while not driver.finished(st):
+        while self.pending_load is not None or not driver.finished(st):
             n = int(c["avalanches"])
             try:
-                load = driver.load(st, rule)
-                if not math.isfinite(load.amount) or math.isinf(load.x_min):  # x_min NaN: not given by the driver
-                    raise RunError(f"non-finite stress before loading (x_min = {load.x_min!r})")
-                targets = obs_all if load.steady else obs_always
-                for o in targets:
-                    o.after_load(st, load)
+                if self.pending_load is not None:  # given up at a stop request: loaded and noted already
+                    load, self.pending_load = self.pending_load, None
+                    targets = obs_all if load.steady else obs_always
+                else:
+                    load = driver.load(st, rule)
+                    if not math.isfinite(load.amount) or math.isinf(load.x_min):  # x_min NaN: not given
+                        raise RunError(f"non-finite stress before loading (x_min = {load.x_min!r})")
+                    targets = obs_all if load.steady else obs_always
+                    for o in targets:
+                        o.after_load(st, load)
                 self.avalanche_started = time.monotonic()
-                event = rule.relax(st, op, load)
+                self.avalanche_progress = None
+                try:
+                    event = rule.relax(st, op, load)
+                except AvalancheStopped:  # a signal inside a long avalanche: the state is back before it
+                    self.avalanche_started = None
+                    self.pending_load = load
+                    break
                 self.avalanche_started = None
                 if not math.isfinite(event.size):
                     raise RunError(f"non-finite stress (avalanche size {event.size!r})")
@@ -434,6 +456,9 @@ class Simulation:
                 self._checkpoint("interval")
             if progress is not None:
                 progress(self)
+        if self.pending_load is not None:  # the avalanche given up: checkpoint with its load, then stop
+            self._checkpoint("signal")
+            raise Interrupted(self._stop_signal or signal.SIGTERM, writer.path, int(c["avalanches"]))
 
 
 def _built(where: str, f: Callable, *args: Any) -> Any:
