@@ -217,7 +217,8 @@ def writer_for(sim: Checkpointed, reason: str):
         a["engine_stats"] = np.bytes_(json.dumps(sim.engine_stats()))
         pending = sim.pending_load
         if pending is not None:  # an avalanche given up at a signal: the resumed run relaxes this load first
-            a["pending_load"] = np.bytes_(json.dumps(pending_load_record(pending)))
+            in_event = [r.gpath for r in sim.writer.recorders if r.in_event]  # rows of the avalanche given up
+            a["pending_load"] = np.bytes_(json.dumps(pending_load_record(pending, in_event)))
         elif "pending_load" in a:
             del a["pending_load"]
         a["sha256"] = np.bytes_(digest(g))  # read back from the group: exactly what a resume will check
@@ -232,20 +233,22 @@ def _load_types() -> dict[str, type]:
     return {"Load": Load, "TimedLoad": TimedLoad}
 
 
-def pending_load_record(load: Any) -> dict[str, Any]:
-    """The load of an avalanche given up at a signal, as stored in the checkpoint (``pending_load``)."""
+def pending_load_record(load: Any, in_event: list[str]) -> dict[str, Any]:
+    """The load of an avalanche given up at a signal, as stored in the checkpoint (``pending_load``), with
+    the recorders that appended rows for it before (``in_event``: their groups)."""
     import dataclasses
 
     name = type(load).__name__
     if _load_types().get(name) is not type(load) or not dataclasses.is_dataclass(load):
         raise RunError(f"cannot checkpoint a load of type {name} in the middle of its avalanche")
-    return {"type": name, "fields": {f.name: getattr(load, f.name) for f in dataclasses.fields(load)}}
+    return {"type": name, "fields": {f.name: getattr(load, f.name) for f in dataclasses.fields(load)},
+            "in_event": list(in_event)}
 
 
 def pending_load_from(d: Any) -> Any:
     """The load stored by :func:`pending_load_record`."""
     cls = _load_types().get(str(d.get("type"))) if isinstance(d, dict) else None
-    if cls is None or not isinstance(d.get("fields"), dict):
+    if cls is None or not isinstance(d.get("fields"), dict) or not isinstance(d.get("in_event", []), list):
         raise RunError(f"pending_load is malformed: {d!r}"[:200])
     return cls(**d["fields"])
 
@@ -304,7 +307,13 @@ def _restore(sim: Checkpointed, g: Any) -> dict[str, dict[str, int]]:
     for label, obs in sim.labelled_observables():
         obs.load_state_dict(obs_saved.get(label, {}))
     sim.wall_before = float(g.attrs.get("wall_s", 0.0))
-    sim.pending_load = pending_load_from(json.loads(g.attrs["pending_load"])) if "pending_load" in g.attrs else None
+    sim.pending_load = None
+    if "pending_load" in g.attrs:
+        d = json.loads(g.attrs["pending_load"])
+        sim.pending_load = pending_load_from(d)
+        for rec in getattr(sim.writer, "recorders", ()):
+            if rec.gpath in d.get("in_event", []):
+                rec.continue_event()
     sim.stats_before = {k: v for k, v in json.loads(g.attrs.get("engine_stats", "{}")).items()
                         if isinstance(v, (int, float))}
     return json.loads(g.attrs["lengths"])

@@ -255,6 +255,16 @@ class Recorder:
             buf.append(index)
 
     @property
+    def in_event(self) -> bool:
+        """Whether something was appended since the last :meth:`end_event` (an event under way)."""
+        return self._appended
+
+    def continue_event(self) -> None:
+        """Say that the rows appended before a checkpoint belong to the event under way (an avalanche given
+        up at a signal and relaxed again on resume): its :meth:`end_event` records the index."""
+        self._appended = True
+
+    @property
     def group(self) -> h5py.Group:
         """The HDF5 group of this recorder in the writer's in-memory work file."""
         return self.writer.file[self.gpath]
