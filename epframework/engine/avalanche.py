@@ -204,8 +204,10 @@ class ExactScheme(Scheme):
         :class:`~epframework.simulation.Simulation`), so that one given up at a stop request is undone
         (:meth:`undo`); set the watcher. One copy of the stress, the plastic strain, the active flags,
         the rule's random stream (and the thresholds, if the law redraws them) per avalanche."""
-        watch = self.ctx.watch
-        self.av.watch = watch
+        ctx = getattr(self, "ctx", None)  # None: a subclass with a setup of its own (the local scheme)
+        if ctx is None:
+            return
+        self.av.watch = watch = ctx.watch
         if watch is None:
             return
         names = ("sigma", "eps", "active") + (("threshold",) if rule.loop.RENEW_CHANGES_THRESHOLD else ())
