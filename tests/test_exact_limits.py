@@ -11,7 +11,6 @@
 - the strain budget follows the stress scale: a scene in stress units of 2^-20 runs the same events.
 """
 import json
-import os
 import signal
 import subprocess
 import time
@@ -20,7 +19,7 @@ import h5py
 import numpy as np
 import pytest
 import yaml
-from reliability_helpers import assert_identical, checkpoint_avalanches, cli_env, datasets, ep_cmd, small_scene
+from reliability_helpers import assert_identical, checkpoint_avalanches, cli_env, ep_cmd, small_scene
 
 from epframework.config import validate_scene
 from epframework.engine.exact import ExactAvalanche

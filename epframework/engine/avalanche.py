@@ -134,7 +134,7 @@ class ExactScheme(Scheme):
     template = "epframework.engine.schemes.exact_template"
     arrays = ("active",)
     integrated = ("onset", "offset", "relax")  # slots the scheme solves itself (never called)
-    _kept: dict[str, np.ndarray]  # what an avalanche changes, noted before it (see keep)
+    _kept: dict[str, np.ndarray]  # the copies keep makes itself (thresholds, active flags)
 
     #: the largest τoff/τon the scheme runs: the trigger alone stays active τoff on average, and every
     #: candidate gets a proposal every τon meanwhile; above 1000 those (rejected) proposals dominate the
@@ -199,31 +199,44 @@ class ExactScheme(Scheme):
         self.ctx = ctx
         self._kept = {}
 
-    def keep(self, rule, state):
-        """Note what an avalanche (or a segment) changes, when the run is watched (``ctx.watch``: a
-        :class:`~epframework.simulation.Simulation`), so that one given up at a stop request is undone
-        (:meth:`undo`); set the watcher. One copy of the stress, the plastic strain, the active flags,
-        the rule's random stream (and the thresholds, if the law redraws them) per avalanche."""
+    def keep(self, rule, state, segment: bool = False):
+        """When the run is watched (``ctx.watch``: a :class:`~epframework.simulation.Simulation`), have the
+        loop note what an avalanche (``segment``: a time-driven segment) changes, so that one given up at
+        a stop request is undone (:meth:`undo`): the compiled loop copies the stress, the plastic strain
+        and the rule's random stream as it starts (no Python call more); the thresholds, if the law
+        redraws them, and the active flags before a segment (an avalanche starts with none active) are
+        copied here."""
         ctx = getattr(self, "ctx", None)  # None: a subclass with a setup of its own (the local scheme)
         if ctx is None:
             return
-        self.av.watch = watch = ctx.watch
+        av = self.av
+        av.watch = watch = ctx.watch
+        av.keeping = watch is not None
         if watch is None:
             return
-        names = ("sigma", "eps", "active") + (("threshold",) if rule.loop.RENEW_CHANGES_THRESHOLD else ())
-        kept = self._kept
+        sigma = state["sigma"]
+        if av.kept[0].shape != sigma.shape:
+            av.kept = (np.empty_like(sigma), np.empty_like(state["eps"]), np.empty_like(rule.rng))
+        names = (("threshold",) if rule.loop.RENEW_CHANGES_THRESHOLD else ()) + (("active",) if segment else ())
         for name in names:
             a = state[name]
-            b = kept.get(name)
-            if b is None or b.shape != a.shape or b.dtype != a.dtype:
-                b = kept[name] = np.empty_like(a)
+            b = self._kept.get(name)
+            if b is None or b.shape != a.shape:
+                b = self._kept[name] = np.empty_like(a)
             np.copyto(b, a)
-        kept["rng"] = rule.rng.copy()
+        self._undo = names, segment
 
     def undo(self, rule, state):
-        """Put back what :meth:`keep` noted (an avalanche given up)."""
-        for name, b in self._kept.items():
-            np.copyto(rule.rng if name == "rng" else state[name], b)
+        """Put back what the last :meth:`keep` had noted (an avalanche given up)."""
+        names, segment = self._undo
+        ks, ke, kr = self.av.kept
+        np.copyto(state["sigma"], ks)
+        np.copyto(state["eps"], ke)
+        np.copyto(rule.rng, kr)
+        for name in names:
+            np.copyto(state[name], self._kept[name])
+        if not segment:
+            state["active"][:] = 0
 
     def too_much_work(self, what: str, op, segment: bool = False) -> str:
         """The one line of an avalanche (``segment``: a time-driven segment) stopped at ``numerics.max_work``."""

@@ -57,10 +57,10 @@ from .scheme import AvalancheStopped, run_with_fft
 DONE, NEED_FFT, TOO_MANY_EVENTS, PAUSED, TOO_MUCH_WORK = 0, 1, 2, 3, 4
 # ints[...]; I_WORK: the work done so far (kernel evaluations, see the loop), I_QUOTA: the work at which the
 # loop pauses, I_PHASE: where it paused (0 between events, 1 within the thinning of an interval), I_LIMIT:
-# the most work the avalanche may do
+# the most work the avalanche may do, I_KEEP: 1 = copy σ, ε and the random stream before changing them
 (I_M, I_NK, I_NC, I_NT, I_EVENTS, I_PROPOSALS, I_ACT, I_DEACT, I_SYNCS, I_COLUMNS, I_FFT, I_BUDGET, I_WORK, I_QUOTA,
- I_PHASE, I_LIMIT) = range(16)
-N_INTS = 16
+ I_PHASE, I_LIMIT, I_KEEP) = range(17)
+N_INTS = 17
 # flts[...]: time, plastic strain, ‖P_K‖₂, time of the last sync, strain loaded by the drive (γ̇ t); at a pause
 # within the thinning: the last proposal's time and the interval's deactivation time
 F_T, F_SIZE, F_PNORM, F_TS, F_LOADED, F_TP, F_TOFF = range(7)
@@ -377,7 +377,6 @@ def _finish_sync(sigma, greal3, csites, camt, ncol, q, g2_3, thr, kpos, cpos, kl
     ints[I_NC] = sync_pass(sigma, greal3, csites, camt, ncol, q, g2_3, alist, m, True, thr, kpos, b2, cand, cpos,
                            drift, shift)
     ints[I_COLUMNS] += ncol + m
-    ints[I_WORK] += sigma.size * (ncol + m + 1)  # the sweep: every site, once per column and once more
 
 
 # --------------------------------------------------------------------------- Python side
@@ -446,8 +445,13 @@ class ExactAvalanche:
         self.flts = np.zeros(N_FLTS, np.float64)
         self.counts = dict.fromkeys(self.COUNTS, 0)
         self.max_work = float(max_work)  # an avalanche (segment) that does more work returns TOO_MUCH_WORK
+        self.work_limit = int(min(self.max_work, 2.0 ** 62))
         self.watch = watch  # watch(events, active_sites) at every pause: True gives the avalanche up
         self.work = 0  # the work of the last avalanche or segment (kernel evaluations)
+        # what the loop copies σ, ε and the random stream into before it changes them, when keeping (a
+        # watched run: an avalanche given up is undone from them); empty (and not written) otherwise
+        self.keeping = False
+        self.kept = (np.zeros(0, op.dtype), np.zeros(0, np.float64), np.zeros(0, rng.dtype))
 
     def run(self, sigma, thr, active, eps, trigger: int, thr_arr=None):
         """Relax the avalanche started by activating ``trigger`` (at once) to its end; ``thr`` is the
@@ -462,6 +466,7 @@ class ExactAvalanche:
         ints, flts = self.ints, self.flts
         ints[:] = 0
         flts[:] = 0.0
+        ints[I_KEEP] = self.keeping
         ints[I_M] = 1
         ints[I_NT] = 1
         self.alist[0] = trigger
@@ -480,7 +485,7 @@ class ExactAvalanche:
         cleaned), and an avalanche past :attr:`max_work` ends with ``TOO_MUCH_WORK``."""
         ints = self.ints
         ints[I_QUOTA] = self.PAUSE_WORK
-        ints[I_LIMIT] = int(min(self.max_work, 2.0 ** 62))
+        ints[I_LIMIT] = self.work_limit
         while True:
             status = run_with_fft(call, self.op, sigma, self.deps, self._pending, entry=entry)
             self.work = int(ints[I_WORK])
@@ -510,7 +515,8 @@ class ExactAvalanche:
             return loop(sigma, thr, thr_arr, active, eps, self.op.greal3, self.g64, self.g2, self.q, self.alist,
                         self.sa, self.klist, self.kpos, self.kc, self.P, self.cand, self.cpos, self.touched,
                         self.tflag, self.amt, self.deps, self.tau_on, self.tau_off, self.budget, self.p_renew,
-                        self.rng, self.fft_threshold, self.max_events, entry, self.ints, self.flts, *drive)
+                        self.rng, self.fft_threshold, self.max_events, *self.kept, entry, self.ints, self.flts,
+                        *drive)
         return call
 
     def _pending(self):
@@ -540,6 +546,7 @@ class ExactAvalanche:
         ints, flts = self.ints, self.flts
         ints[:] = 0
         flts[:] = 0.0
+        ints[I_KEEP] = self.keeping
         sites = np.flatnonzero(active)
         m = sites.size
         ints[I_M] = m

@@ -181,7 +181,7 @@ class TimedExact(TimedScheme):
         thr = compared_threshold(rule, state)
         rate, duration = float(load.rate), float(load.duration)
         tspan = self.margin / rate if rate > 0.0 else math.inf
-        self.base.keep(rule, state)
+        self.base.keep(rule, state, segment=True)
         try:
             status, size, events, t, nt, loaded = self.av.segment(state["sigma"], thr, state["active"],
                                                                   state["eps"], rate, duration, tspan, thr_arr)

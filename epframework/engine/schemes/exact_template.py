@@ -26,6 +26,7 @@ from epframework.engine.exact import (  # noqa: F401
     I_DEACT,
     I_EVENTS,
     I_FFT,
+    I_KEEP,
     I_LIMIT,
     I_M,
     I_NC,
@@ -70,11 +71,14 @@ def initial_thresholds(p, rng, sigma, thr):
 @njit(cache=True)
 def avalanche(sigma, thr, thr_arr, active, eps, greal3, g64, g2_3, q, alist, sa, klist, kpos, kc, P, cand,
               cpos, touched, tflag, amt, deps, tau_on, tau_off, budget, p_renew, rng, fft_threshold, max_events,
-              entry, ints, flts, rate=0.0, t_end=math.inf, tspan=math.inf):
+              keep_s, keep_e, keep_r, entry, ints, flts, rate=0.0, t_end=math.inf, tspan=math.inf):
     """Run (entry 0: start at the trigger site ``alist[0]``, already active; entry 1: continue after
     the caller added ``G ∗ deps`` to ``sigma`` for a sync, or start a segment from the active sites
     ``alist[:ints[I_M]]`` with their stresses in ``sa``; entry 2: go on after a pause) the avalanche to
     its end, exactly.
+
+    ``ints[I_KEEP]`` = 1: first copy ``sigma``, ``eps`` and ``rng`` into ``keep_s``, ``keep_e``, ``keep_r``
+    (a watched run undoes an avalanche given up from them); otherwise those may be empty.
 
     Work: ``ints[I_WORK]`` counts kernel evaluations (a proposal: one per site of K and per active site;
     an event: ``m²`` for the active block, ``m³`` for its spectrum; a sweep of the lattice: one per site
@@ -99,6 +103,11 @@ def avalanche(sigma, thr, thr_arr, active, eps, greal3, g64, g2_3, q, alist, sa,
     ``TOO_MANY_EVENTS`` (or ``TOO_MUCH_WORK``: the active block's spectrum would take the work past
     ``ints[I_LIMIT]``).
     """
+    if ints[I_KEEP] == 1:  # before anything changes: what undoes an avalanche given up
+        ints[I_KEEP] = 0
+        keep_s[:] = sigma
+        keep_e[:] = eps
+        keep_r[:] = rng
     m = ints[I_M]
     g00 = float(g64[0, 0, 0])
     driven = rate != 0.0
@@ -120,6 +129,10 @@ def avalanche(sigma, thr, thr_arr, active, eps, greal3, g64, g2_3, q, alist, sa,
     elif entry == 1:
         _finish_sync(sigma, greal3, klist, amt, 0, q, g2_3, thr, kpos, cpos, klist, kc, P, alist, m, budget, cand,
                      ints, flts, rate, shift)
+        ints[I_WORK] += sigma.size * (m + 1)  # the sweep: every site, once per column and once more
+    work = ints[I_WORK]  # kept in registers in the loop (ints may alias the other arrays), stored at each return
+    quota = ints[I_QUOTA]
+    limit = ints[I_LIMIT]
     t = flts[F_T]
     nk = ints[I_NK]
     nc = ints[I_NC]
@@ -132,26 +145,28 @@ def avalanche(sigma, thr, thr_arr, active, eps, greal3, g64, g2_3, q, alist, sa,
     while True:
         if t >= t_end:
             break  # the segment's end (synced there)
-        if not resume and ints[I_WORK] >= ints[I_QUOTA]:  # pause between two events
+        if not resume and work >= quota:  # pause between two events
             ints[I_M] = m
             ints[I_NK] = nk
             ints[I_NC] = nc
             ints[I_NT] = nt
             flts[F_T] = t
+            ints[I_WORK] = work
             return PAUSED
         # ---- interval data for the current active set
         t_sync = min(flts[F_TS] + tspan, t_end)  # the drive's next sync (∞ for an avalanche)
         if m > 0:
             if respec:
-                if ints[I_WORK] + m * m * m > ints[I_LIMIT]:  # the spectrum would pass the work bound: stop first
+                if work + m * m * m > limit:  # the spectrum would pass the work bound: stop before it
                     ints[I_M] = m
                     ints[I_NK] = nk
                     ints[I_NC] = nc
                     ints[I_NT] = nt
                     flts[F_T] = t
+                    ints[I_WORK] = work
                     return TOO_MUCH_WORK
                 lam, vec = block_spectrum(g64, alist, m)
-                ints[I_WORK] += m * m * m
+                work += m * m * m
             c = np.empty(m, np.float64)
             d = np.zeros(m, np.float64)  # the drive γ̇ 1 in the eigenbasis
             for kk in range(m):
@@ -194,7 +209,7 @@ def avalanche(sigma, thr, thr_arr, active, eps, greal3, g64, g2_3, q, alist, sa,
             if tp >= horizon:
                 break
             ints[I_PROPOSALS] += 1
-            ints[I_WORK] += nk + m + 1
+            work += nk + m + 1
             i = cand[int(uniform(rng) * nc)]
             if driven:
                 advance(lam, vec, c, d, tp - t, snew, de)
@@ -211,8 +226,9 @@ def avalanche(sigma, thr, thr_arr, active, eps, greal3, g64, g2_3, q, alist, sa,
                 ints[I_NC] = nc
                 ints[I_NT] = nt
                 flts[F_T] = t
+                ints[I_WORK] = work
                 return TOO_MANY_EVENTS
-            if ints[I_WORK] >= ints[I_QUOTA]:  # pause after this rejection: the interval goes on at entry 2
+            if work >= quota:  # pause after this rejection: the interval goes on at entry 2
                 ints[I_M] = m
                 ints[I_NK] = nk
                 ints[I_NC] = nc
@@ -221,6 +237,7 @@ def avalanche(sigma, thr, thr_arr, active, eps, greal3, g64, g2_3, q, alist, sa,
                 flts[F_T] = t
                 flts[F_TP] = tp
                 flts[F_TOFF] = t_off
+                ints[I_WORK] = work
                 return PAUSED
         if ints[I_EVENTS] >= max_events:  # stop before this event: the state is that of the last one
             ints[I_M] = m
@@ -228,6 +245,7 @@ def avalanche(sigma, thr, thr_arr, active, eps, greal3, g64, g2_3, q, alist, sa,
             ints[I_NC] = nc
             ints[I_NT] = nt
             flts[F_T] = t
+            ints[I_WORK] = work
             return TOO_MANY_EVENTS
         t1 = tp if site >= 0 else horizon
         # ---- bring the active sites to t1
@@ -245,7 +263,7 @@ def avalanche(sigma, thr, thr_arr, active, eps, greal3, g64, g2_3, q, alist, sa,
             flts[F_PNORM] = math.sqrt(pn)
         t = t1
         ints[I_EVENTS] += 1
-        ints[I_WORK] += m * m + 1
+        work += m * m + 1
         do_sync = False
         respec = True
         if site >= 0:  # ---- activation
@@ -274,7 +292,7 @@ def avalanche(sigma, thr, thr_arr, active, eps, greal3, g64, g2_3, q, alist, sa,
                 nc = _relist(sigma, greal3, q, g2_3, alist_new, 1, thr, kpos, (budget * (1.0 + _SLACK)) ** 2,
                              cand, cpos, nc, klist, nk, active, g00, P, shift)
                 ints[I_COLUMNS] += 1
-                ints[I_WORK] += sigma.size
+                work += sigma.size
         elif horizon == t_off:  # ---- deactivation of a uniformly chosen active site
             ints[I_DEACT] += 1
             a = int(uniform(rng) * m)
@@ -321,10 +339,12 @@ def avalanche(sigma, thr, thr_arr, active, eps, greal3, g64, g2_3, q, alist, sa,
                 for kk in range(nk):
                     deps[klist[kk]] = amt[kk]
                 ints[I_FFT] += 1
+                ints[I_WORK] = work
                 return NEED_FFT
             csites = klist[:nk].copy()
             _finish_sync(sigma, greal3, csites, amt, nk, q, g2_3, thr, kpos, cpos, klist, kc, P, alist, m, budget,
                          cand, ints, flts, rate, shift)
+            work += sigma.size * (csites.size + m + 1)
             nk = ints[I_NK]
             nc = ints[I_NC]
     ints[I_M] = m
@@ -332,4 +352,5 @@ def avalanche(sigma, thr, thr_arr, active, eps, greal3, g64, g2_3, q, alist, sa,
     ints[I_NC] = nc
     ints[I_NT] = nt
     flts[F_T] = t
+    ints[I_WORK] = work
     return DONE
