@@ -240,3 +240,34 @@ def test_the_strain_budget_follows_the_stress_scale(tmp_path):
     assert s1.size == su.size and np.array_equal(s1 * u, su)
     for k in ("events", "proposals", "syncs", "budget_syncs"):
         assert st1[k] == stu[k], k
+
+
+def test_pausing_never_goes_through_the_compile_path(tmp_path, monkeypatch):
+    """The loop re-entered at every pause (entry 2) takes numba's fast dispatch, as entries 0 and 1 do:
+    after warm-up, 40 avalanches that pause often call ``Dispatcher._compile_for_args`` at most twice."""
+    from numba.core.dispatcher import Dispatcher
+
+    monkeypatch.setattr(ExactAvalanche, "PAUSE_WORK", SMALL_PAUSE)
+    sim = Simulation(validate_scene(_scene(tmp_path / "r.h5")))
+    pauses = _counting_pauses(sim)
+    sim.build()
+    st, rule, c = sim.state, sim.rule, sim.state.counters
+
+    def step():
+        load = sim.driver.load(st, rule)
+        rule.relax(st, sim.op, load)
+        c["avalanches"] += 1
+    for _ in range(30):
+        step()
+    calls = []
+    orig = Dispatcher._compile_for_args
+
+    def counting(self, *a, **kw):
+        calls.append(self.py_func.__name__)
+        return orig(self, *a, **kw)
+    monkeypatch.setattr(Dispatcher, "_compile_for_args", counting)
+    before = sum(pauses.values())
+    for _ in range(40):
+        step()
+    assert sum(pauses.values()) - before > 20
+    assert len(calls) <= 2, calls[:5]
