@@ -244,8 +244,8 @@ class ExactScheme(Scheme):
         msg = (f"{what} did more than numerics.max_work = {self.max_work:g} kernel evaluations "
                f"({int(self.av.ints[I_EVENTS])} events, {m} sites active)")
         if m >= self.MANY_ACTIVE:
-            return msg + (f"; the exact scheme diagonalizes the active block at every event (cost ∝ {m}³): it is "
-                          "for few sites active at a time (numerics.scheme: euler)")
+            msg += (f"; the exact scheme diagonalizes the active block at every event (cost ∝ {m}³): it is for "
+                    "few sites active at a time (numerics.scheme: euler)")
         if segment:
             return msg + "; shorten the segment (driver.sample_strain or sample_time) or raise numerics.max_work"
         if op.kappa <= 0.0:
