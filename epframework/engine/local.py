@@ -163,27 +163,53 @@ def _leaf_row(sigma, thr, w, i0, i1, row):
 
 @njit(cache=True)
 def _clear_tree(w):
-    for b in range(w.tree.size):
-        w.tree[b] = math.inf
+    """Level 1's boxes to +inf (the rows lower them; the levels above are assigned from their children)."""
+    lvl, tree = w.lvl, w.tree
+    for b in range(lvl[1, 6], lvl[1, 6] + lvl[1, 0] * lvl[1, 1] * lvl[1, 2]):
+        tree[b] = math.inf
 
 
 @njit(cache=True)
 def _upper_levels(w):
-    """Every box of level ≥ 2: the minimum of its children's."""
+    """Every box of level ≥ 2: the minimum of its children's, row by row along the last axis (contiguous
+    runs, which LLVM vectorizes; unsigned indices as in ``_row_add``)."""
     lvl, tree = w.lvl, w.tree
     for ell in range(2, lvl.shape[0]):
-        m0, m1, m2, off_c = lvl[ell - 1, 0], lvl[ell - 1, 1], lvl[ell - 1, 2], lvl[ell - 1, 6]
-        n1, n2, o = lvl[ell, 1], lvl[ell, 2], lvl[ell, 6]
+        m1, m2, oc = lvl[ell - 1, 1], lvl[ell - 1, 2], lvl[ell - 1, 6]
+        n0, n1, n2, o = lvl[ell, 0], lvl[ell, 1], lvl[ell, 2], lvl[ell, 6]
         f0 = lvl[ell, 3] - lvl[ell - 1, 3]
         f1 = lvl[ell, 4] - lvl[ell - 1, 4]
         f2 = lvl[ell, 5] - lvl[ell - 1, 5]
-        for c0 in range(m0):
-            for c1 in range(m1):
-                for c2 in range(m2):
-                    v = tree[off_c + (c0 * m1 + c1) * m2 + c2]
-                    j = o + ((c0 >> f0) * n1 + (c1 >> f1)) * n2 + (c2 >> f2)
-                    if v < tree[j]:
-                        tree[j] = v
+        for b0 in range(n0):
+            for b1 in range(n1):
+                ob = o + (b0 * n1 + b1) * n2
+                first = True
+                for q0 in range(f0 + 1):
+                    for q1 in range(f1 + 1):
+                        cb = oc + (((b0 << f0) + q0) * m1 + (b1 << f1) + q1) * m2
+                        if f2:
+                            if first:
+                                for b2 in range(n2):
+                                    x = tree[np.uint64(cb + 2 * b2)]
+                                    y = tree[np.uint64(cb + 2 * b2 + 1)]
+                                    tree[np.uint64(ob + b2)] = y if y < x else x
+                            else:
+                                for b2 in range(n2):
+                                    x = tree[np.uint64(cb + 2 * b2)]
+                                    y = tree[np.uint64(cb + 2 * b2 + 1)]
+                                    x = y if y < x else x
+                                    z = tree[np.uint64(ob + b2)]
+                                    tree[np.uint64(ob + b2)] = x if x < z else z
+                        else:
+                            if first:
+                                for b2 in range(n2):
+                                    tree[np.uint64(ob + b2)] = tree[np.uint64(cb + b2)]
+                            else:
+                                for b2 in range(n2):
+                                    x = tree[np.uint64(cb + b2)]
+                                    z = tree[np.uint64(ob + b2)]
+                                    tree[np.uint64(ob + b2)] = x if x < z else z
+                        first = False
 
 
 @njit(cache=True)
