@@ -17,8 +17,7 @@ was written on was shared and loaded, so wall times were 2–10× longer and err
 recorded too). Reported per scheme: ms per avalanche (load + relax), ms per unit plastic
 strain (less noisy: the two draw different avalanches), floor passes per avalanche (ms per avalanche
 over the time of one compiled read+write of the stress, measured in the same process), events per
-avalanche, the local scheme's counters (charges of the frontier, epochs, boxes visited, watched sites, syncs,
-columns). Writes
+avalanche, the local scheme's counters (relists, tree nodes and leaf tests, syncs, columns). Writes
 benchmarks/results/bench_scale.json (merged with the rows already there).
 
 `ep run` end to end (what a user runs: build, transient, observables, output): the same scene under
@@ -42,8 +41,8 @@ from common import ROOT, Driven, scene  # noqa: E402
 # (dim, L, transient strain, avalanches per scheme, transient wall-time cap in s)
 SIZES = [
     (2, 128, 1.0, 300, 90),
-    (2, 256, 0.9, 200, 150),
-    (2, 512, 0.9, 80, 240),
+    (2, 256, 0.9, 100, 150),
+    (2, 512, 0.9, 24, 240),
     (2, 1024, 0.9, 6, 300),
     (3, 32, 1.0, 60, 150),
 ]

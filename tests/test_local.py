@@ -84,145 +84,45 @@ def abs_conv(op, w, ks, src):
     return out.ravel()
 
 
-def worst_case_list(op, w, sigma, thr, active):
-    """The sites that some strain path with ``|P_k(t)| ≤ R_k`` on every source of K (each site's own worst
-    signs) can put above threshold: for i outside K, ``Σth_i − σ_i < Σ_k |G_ik| R_k``; for an inactive j of K
-    the same with its own term ``G_jj P_j`` exact (its P_j is frozen while it is inactive); never an
-    active site. Returns the set and the bounds ``Σ_{k≠i} |G_ik| R_k`` at every site."""
-    st_ = w.st[0]
-    nk = int(st_["nk"])
-    ks = w.klist[:nk].copy()
-    bound = abs_conv(op, w, ks, w.pbar[:nk])
-    gap = thr - sigma
-    gap[ks] -= w.g64[0, 0, 0] * w.P[:nk]
-    return set(np.flatnonzero((gap < bound) & (active == 0)).tolist()), bound
-
-
-def check_epoch(op, w, sigma, thr, active):
-    """The invariants of an epoch (docs/architecture.md, The local scheme): the list holds every site that
-    can pass; every unwatched site lies in exactly one frontier box, whose bound is at least every such
-    site's bound and whose stored minimum gap is the tree's; every watched entry's bound is at least its
-    site's; the lookups agree with the lists."""
-    st_ = w.st[0]
-    n = op.n
-    can_pass, bound = worst_case_list(op, w, sigma, thr, active)
-    nc, nw, nf = int(st_["nc"]), int(st_["nw"]), int(st_["nf"])
-    listed = set(w.cand[:nc].tolist())
-    assert can_pass <= listed, can_pass - listed
-    assert len(listed) == nc and all(w.cpos[w.cand[c]] == c for c in range(nc))
-    assert not any(active[list(listed)]) if listed else True
-    assert np.count_nonzero(w.cpos[:n] >= 0) == nc
-    watched = np.zeros(n, bool)
-    watched[w.wsite[:nw]] = True
-    assert np.array_equal(w.wpos[:n] >= 0, watched) and all(w.wpos[w.wsite[x]] == x for x in range(nw))
-    assert all(watched[w.klist[: int(st_["nk"])]])
-    assert np.all(w.wbeta[:nw] >= bound[w.wsite[:nw]] * (1 - 1e-12))
-    s3 = pad3(op.shape)
-    cover = np.zeros(s3, np.int64)
-    gap = (thr - sigma).reshape(s3)
-    for f in range(nf):
-        ell, b0, b1, b2 = w.fbox[f]
-        s = w.lvl[ell, 3:6]
-        sl = tuple(slice(int(b) << int(sa), (int(b) + 1) << int(sa)) for b, sa in zip((b0, b1, b2), s, strict=True))
-        cover[sl] += 1
-        box_sites = np.zeros(s3, bool)
-        box_sites[sl] = True
-        box_sites = box_sites.ravel() & ~watched
-        lv = w.lvl[ell]
-        assert w.fgap[f] == w.tree[lv[6] + (b0 * lv[1] + b1) * lv[2] + b2]
-        if box_sites.any():  # its unwatched sites' σ and thresholds are those of the tree's build
-            assert w.fgap[f] <= gap.ravel()[box_sites].min()
-            assert w.fbeta[f] >= bound[box_sites].max() * (1 - 1e-12), (f, ell)
-        assert w.fgap[f] >= w.fbeta[f]
-    cover = cover.ravel()
-    assert np.all(cover[~watched] == 1) and np.all(cover[watched] <= 1)
-
-
 @settings(max_examples=60, deadline=None)
 @given(seed=st.integers(0, 2**31), shape=st.sampled_from(SHAPES),
-       kind=st.sampled_from(["eshelby", "symmetrized", "quenched"]), b=st.floats(1e-3, 3.0), steps=st.integers(0, 8))
-def test_the_frontier_and_the_list_hold_every_site_that_can_pass_after_any_charges(seed, shape, kind, b, steps):
-    """An epoch from a random K (some active, random pending strains), then a random sequence of what the
-    loop does: a reservation raised (a budget round, a kick), a watched site entering K (an activation,
-    charged b), an active site turning off (its threshold redrawn, retested). After each, the invariants
-    of :func:`check_epoch` hold, on random 2D/3D lattices with odd axes, κ → 0, symmetrized and
-    heavy-tailed random kernels; the reservations are |P_k| + b (active) or |P_k| at the epoch's start."""
-    from epframework.engine.schemes.local_template import _enter_k
-
+       kind=st.sampled_from(["eshelby", "symmetrized", "quenched"]), b=st.floats(0.0, 3.0))
+def test_box_bound_is_at_least_every_sites_bound_and_the_list_holds_every_site_that_can_pass(seed, shape, kind, b):
+    """1. For every box of every level and every site i of it outside K, ``Σ_k |G_ik| P̄_k`` is at most
+    the box's bound ``Σ_k P̄_k T_ℓ[Δ_k]`` (the tables and the tiling are right, odd axes included).
+    2. After a listing with strain budget b, every site that some strain path with |P_k(t) − P_k| ≤ b
+    on the active sites of K can put above its threshold is listed: for i outside K the worst case is
+    ``σ_i + Σ_k G_ik P_k + b Σ_{k active} |G_ik|``, for an inactive j of K the same with its own term
+    ``G_jj P_j`` exact (active sites are never listed)."""
     rng = np.random.default_rng(seed)
     op, w, ks, active, sigma, thr = case(rng, shape, kind)
     nk = len(ks)
     lo.build_tree(sigma, thr, w)
-    lo.start_epoch(sigma, thr, active, w, b)
-    assert np.array_equal(w.pbar[:nk], np.abs(w.P[:nk]) + b * active[ks])
-    check_epoch(op, w, sigma, thr, active)
-    st_ = w.st[0]
-    for _ in range(steps):
-        what = rng.integers(3)
-        nk = int(st_["nk"])
-        if what == 0:  # raise some reservations
-            srcs = rng.choice(nk, size=int(rng.integers(1, nk + 1)), replace=False).astype(np.int64)
-            dels = 10 ** rng.uniform(-4, 0.5, srcs.size)
-            lo.charge(sigma, thr, active, w, srcs, dels, srcs.size)
-        elif what == 1:  # a watched site outside K (a candidate if any) turns on and enters K
-            nc, nw = int(st_["nc"]), int(st_["nw"])
-            pool = w.cand[:nc] if nc else w.wsite[:nw][w.kpos[w.wsite[:nw]] < 0]
-            if pool.size == 0 or nk >= op.n:
-                continue
-            j = int(rng.choice(pool))
-            if w.cpos[j] >= 0:  # leave the list, as an activation does
-                p, last = w.cpos[j], w.cand[nc - 1]
-                w.cand[p], w.cpos[last], w.cpos[j] = last, p, -1
-                st_["nc"] = nc - 1
-            active[j] = 1
-            w.wskip[w.wpos[j]] = 1
-            _enter_k(w, j)
-            lo.reserve(sigma, thr, active, w, nk, b)
-        else:  # an active site turns off with a new threshold
-            on = np.flatnonzero(active)
-            if on.size == 0:
-                continue
-            j = int(rng.choice(on))
-            active[j] = 0
-            thr[j] = rng.uniform(0.8, 1.2)
-            lo.retest(sigma, thr, w, j)
-        check_epoch(op, w, sigma, thr, active)
-
-
-@settings(max_examples=40, deadline=None)
-@given(seed=st.integers(0, 2**31), shape=st.sampled_from(SHAPES), kind=st.sampled_from(["eshelby", "quenched"]))
-def test_pair_bound_bounds_every_pair_of_sites_of_the_two_boxes(seed, shape, kind):
-    """``pair_bound(ℓ, a, k)`` is at least ``|G_ik|`` for every site i of the level-ℓ box of a and every
-    k' ≠ i of the level-ℓ box of k (the coarsened tables included), and the tree's boxes hold their sites'
-    minimum gaps."""
-    rng = np.random.default_rng(seed)
-    op, w, ks, active, sigma, thr = case(rng, shape, kind)
+    nc = lo.relist(sigma, thr, active, w, b)
+    pbar = w.pbar[:nk].copy()
+    assert np.array_equal(pbar, np.abs(w.P[:nk]) + b * active[ks])
+    site_b = abs_conv(op, w, ks, pbar)
+    groups = lo.group_sources(w, nk)
     s3 = pad3(op.shape)
-    g = np.abs(w.g64)
-    coords = np.indices(s3).reshape(3, -1).T
-    for _ in range(30):
-        ell = int(rng.integers(0, w.lvl.shape[0]))
-        s = w.lvl[ell, 3:6] if ell else np.zeros(3, np.int64)
-        a = coords[rng.integers(op.n)] >> s << s
-        k = coords[rng.integers(op.n)]
-        kb = k >> s << s
-        pb = lo.pair_bound(w, ell, *(int(x) for x in a), *(int(x) for x in k))
-        side = 1 << s
-        worst = 0.0
-        for i in np.ndindex(*side):
-            for kk in np.ndindex(*side):
-                d = tuple((int(a[x] + i[x]) - int(kb[x] + kk[x])) % s3[x] for x in range(3))
-                if any(d):
-                    worst = max(worst, g[d])
-        assert pb >= worst, (ell, a, k, pb, worst)
-    lo.build_tree(sigma, thr, w)
+    coords = np.indices(s3).reshape(3, -1)
+    out_k = w.kpos[: op.n] < 0
     lvl = w.lvl
     for ell in range(1, lvl.shape[0]):
         n, s = lvl[ell, :3], lvl[ell, 3:6]
-        box = ((coords[:, 0] >> s[0]) * n[1] + (coords[:, 1] >> s[1])) * n[2] + (coords[:, 2] >> s[2])
+        box = ((coords[0] >> s[0]) * n[1] + (coords[1] >> s[1])) * n[2] + (coords[2] >> s[2])
+        bb = np.array([lo.box_bound(w.lvl, w.tab, ell, *np.unravel_index(bx, tuple(n)), *groups)
+                       for bx in range(int(np.prod(n)))])
+        assert np.all(site_b[out_k] <= bb[box[out_k]] * (1 + 1e-12)), ell
         gaps = np.full(int(np.prod(n)), np.inf)
         np.minimum.at(gaps, box, thr - sigma)
         assert np.array_equal(w.tree[lvl[ell, 6]: lvl[ell, 6] + gaps.size], gaps)
+    moved = sigma + op.convolve_exact(np.bincount(ks, weights=w.P[:nk], minlength=op.n))
+    worst = moved + abs_conv(op, w, ks, b * active[ks].astype(float))
+    can_pass = set(np.flatnonzero((worst > thr) & (active == 0)).tolist())
+    listed = set(w.cand[:nc].tolist())
+    assert can_pass <= listed, can_pass - listed
+    assert len(listed) == nc and all(w.cpos[w.cand[c]] == c for c in range(nc))
+    assert not any(active[list(listed)]) if listed else True
 
 
 def test_levels_tile_every_axis_exactly():
@@ -430,7 +330,7 @@ sim = Simulation(scene)
 sim.run(force=True)
 import epframework.engine.local as lo
 out = {}
-for name, d in [('avalanche', sim.rule.loop.avalanche), ('charge', lo.charge), ('flush', lo.flush)]:
+for name, d in [('avalanche', sim.rule.loop.avalanche), ('relist', lo.relist), ('flush', lo.flush)]:
     out[name] = [sum(d.stats.cache_hits.values()), sum(d.stats.cache_misses.values())]
 print(json.dumps(out))
 """
@@ -449,7 +349,7 @@ def test_the_loop_loads_from_cache_in_a_fresh_process(tmp_path):
         stats.append(json.loads(r.stdout.strip().splitlines()[-1]))
     first, second = stats
     assert first["avalanche"][1] >= 1
-    for name, (hits, misses) in second.items():  # charge and flush are compiled into the loop
+    for name, (hits, misses) in second.items():  # relist and flush are compiled into the loop
         assert misses == 0, (name, hits, misses)
     assert second["avalanche"][0] >= 1
 

@@ -9,18 +9,16 @@ each deactivation), with three changes of bookkeeping (the argument is in docs/a
   avalanche) are kept for the whole avalanche; σ and ε are brought up to date once, at its end (|K|
   kernel columns, or one FFT); inside it only the strains of K's inactive sites are moved into σ and
   ε, when there are more than ``kmax`` of them (a sync; the active sites keep theirs);
-- the candidate list is kept by a *tree bound* instead of a Cauchy–Schwarz bound that needs
+- the candidate list is built from a *tree bound* instead of a Cauchy–Schwarz bound that needs
   ``Σ_{k∈K} G_ik²`` at every site: a pyramid of boxes holds, per box, the minimum over its sites of the
   gap ``Σth_i − σ_i`` (stale σ), and per level ℓ a table ``T_ℓ[Δ]`` holds the largest ``|G(r)|`` over the
-  offsets ``r ≠ 0`` between a site of one box and a site of a box Δ boxes away. Each source k of K holds
-  a *reservation* ``R_k ≥ |P_k(t)|`` that only grows within an *epoch* (from a tree build to the next);
-  a box can hold no candidate when its minimum gap is at least ``Σ_k R_k T[...]``;
-- the boxes are kept as a *frontier* F (the boxes that passed, with their bound) and the *watched* sites
-  (those of opened level-1 boxes, and K's), each with its bound: raising a reservation (a new source, a
-  source active again, the strain budget used up, a kick) adds the source's term to every frontier box
-  and watched site (one table entry each, from a level coarser with the distance: :func:`pair_bound`),
-  opens the boxes that fail and lists the watched sites that fail — no descent from the root per
-  activation. σ changes only at syncs, which start a new epoch (tree and frontier rebuilt).
+  offsets ``r ≠ 0`` between a site of one box and a site of a box Δ boxes away. A box can hold no
+  candidate when its minimum gap is at least ``Σ_k P̄_k T_ℓ[Δ_k]`` (``P̄_k`` bounds ``|P_k|`` until the
+  candidate list's horizon); only boxes that fail the test are opened, and sites are tested exactly
+  against ``Σ_k |G_ik| P̄_k`` at the bottom;
+- the candidate list is valid up to a horizon at which every active site's strain since the listing
+  may have grown by ``b`` (``P̄_k = |P_k| + b`` for the active sites); it is rebuilt when a site
+  activates, when that strain budget is used up and after a renewal's kick.
 
 The loop is :mod:`epframework.engine.schemes.local_template`, specialized per renewal by
 :mod:`epframework.engine.codegen`. Its work arrays travel as one :data:`LocalWork` bundle (named
@@ -50,15 +48,10 @@ LocalWork = namedtuple("LocalWork", [
     "lvl",      # int64 (levels, 8): per level n0, n1, n2 (boxes per axis), s0, s1, s2 (log2 box side), offset
     "tree",     # float64: per box of levels ≥ 1 the minimum gap Σth − σ over its sites (stale σ)
     "tab",      # float64: per level ≥ 1 the table T_ℓ[Δ] (same layout as the boxes)
-    "stack",    # int64 (boxes + depth × 8 + top boxes, 4): the descent's stack (level, box coordinates)
-    "fbox", "fbeta", "fgap",  # the frontier F: per box its level and coordinates, its bound, its minimum gap
-    "wsite", "wc", "wbeta", "wpos",  # the watched sites, their coordinates, their bounds; a site's position (or −1)
-    "wgap", "wskip",          # per watched entry its gap (see _gap) and 1 while it is active or listed
-    "lg",       # int64 (largest axis + 1): ⌊log2 r⌋ (0 at r = 0), for the coarsening of pair_bound
-    "gsum", "gl", "gc", "ng",  # source groups: per box of levels ≥ 1 the summed reservation; per level the list
+    "stack",    # int64 (depth × 8 + top boxes, 4): the descent's stack (level, box coordinates)
     "alist", "sa",            # active sites and their stresses now
     "klist", "kpos", "kc",    # K, the position of a site in K (or −1), K's coordinates (nk × 3)
-    "P", "pbar",              # pending strain of K's sites, and its reservation R (a bound until the horizon)
+    "P", "pbar",              # pending strain of K's sites, and its bound until the horizon
     "cand", "cpos",           # candidate list, position of a site in it (or −1)
     "touched", "tflag",       # sites active at some time in the avalanche
     "amt", "deps",            # amounts added at a sync (run dtype); deps: the FFT hand-off (run dtype)
@@ -68,9 +61,8 @@ LocalWork = namedtuple("LocalWork", [
 STATE_DTYPE = np.dtype([
     ("m", np.int64), ("nk", np.int64), ("nc", np.int64), ("nt", np.int64), ("final", np.int64),
     ("events", np.int64), ("proposals", np.int64), ("activations", np.int64), ("deactivations", np.int64),
-    ("rounds", np.int64), ("syncs", np.int64), ("fft_syncs", np.int64),
-    ("columns", np.int64), ("nodes", np.int64), ("leaf_tests", np.int64), ("nf", np.int64), ("nw", np.int64),
-    ("epochs", np.int64), ("charges", np.int64), ("charged", np.int64),
+    ("relists", np.int64), ("budget_relists", np.int64), ("syncs", np.int64), ("fft_syncs", np.int64),
+    ("columns", np.int64), ("nodes", np.int64), ("leaf_tests", np.int64),
     ("t", np.float64), ("size", np.float64), ("used", np.float64),
 ], align=True)
 
@@ -132,12 +124,7 @@ def make_work(op, dtype=None) -> LocalWork:
     rdt = op.dtype if dtype is None else dtype
     return LocalWork(
         g64=g64, greal3=op.greal3, lvl=lvl, tree=np.zeros(nb, np.float64), tab=bound_tables(g64, lvl),
-        stack=np.zeros((nb + 8 * (lvl.shape[0] + 1) + int(np.prod(lvl[-1, :3])), 4), np.int64),
-        fbox=np.zeros((nb, 4), np.int64), fbeta=np.zeros(nb, np.float64), fgap=np.zeros(nb, np.float64),
-        wsite=np.zeros(n, np.int64), wc=np.zeros((n, 3), np.int64), wbeta=np.zeros(n, np.float64),
-        wpos=np.full(n, -1, np.int64), wgap=np.zeros(n, np.float64), wskip=np.zeros(n, np.uint8), gsum=np.zeros(nb, np.float64), gl=np.zeros(nb, np.int64),
-        gc=np.zeros((nb, 3), np.int64), ng=np.zeros(lvl.shape[0], np.int64),
-        lg=np.array([max(r, 1).bit_length() - 1 for r in range(max(shape3) + 1)], np.int64),
+        stack=np.zeros((8 * (lvl.shape[0] + 1) + int(np.prod(lvl[-1, :3])), 4), np.int64),
         alist=np.zeros(n, np.int64), sa=np.zeros(n, np.float64), klist=np.zeros(n, np.int64),
         kpos=np.full(n, -1, np.int64), kc=np.zeros((n, 3), np.int64), P=np.zeros(n, np.float64),
         pbar=np.zeros(n, np.float64), cand=np.zeros(n, np.int64), cpos=np.full(n, -1, np.int64),
@@ -238,174 +225,106 @@ def build_tree(sigma, thr, w):
     _upper_levels(w)
 
 
-@njit(inline="always", cache=True)
-def _tab_at(lvl, tab, ell, b0, b1, b2, c0, c1, c2):
-    """``T_ℓ[b − c]`` for the boxes ``b`` and ``c`` of level ``ell`` (periodic difference)."""
-    n0, n1, n2 = lvl[ell, 0], lvl[ell, 1], lvl[ell, 2]
-    d0 = b0 - c0
-    if d0 < 0:
-        d0 += n0
-    d1 = b1 - c1
-    if d1 < 0:
-        d1 += n1
-    d2 = b2 - c2
-    if d2 < 0:
-        d2 += n2
-    return tab[lvl[ell, 6] + (d0 * n1 + d1) * n2 + d2]
-
-
-@njit(inline="always", cache=True)
-def pair_bound(w, ell, a0, a1, a2, k0, k1, k2):
-    """A bound of ``|G_ik|`` for every site i of the level-``ell`` box whose first site is ``a`` and every
-    ``k ≠ i`` of the level-``ell`` box holding site ``k`` (``ell = 0``: the sites a and k themselves).
-
-    ``T_ℓ'`` of the two boxes' ancestors at a level ``ℓ' ≥ ell``: every pair of sites of two boxes is a
-    pair of sites of their ancestors, so any coarser table bounds it too. ℓ' grows with the distance
-    ``r`` (largest per-axis periodic distance in sites): ``ℓ' = max(ell, ⌊log2 r⌋ − 2)``, so that the boxes'
-    offset stays below 8 boxes per axis: the look-ups fall in a few cached entries near each table's origin
-    (the whole kernel would be a random access per pair), at a loss of tightness that shrinks with r
-    (boxes of side ≤ r/4). ``|G|`` itself where ℓ' = 0 (r < 8)."""
-    L0, L1, L2 = w.g64.shape
-    d0 = a0 - k0 if a0 >= k0 else k0 - a0
-    if 2 * d0 > L0:
-        d0 = L0 - d0
-    d1 = a1 - k1 if a1 >= k1 else k1 - a1
-    if 2 * d1 > L1:
-        d1 = L1 - d1
-    d2 = a2 - k2 if a2 >= k2 else k2 - a2
-    if 2 * d2 > L2:
-        d2 = L2 - d2
-    r = d0
-    if d1 > r:
-        r = d1
-    if d2 > r:
-        r = d2
-    lvl = w.lvl
-    e = w.lg[r] - 2
-    if e < ell:
-        e = ell
-    if e >= lvl.shape[0]:
-        e = lvl.shape[0] - 1
-    if e == 0:
-        return abs(_g_at(w.g64, a0, a1, a2, k0, k1, k2))
-    s0, s1, s2 = lvl[e, 3], lvl[e, 4], lvl[e, 5]
-    return _tab_at(lvl, w.tab, e, a0 >> s0, a1 >> s1, a2 >> s2, k0 >> s0, k1 >> s1, k2 >> s2)
-
-
 @njit(cache=True)
-def _register(w, k, delta):
-    """Add ``delta`` to the reservation of the source at position ``k`` of K in the source groups: per level
-    ℓ ≥ 1 the boxes holding a source (``gl``, ``gc``: flat index and coordinates, ``ng[ℓ]`` of them from the
-    level's offset; ``gc``: the box's first site) and their summed reservation (``gsum``, indexed by box)."""
+def group_sources(w, nk):
+    """Per level ℓ ≥ 1 the distinct boxes holding a source of K and the sum of their ``P̄``: ``(gb, gp,
+    ng)`` with ``gb[ℓ, g]`` the box coordinates of group g, ``gp[ℓ, g]`` its ``Σ P̄``, ``ng[ℓ]`` the count.
+    The box bound is linear in P̄ with one table entry per source box, so a group gives the same bound
+    as its sources, in one term."""
     lvl = w.lvl
-    for ell in range(1, lvl.shape[0]):
-        off = lvl[ell, 6]
-        c0, c1, c2 = w.kc[k, 0] >> lvl[ell, 3], w.kc[k, 1] >> lvl[ell, 4], w.kc[k, 2] >> lvl[ell, 5]
-        x = (c0 * lvl[ell, 1] + c1) * lvl[ell, 2] + c2
-        if w.gsum[off + x] == 0.0:  # a new source box (reservations are > 0)
-            g = off + w.ng[ell]
-            w.gl[g] = x
-            w.gc[g, 0], w.gc[g, 1], w.gc[g, 2] = c0 << lvl[ell, 3], c1 << lvl[ell, 4], c2 << lvl[ell, 5]
-            w.ng[ell] += 1
-        w.gsum[off + x] += delta
+    nl = lvl.shape[0]
+    gb = np.empty((nl, nk, 3), np.int64)
+    gp = np.zeros((nl, nk), np.float64)
+    ng = np.zeros(nl, np.int64)
+    for ell in range(1, nl):
+        s0, s1, s2 = lvl[ell, 3], lvl[ell, 4], lvl[ell, 5]
+        for k in range(nk):
+            c0, c1, c2 = w.kc[k, 0] >> s0, w.kc[k, 1] >> s1, w.kc[k, 2] >> s2
+            g = 0
+            while g < ng[ell] and not (gb[ell, g, 0] == c0 and gb[ell, g, 1] == c1 and gb[ell, g, 2] == c2):
+                g += 1
+            if g == ng[ell]:
+                gb[ell, g, 0], gb[ell, g, 1], gb[ell, g, 2] = c0, c1, c2
+                ng[ell] += 1
+            gp[ell, g] += w.pbar[k]
+    return gb, gp, ng
 
 
 @njit(inline="always", cache=True)
-def group_bound(w, ell, b0, b1, b2):
-    """A bound of ``Σ_{k∈K} R_k |G_ik|`` over the sites i of the box ``b`` of level ``ell``: one term per
-    source box of that level, its summed reservation times :func:`pair_bound` of the two boxes (the same
-    for every source of the group)."""
-    lvl = w.lvl
-    off = lvl[ell, 6]
-    a0, a1, a2 = b0 << lvl[ell, 3], b1 << lvl[ell, 4], b2 << lvl[ell, 5]
+def box_bound(lvl, tab, ell, b0, b1, b2, gb, gp, ng):
+    """``Σ_{k∈K} P̄_k T_ℓ[box − box_ℓ(k)]`` for the box ``(b0, b1, b2)`` of level ``ell``, over the
+    source groups of :func:`group_sources`, with the slack."""
+    n0, n1, n2, off = lvl[ell, 0], lvl[ell, 1], lvl[ell, 2], lvl[ell, 6]
     s = 0.0
-    for g in range(off, off + w.ng[ell]):
-        s += w.gsum[off + w.gl[g]] * pair_bound(w, ell, a0, a1, a2, w.gc[g, 0], w.gc[g, 1], w.gc[g, 2])
-    return s
+    for g in range(ng[ell]):
+        d0 = b0 - gb[ell, g, 0]
+        if d0 < 0:
+            d0 += n0
+        d1 = b1 - gb[ell, g, 1]
+        if d1 < 0:
+            d1 += n1
+        d2 = b2 - gb[ell, g, 2]
+        if d2 < 0:
+            d2 += n2
+        s += gp[ell, g] * tab[off + (d0 * n1 + d1) * n2 + d2]
+    return s * (1.0 + _SLACK)
 
 
 @njit(inline="always", cache=True)
-def site_bound(w, i0, i1, i2, nk, skip):
-    """A bound of ``Σ_{k∈K, k≠skip} |G_ik| R_k`` (``skip``: a position in K, or −1; :func:`pair_bound` per
-    source), without the slack."""
+def site_bound(g64, kc, pbar, i0, i1, i2, nk, skip):
+    """``Σ_{k∈K, k≠skip} |G_ik| P̄_k`` (``skip``: a position in K, or −1), with the slack."""
     s = 0.0
     for k in range(nk):
         if k != skip:
-            s += pair_bound(w, 0, i0, i1, i2, w.kc[k, 0], w.kc[k, 1], w.kc[k, 2]) * w.pbar[k]
-    return s
-
-
-@njit(inline="always", cache=True)
-def _gap(sigma, thr, w, i):
-    """The gap of site ``i`` that its bound is tested against: ``Σth_i − σ_i``, less its own pending strain's
-    exact effect ``G_ii P_i`` if it is in K (P_i is frozen while i is inactive, the only time it is tested)."""
-    x = float(threshold_at(thr, i)) - float(sigma[i])
-    k = w.kpos[i]
-    if k >= 0:
-        x -= w.g64[0, 0, 0] * w.P[k]
-    return x
-
-
-@njit(inline="always", cache=True)
-def _list(w, i):
-    """Append ``i`` to the candidate list (its watched entry is then skipped by the tests)."""
-    st = w.st[0]
-    w.cand[st.nc] = i
-    w.cpos[i] = st.nc
-    st.nc += 1
-    w.wskip[w.wpos[i]] = 1
+            s += abs(_g_at(g64, i0, i1, i2, kc[k, 0], kc[k, 1], kc[k, 2])) * pbar[k]
+    return s * (1.0 + _SLACK)
 
 
 @njit(cache=True)
-def watch(sigma, thr, active, w, i):
-    """Watch site ``i`` one by one from now on: its bound ``Σ_{k∈K, k≠i} |G_ik| R_k`` from scratch (bounded
-    per pair by :func:`pair_bound`) and its gap, kept with the entry (the tests then read only the watched
-    arrays, in order); listed if it is inactive and its gap is below its bound (with the slack)."""
-    st = w.st[0]
-    x = st.nw
-    i0, i1, i2 = _coords(i, w.g64.shape[1], w.g64.shape[2])
-    w.wsite[x] = i
-    w.wc[x, 0], w.wc[x, 1], w.wc[x, 2] = i0, i1, i2
-    w.wpos[i] = x
-    beta = site_bound(w, i0, i1, i2, st.nk, w.kpos[i])
-    w.wbeta[x] = beta
-    w.wgap[x] = _gap(sigma, thr, w, i)
-    w.wskip[x] = 1 if active[i] or w.cpos[i] >= 0 else 0
-    st.nw = x + 1
-    st.leaf_tests += 1
-    if w.wskip[x] == 0 and w.wgap[x] < beta * (1.0 + _SLACK):
-        _list(w, i)
+def k_candidate(j, sigma, thr, w, nk):
+    """Whether the inactive K site ``j`` can pass its threshold before the horizon: its own pending strain
+    moves it by exactly ``G_jj P_j`` (frozen while inactive), the other sources by at most their bound."""
+    k = w.kpos[j]
+    x = float(threshold_at(thr, j)) - float(sigma[j]) - w.g64[0, 0, 0] * w.P[k]
+    return x < site_bound(w.g64, w.kc, w.pbar, w.kc[k, 0], w.kc[k, 1], w.kc[k, 2], nk, k)
 
 
 @njit(cache=True)
-def descend(sigma, thr, active, w, nst):
-    """Open the boxes on the stack (``nst`` of them): a box whose minimum gap is at least its bound (from the
-    source groups, with the slack) joins the frontier F; a failing level-1 box has its unwatched sites
-    watched; a failing higher box has its children pushed."""
-    st = w.st[0]
-    lvl, tree, stack = w.lvl, w.tree, w.stack
-    _, L1, L2 = w.g64.shape
-    while nst > 0:
+def traverse(sigma, thr, g64, lvl, tree, tab, stack, kc, pbar, kpos, cand, cpos, nk, gb, gp, ng):
+    """The descent of :func:`relist` (explicit arrays: the hot loop). Returns (candidates, boxes
+    visited, sites tested)."""
+    _, L1, L2 = g64.shape
+    top = lvl.shape[0] - 1
+    nst = 0
+    for c0 in range(lvl[top, 0]):
+        for c1 in range(lvl[top, 1]):
+            for c2 in range(lvl[top, 2]):
+                stack[nst, 0], stack[nst, 1], stack[nst, 2], stack[nst, 3] = top, c0, c1, c2
+                nst += 1
+    nc = 0
+    nodes = 0
+    tests = 0
+    while nst > 0:  # boxes on the stack by their coordinates (no division)
         nst -= 1
         ell, b0, b1, b2 = stack[nst, 0], stack[nst, 1], stack[nst, 2], stack[nst, 3]
-        st.nodes += 1
-        gap = tree[lvl[ell, 6] + (b0 * lvl[ell, 1] + b1) * lvl[ell, 2] + b2]
-        beta = group_bound(w, ell, b0, b1, b2)
-        if gap >= beta * (1.0 + _SLACK):
-            f = st.nf
-            w.fbox[f, 0], w.fbox[f, 1], w.fbox[f, 2], w.fbox[f, 3] = ell, b0, b1, b2
-            w.fbeta[f] = beta
-            w.fgap[f] = gap
-            st.nf = f + 1
+        nodes += 1
+        if tree[lvl[ell, 6] + (b0 * lvl[ell, 1] + b1) * lvl[ell, 2] + b2] >= box_bound(lvl, tab, ell, b0, b1, b2, gb,
+                                                                                      gp, ng):
             continue
-        if ell == 1:
+        if ell == 1:  # test the box's sites outside K exactly
             s0, s1, s2 = lvl[1, 3], lvl[1, 4], lvl[1, 5]
             for i0 in range(b0 << s0, (b0 + 1) << s0):
                 for i1 in range(b1 << s1, (b1 + 1) << s1):
                     for i2 in range(b2 << s2, (b2 + 1) << s2):
                         i = (i0 * L1 + i1) * L2 + i2
-                        if w.wpos[i] < 0:
-                            watch(sigma, thr, active, w, i)
+                        if kpos[i] >= 0:
+                            continue
+                        tests += 1
+                        x = float(threshold_at(thr, i)) - float(sigma[i])
+                        if x < site_bound(g64, kc, pbar, i0, i1, i2, nk, -1):
+                            cand[nc] = i
+                            cpos[i] = nc
+                            nc += 1
             continue
         f0, f1, f2 = lvl[ell, 3] - lvl[ell - 1, 3], lvl[ell, 4] - lvl[ell - 1, 4], lvl[ell, 5] - lvl[ell - 1, 5]
         for c0 in range(b0 << f0, (b0 << f0) + f0 + 1):
@@ -413,142 +332,52 @@ def descend(sigma, thr, active, w, nst):
                 for c2 in range(b2 << f2, (b2 << f2) + f2 + 1):
                     stack[nst, 0], stack[nst, 1], stack[nst, 2], stack[nst, 3] = ell - 1, c0, c1, c2
                     nst += 1
+    return nc, nodes, tests
 
 
 @njit(cache=True)
-def clear_epoch(w):
-    """Empty the candidate list, the watched sites, the frontier and the source groups (back at rest)."""
+def relist(sigma, thr, active, w, b):
+    """Rebuild the candidate list for the horizon of a strain budget ``b`` per active site: ``P̄_k =
+    |P_k| + b`` (active k) or ``|P_k|`` (inactive k); the tree's boxes are opened where their minimum gap
+    is below their bound; then K's inactive sites. Returns the count."""
     st = w.st[0]
-    lvl = w.lvl
+    nk = st.nk
     for c in range(st.nc):
         w.cpos[w.cand[c]] = -1
-    st.nc = 0
-    for x in range(st.nw):
-        w.wpos[w.wsite[x]] = -1
-    st.nw = 0
-    st.nf = 0
-    for ell in range(1, lvl.shape[0]):
-        off = lvl[ell, 6]
-        for g in range(off, off + w.ng[ell]):
-            w.gsum[off + w.gl[g]] = 0.0
-        w.ng[ell] = 0
-
-
-@njit(cache=True)
-def start_epoch(sigma, thr, active, w, b):
-    """A new epoch of the candidate list, after the tree was built from σ: the reservations ``R_k = |P_k| +
-    b`` (active k) or ``|P_k|`` (inactive k), the strain budget's use reset; the frontier, the watched
-    sites and the list rebuilt: K's sites watched, then the descent from the top boxes. Returns the count
-    of candidates."""
-    st = w.st[0]
-    lvl = w.lvl
-    clear_epoch(w)
-    nk = st.nk
     for k in range(nk):
-        r = abs(w.P[k]) + (b if active[w.klist[k]] else 0.0)
-        w.pbar[k] = r
-        if r > 0.0:
-            _register(w, k, r)
+        w.pbar[k] = abs(w.P[k]) + (b if active[w.klist[k]] else 0.0)
+    gb, gp, ng = group_sources(w, nk)
+    nc, nodes, tests = traverse(sigma, thr, w.g64, w.lvl, w.tree, w.tab, w.stack, w.kc, w.pbar, w.kpos, w.cand,
+                                w.cpos, nk, gb, gp, ng)
     for k in range(nk):
-        watch(sigma, thr, active, w, w.klist[k])
-    top = lvl.shape[0] - 1
-    nst = 0
-    for c0 in range(lvl[top, 0]):
-        for c1 in range(lvl[top, 1]):
-            for c2 in range(lvl[top, 2]):
-                w.stack[nst, 0], w.stack[nst, 1], w.stack[nst, 2], w.stack[nst, 3] = top, c0, c1, c2
-                nst += 1
-    descend(sigma, thr, active, w, nst)
-    st.epochs += 1
+        j = w.klist[k]
+        if active[j] == 0 and k_candidate(j, sigma, thr, w, nk):
+            w.cand[nc] = j
+            w.cpos[j] = nc
+            nc += 1
+    st.nc = nc
+    st.nodes += nodes
+    st.leaf_tests += tests
+    st.relists += 1
     st.used = 0.0
-    return st.nc
+    return nc
 
 
 @njit(cache=True)
-def charge(sigma, thr, active, w, srcs, dels, ns):
-    """Raise the reservations of the sources at positions ``srcs[:ns]`` of K by ``dels[:ns]`` (> 0): every
-    frontier box's bound and every watched site's bound gets the new sources' terms (one table entry or
-    one kernel entry each); a box whose bound passes its minimum gap is opened (:func:`descend`, with the
-    groups updated first, so the boxes and sites it adds have their bounds from scratch); a watched
-    inactive site that fails its test is listed."""
+def keep_unstable(sigma, thr, w):
+    """With no site active nothing moves: keep only the candidates above threshold now (exactly)."""
     st = w.st[0]
-    lvl = w.lvl
-    for q in range(ns):
-        w.pbar[srcs[q]] += dels[q]
-        _register(w, srcs[q], dels[q])
-    keep = 0
-    nst = 0
-    for f in range(st.nf):
-        ell, b0, b1, b2 = w.fbox[f, 0], w.fbox[f, 1], w.fbox[f, 2], w.fbox[f, 3]
-        a0, a1, a2 = b0 << lvl[ell, 3], b1 << lvl[ell, 4], b2 << lvl[ell, 5]
-        add = 0.0
-        for q in range(ns):
-            k = srcs[q]
-            add += dels[q] * pair_bound(w, ell, a0, a1, a2, w.kc[k, 0], w.kc[k, 1], w.kc[k, 2])
-        beta = w.fbeta[f] + add
-        if w.fgap[f] >= beta * (1.0 + _SLACK):
-            if keep != f:
-                w.fbox[keep, 0], w.fbox[keep, 1], w.fbox[keep, 2], w.fbox[keep, 3] = ell, b0, b1, b2
-                w.fgap[keep] = w.fgap[f]
-            w.fbeta[keep] = beta
-            keep += 1
-        else:
-            w.stack[nst, 0], w.stack[nst, 1], w.stack[nst, 2], w.stack[nst, 3] = ell, b0, b1, b2
-            nst += 1
-    st.charged += st.nf + st.nw
-    st.nf = keep
-    for x in range(st.nw):
-        i = w.wsite[x]
-        add = 0.0
-        for q in range(ns):
-            k = srcs[q]
-            if w.klist[k] != i:
-                add += dels[q] * pair_bound(w, 0, w.wc[x, 0], w.wc[x, 1], w.wc[x, 2], w.kc[k, 0], w.kc[k, 1],
-                                            w.kc[k, 2])
-        beta = w.wbeta[x] + add
-        w.wbeta[x] = beta
-        if w.wskip[x] == 0 and w.wgap[x] < beta * (1.0 + _SLACK):
-            _list(w, i)
-    descend(sigma, thr, active, w, nst)
-    st.charges += 1
-
-
-@njit(cache=True)
-def reserve(sigma, thr, active, w, k, r):
-    """Make the reservation of the source at position ``k`` of K at least ``r`` (charging the difference)."""
-    d = r - w.pbar[k]
-    if d > 0.0:
-        srcs = np.full(1, k, np.int64)
-        dels = np.full(1, d, np.float64)
-        charge(sigma, thr, active, w, srcs, dels, 1)
-
-
-@njit(cache=True)
-def retest(sigma, thr, w, i):
-    """Site ``i`` turned off (its renewal done, its P_i now frozen): its gap again, its tests resumed, and
-    listed if its gap is below its bound."""
-    x = w.wpos[i]
-    w.wgap[x] = _gap(sigma, thr, w, i)
-    w.wskip[x] = 0
-    if w.wgap[x] < w.wbeta[x] * (1.0 + _SLACK):
-        _list(w, i)
-
-
-@njit(cache=True)
-def unstable_first(sigma, thr, w):
-    """With no site active nothing moves: reorder the candidate list so that the sites above threshold now
-    (exact stresses) come first, and return their count (the others stay listed for later)."""
-    st = w.st[0]
-    nu = 0
+    nc = 0
     de = np.zeros(0, np.float64)
     for c in range(st.nc):
         i = w.cand[c]
+        w.cpos[i] = -1
         if _stress_now(i, sigma, w.g64, w.kc, w.P, st.nk, w.alist, w.kpos, de, 0) > threshold_at(thr, i):
-            j = w.cand[nu]
-            w.cand[nu], w.cand[c] = i, j
-            w.cpos[i], w.cpos[j] = nu, c
-            nu += 1
-    return nu
+            w.cand[nc] = i
+            w.cpos[i] = nc
+            nc += 1
+    st.nc = nc
+    return nc
 
 
 @njit(cache=True)
@@ -626,12 +455,12 @@ def flush(sigma, thr, eps, active, w, fft_threshold, tree):
 class LocalAvalanche:
     """The local exact avalanche on one lattice: its work bundle and the FFT hand-off.
 
-    ``budget``: the strain ``b`` an active site may gain before its reservation is raised (a cost
+    ``budget``: the strain ``b`` an active site may gain before the candidate list is rebuilt (a cost
     trade-off only: any b > 0 gives the same dynamics in law); ``kmax``: the most inactive sites K may hold (their
     frozen strains loosen the bound) before a sync inside an avalanche. Counters of the run so far are in :attr:`counts`."""
 
-    COUNTS = ("events", "proposals", "activations", "deactivations", "epochs", "charges", "rounds", "syncs",
-              "fft_syncs", "columns", "nodes", "leaf_tests", "charged")
+    COUNTS = ("events", "proposals", "activations", "deactivations", "relists", "budget_relists", "syncs",
+              "fft_syncs", "columns", "nodes", "leaf_tests")
 
     def __init__(self, op, tau_on: float, tau_off: float, rng: np.ndarray, fft_threshold: int, max_events: int,
                  loop=None, p_renew=(), budget: float = 0.5, kmax: int = 8):

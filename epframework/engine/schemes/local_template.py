@@ -18,13 +18,10 @@ from epframework.engine.local import (
     NEED_FFT,
     TOO_MANY_EVENTS,
     build_tree,
-    charge,
-    clear_epoch,
     flush,
-    reserve,
-    retest,
-    start_epoch,
-    unstable_first,
+    k_candidate,
+    keep_unstable,
+    relist,
 )
 from epframework.engine.propagator import threshold_at
 from epframework.engine.rng import uniform
@@ -49,7 +46,6 @@ def _enter_k(w, site):
     w.kpos[site] = nk
     w.kc[nk, 0], w.kc[nk, 1], w.kc[nk, 2] = _coords(site, w.g64.shape[1], w.g64.shape[2])
     w.P[nk] = 0.0
-    w.pbar[nk] = 0.0
     st.nk = nk + 1
 
 
@@ -78,8 +74,8 @@ def _activate(active, w, site, val):
 
 @njit(cache=True)
 def _deactivate(sigma, thr, thr_arr, active, w, p_renew, rng):
-    """A uniformly chosen active site turns off; the law's renewal runs for it; a kick raises its
-    reservation to its new ``|P_j|`` if needed; then it is listed if it fails its test."""
+    """A uniformly chosen active site turns off; the law's renewal runs for it. Returns whether the
+    candidate list must be rebuilt (a kick changed the site's pending strain)."""
     st = w.st[0]
     st.deactivations += 1
     a = int(uniform(rng) * st.m)
@@ -89,32 +85,36 @@ def _deactivate(sigma, thr, thr_arr, active, w, p_renew, rng):
     w.sa[a] = w.sa[st.m]
     active[j] = 0
     kick = law_renew(p_renew, rng, j, sigma, thr_arr)
-    kj = w.kpos[j]
     if RENEW_KICKS and kick != 0.0:  # an extra plastic strain of j, at once: pending like any other
+        kj = w.kpos[j]
         w.P[kj] += kick
         for a_ in range(st.m):  # the active sites feel it now
             kk = w.kpos[w.alist[a_]]
             w.sa[a_] += kick * _g_at(w.g64, w.kc[kj, 0], w.kc[kj, 1], w.kc[kj, 2], w.kc[kk, 0], w.kc[kk, 1],
                                      w.kc[kk, 2])
-        reserve(sigma, thr, active, w, kj, abs(w.P[kj]))
-    retest(sigma, thr, w, j)
+        return True
+    if w.cpos[j] < 0 and k_candidate(j, sigma, thr, w, st.nk):
+        w.cand[st.nc] = j
+        w.cpos[j] = st.nc
+        st.nc += 1
+    return False
 
 
 @njit(cache=True)
-def _propose(sigma, thr, w, lam, vec, c, t, horizon, tau_on, rng, max_events, nprop):
-    """Thinning: proposals at rate nprop/τon over the first ``nprop`` candidates until one is accepted or the
-    horizon comes. Returns (time, site or −1, its stress; site −2: rejections without end)."""
+def _propose(sigma, thr, w, lam, vec, c, t, horizon, tau_on, rng, max_events):
+    """Thinning: proposals at rate nc/τon until one is accepted or the horizon comes. Returns (time,
+    site or −1, its stress; site −2: rejections without end)."""
     st = w.st[0]
     m = st.m
     de = np.zeros(m, np.float64)
     snew = np.empty(m, np.float64)
     tp = t
-    while nprop > 0:
-        tp += exponential(rng, tau_on / nprop)
+    while st.nc > 0:
+        tp += exponential(rng, tau_on / st.nc)
         if tp >= horizon:
             break
         st.proposals += 1
-        i = w.cand[int(uniform(rng) * nprop)]
+        i = w.cand[int(uniform(rng) * st.nc)]
         advance(lam, vec, c, None, tp - t, snew, de)
         val = _stress_now(i, sigma, w.g64, w.kc, w.P, st.nk, w.alist, w.kpos, de, m)
         if val > threshold_at(thr, i):
@@ -141,27 +141,6 @@ def _move_active(w, lam, vec, c, tau):
 
 
 @njit(cache=True)
-def _round(sigma, thr, active, w, budget):
-    """The strain budget is used up: every active source's reservation becomes at least ``|P_k| + b`` (one
-    charge for all), and the budget's use starts again from 0."""
-    st = w.st[0]
-    srcs = np.empty(st.m, np.int64)
-    dels = np.empty(st.m, np.float64)
-    ns = 0
-    for a in range(st.m):
-        k = w.kpos[w.alist[a]]
-        d = abs(w.P[k]) + budget - w.pbar[k]
-        if d > 0.0:
-            srcs[ns] = k
-            dels[ns] = d
-            ns += 1
-    if ns > 0:
-        charge(sigma, thr, active, w, srcs, dels, ns)
-    st.rounds += 1
-    st.used = 0.0
-
-
-@njit(cache=True)
 def avalanche(sigma, thr, thr_arr, active, eps, w, tau_on, tau_off, budget, kmax, p_renew, rng, fft_threshold,
               max_events, entry):
     """Run the avalanche to its end (entry 0: from the trigger ``w.alist[0]``, already active, with
@@ -169,8 +148,8 @@ def avalanche(sigma, thr, thr_arr, active, eps, w, tau_on, tau_off, budget, kmax
     ``fft_threshold`` sites). Returns ``DONE``, ``NEED_FFT`` (the amounts are in ``w.deps``; ``st.final``
     says whether it was the avalanche's last sync) or ``TOO_MANY_EVENTS``.
 
-    ``budget``: the strain ``b`` an active site may gain before its reservation is raised; ``kmax``: the most
-    inactive sites K may hold before a sync. ``thr`` is the threshold array, or its uniform value."""
+    ``budget``: the strain ``b`` an active site may gain before the candidate list is rebuilt;
+    ``kmax``: the most inactive sites K may hold before a sync. ``thr`` is the threshold array, or its uniform value."""
     st = w.st[0]
     if entry == 0:
         st.m = 1
@@ -178,22 +157,20 @@ def avalanche(sigma, thr, thr_arr, active, eps, w, tau_on, tau_off, budget, kmax
         w.sa[0] = float(sigma[w.alist[0]])
         _enter_k(w, w.alist[0])
     build_tree(sigma, thr, w)  # σ changed everywhere: the load, or the FFT of a sync
-    start_epoch(sigma, thr, active, w, budget)
+    relist(sigma, thr, active, w, budget)
     t = st.t
     lam = np.zeros(0, np.float64)
     vec = np.zeros((0, 0), np.float64)
     respec = True
     while True:
         m = st.m
-        if m == 0:  # nothing moves: the candidates above threshold now are exactly the unstable sites
-            nprop = unstable_first(sigma, thr, w)
-            if nprop == 0:
+        if m == 0:  # nothing moves: the candidates are exactly the unstable sites
+            if keep_unstable(sigma, thr, w) == 0:
                 break
             c = np.zeros(0, np.float64)
             t_off = math.inf
             horizon = math.inf
         else:
-            nprop = st.nc
             if respec:
                 lam, vec = block_spectrum(w.g64, w.alist, m)
             c = np.empty(m, np.float64)
@@ -206,7 +183,7 @@ def avalanche(sigma, thr, thr_arr, active, eps, w, tau_on, tau_off, budget, kmax
             rest = budget - st.used
             tau_b = budget_time(lam, c, rest, t_off - t) if rest > 0.0 else 0.0
             horizon = t_off if tau_b >= t_off - t else t + tau_b
-        t1, site, val = _propose(sigma, thr, w, lam, vec, c, t, horizon, tau_on, rng, max_events, nprop)
+        t1, site, val = _propose(sigma, thr, w, lam, vec, c, t, horizon, tau_on, rng, max_events)
         if site == -2 or st.events >= max_events:
             st.t = t
             return TOO_MANY_EVENTS
@@ -217,21 +194,22 @@ def avalanche(sigma, thr, thr_arr, active, eps, w, tau_on, tau_off, budget, kmax
         respec = True
         if site >= 0:  # ---- activation: a new source, or a source whose strain grows again
             _activate(active, w, site, val)
-            k = w.kpos[site]
-            reserve(sigma, thr, active, w, k, abs(w.P[k]) + budget)
+            again = True
         elif horizon == t_off:  # ---- deactivation
-            _deactivate(sigma, thr, thr_arr, active, w, p_renew, rng)
+            again = _deactivate(sigma, thr, thr_arr, active, w, p_renew, rng) or st.m == 0
         else:  # ---- the strain budget is used up
-            _round(sigma, thr, active, w, budget)
+            st.budget_relists += 1
             respec = False
+            again = True
         if st.nk - st.m > kmax and st.m > 0:  # too many frozen sources: move them into σ
             st.t = t
             if flush(sigma, thr, eps, active, w, fft_threshold, True):
                 st.final = 0
                 return NEED_FFT
-            start_epoch(sigma, thr, active, w, budget)
+            again = True
+        if again:
+            relist(sigma, thr, active, w, budget)
     st.t = t
-    clear_epoch(w)
     if flush(sigma, thr, eps, active, w, fft_threshold, False):
         st.final = 1
         return NEED_FFT
