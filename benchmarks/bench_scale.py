@@ -41,8 +41,8 @@ from common import ROOT, Driven, scene  # noqa: E402
 # (dim, L, transient strain, avalanches per scheme, transient wall-time cap in s)
 SIZES = [
     (2, 128, 1.0, 300, 90),
-    (2, 256, 0.9, 100, 150),
-    (2, 512, 0.9, 24, 240),
+    (2, 256, 0.9, 200, 150),
+    (2, 512, 0.9, 80, 240),
     (2, 1024, 0.9, 6, 300),
     (3, 32, 1.0, 60, 150),
 ]
