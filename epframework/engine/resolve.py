@@ -53,8 +53,9 @@ class SchemeRow:
 SCHEMES: list[SchemeRow] = [
     SchemeRow("exact", TS, ExactScheme, TimedExact, ("rate", "stress"), auto=True, default=EulerScheme),
     SchemeRow("euler", TS, None, TimedEuler, ("rate", "stress"), two_sided=True),
-    # the exact dynamics with local work (quasistatic avalanches only); not auto: it is 1.4-1.6x faster than
-    # exact per unit strain at L = 256-512 today, and auto must resolve a run the same way on resume
+    # the exact dynamics with local work (quasistatic avalanches only); not auto: per unit strain it is 0.6x / 1.1x /
+    # 2.8x the exact scheme's speed at 2D L = 128 / 256 / 512 (docs/performance.md), and auto must resolve a run the
+    # same way on resume
     SchemeRow("local", TS, LocalScheme, None, ()),
     SchemeRow("euler", ED, None, KineticMonteCarlo, ("stress",)),
 ]
