@@ -602,10 +602,19 @@ def test_a_run_record_round_trips_its_numbers_exactly(tmp_path_factory, sizes, c
 
 
 def test_the_committed_run_records_give_the_committed_summaries():
-    """Every committed records directory (``docs/figures/records/<sweep>/``) tabulates to the rows stored for
-    that sweep in ``docs/figures/paper_results.json``: the numbers in the docs come from the records."""
+    """Every committed directory of quasistatic run records (``docs/figures/records/<sweep>/``, written by ``ep fss
+    --save-records``) tabulates to the rows stored for that sweep in ``docs/figures/paper_results.json``: the
+    numbers in the docs come from the records. Directories of other record formats (the cyclic-shear campaign's,
+    tests/test_cyclic_transition.py) are checked by their own tests."""
+    from epframework.fss import RECORD_FORMAT
+
+    def fss_records(d):
+        first = next(iter(sorted(d.glob("*.run.json"))), None)
+        return first is not None and json.loads(first.read_text()).get("format") == RECORD_FORMAT
+
     stored = json.loads((ROOT / "docs" / "figures" / "paper_results.json").read_text())
-    dirs = sorted(d for d in (ROOT / "docs" / "figures" / "records").glob("*") if d.is_dir())
+    dirs = sorted(d for d in (ROOT / "docs" / "figures" / "records").glob("*") if d.is_dir() and fss_records(d))
+    assert len(dirs) >= 3
     for d in dirs:
         keys = [k for k, s in stored.items()
                 if d.name in {Path(q["source"]).stem for q in [s["campaign"], *s["campaign"].get("parts", [])]}]
