@@ -1,10 +1,11 @@
 """The yielding transition of the 2D Picard model under athermal quasistatic cyclic shear, at small sizes
-(docs/cyclic.md): from the campaign configs/sweeps/cyclic2d_amplitude.yaml (strain amplitude γmax × L × seeds,
-each run ending at its first absorbing state or at the cycle cap), the fraction of runs absorbed, the cycles to
-absorption, the plastic activity of the runs that kept yielding, and the amplitude where the absorbed fraction
-crosses 1/2.
+(docs/cyclic.md): from the campaign configs/sweeps/cyclic2d_amplitude.yaml and its L = 64 part
+cyclic2d_amplitude_64.yaml (strain amplitude γmax × L × seeds, each run ending at its first absorbing state or
+at the cycle cap), the fraction of runs absorbed, the cycles to absorption, the plastic activity of the runs
+that kept yielding, and the amplitude where the absorbed fraction crosses 1/2.
 
     ep sweep configs/sweeps/cyclic2d_amplitude.yaml                             # the runs (resumable)
+    ep sweep configs/sweeps/cyclic2d_amplitude_64.yaml                          # L = 64
     PYTHONPATH=.:plugins python docs/figures/make_cyclic_transition.py --save-records   # run files → records
     PYTHONPATH=.:plugins python docs/figures/make_cyclic_transition.py          # records → table, figure
 
@@ -27,7 +28,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
 OUT = ROOT / "docs" / "figures"
-SWEEP = ROOT / "configs" / "sweeps" / "cyclic2d_amplitude.yaml"
+# the campaign: L = 16 and 32, and L = 64 at fewer amplitudes and seeds (same scene and cycle cap)
+SWEEPS = (ROOT / "configs" / "sweeps" / "cyclic2d_amplitude.yaml", ROOT / "configs" / "sweeps" / "cyclic2d_amplitude_64.yaml")
 RECORDS = OUT / "records" / "cyclic2d_amplitude"
 DOC = ROOT / "docs" / "cyclic.md"
 BEGIN, END = "<!-- cyclic-transition:begin -->", "<!-- cyclic-transition:end -->"
@@ -36,6 +38,17 @@ LAST = 20  # the activity of a run that did not absorb: the mean yielded sites o
 N_BOOT = 2000  # bootstrap resamples of the runs of each cell for the error of the crossing
 BOOT_SEED = 20261221  # fixed, so that the committed table is regenerated exactly from the committed records
 Z1 = 1.0  # the Wilson interval of the absorbed fraction: 68 % (one standard deviation)
+
+
+def strict(obj: Any) -> Any:
+    """``obj`` with every non-finite float replaced by None, for strict JSON (null, not NaN)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: strict(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [strict(v) for v in obj]
+    return obj
 
 
 # ---- records ---------------------------------------------------------------------------------------------
@@ -61,14 +74,14 @@ def record_from_run(path: Path) -> dict[str, Any]:
             "absorbing": bool(summary["absorbing"]), "absorbing_cycle": summary["absorbing_cycle"],
             "detected_cycle": summary.get("detected_cycle"), "period": summary["period"],
             "yielded_last": yielded[-LAST:].tolist(), "mean_yielded_sites": float(yielded.mean()) if yielded.size else 0.0,
-            "wall_s": wall}
+            "wall_s": wall}  # NaN (null in the record) when the run file has no timing
 
 
-def save_records(sweep: Path = SWEEP, dest: Path = RECORDS) -> list[str]:
-    """Write the record of every complete run of the sweep; return the names of the points with no complete run."""
+def save_records(sweeps: tuple[Path, ...] = SWEEPS, dest: Path = RECORDS) -> list[str]:
+    """Write the record of every complete run of the sweeps; return the names of the points with no complete run."""
     from epframework.sweep import plan
 
-    _, points = plan(sweep)
+    points = [p for sweep in sweeps for p in plan(sweep)[1]]
     dest.mkdir(parents=True, exist_ok=True)
     missing = []
     for p in points:
@@ -77,7 +90,7 @@ def save_records(sweep: Path = SWEEP, dest: Path = RECORDS) -> list[str]:
             missing.append(p["name"])
             continue
         rec = record_from_run(path)
-        (dest / f"{p['name']}.run.json").write_text(json.dumps(rec, indent=1) + "\n")
+        (dest / f"{p['name']}.run.json").write_text(json.dumps(strict(rec), indent=1, allow_nan=False) + "\n")
     return missing
 
 
@@ -211,7 +224,8 @@ def analyse(records: list[dict[str, Any]], caps: tuple[int, ...] = (50, 100, 200
     return {"cycle_cap": cap_run, "runs": len(records), "last_cycles": LAST, "n_boot": N_BOOT,
             "cells": {str(L): rows for L, rows in cells.items()}, "critical": {str(L): v for L, v in crit.items()},
             "critical_by_cap": by_cap,
-            "wall_s": {str(L): float(np.nansum([r["wall_s"] for r in records if r["L"] == L])) for L in cells}}
+            "wall_s": {str(L): float(np.nansum([np.nan if r["wall_s"] is None else r["wall_s"] for r in records
+                                                 if r["L"] == L])) for L in cells}}
 
 
 # ---- output ----------------------------------------------------------------------------------------------
@@ -239,7 +253,7 @@ def table(res: dict[str, Any]) -> str:
     lines += ["", f"Crossing of the absorbed fraction through 1/2 (isotonic fit, linear interpolation; bootstrap over "
               f"runs, {res['n_boot']} resamples):", "",
               "| L | runs | γc (cap " + str(cap) + ") | bootstrap std | 16–84 % | resamples not bracketed | "
-              + " | ".join(f"γc (cap {c})" for c in res["critical_by_cap"] if int(c) != cap) + " | CPU time |",
+              + " | ".join(f"γc (cap {c})" for c in res["critical_by_cap"] if int(c) != cap) + " | run time (wall, sum) |",
               "|---|---|---|---|---|---|" + "---|" * (len(res["critical_by_cap"]) - 1) + "---|"]
     for L, v in res["critical"].items():
         other = " | ".join(fmt(res["critical_by_cap"][c][L], 3) for c in res["critical_by_cap"] if int(c) != cap)
@@ -308,7 +322,7 @@ def main() -> None:
     if not records:
         raise SystemExit(f"no records under {RECORDS}")
     res = analyse(records)
-    (OUT / "cyclic_transition.json").write_text(json.dumps(res, indent=1) + "\n")
+    (OUT / "cyclic_transition.json").write_text(json.dumps(strict(res), indent=1, allow_nan=False) + "\n")
     figure(res, OUT / "cyclic_transition.png")
     write_table(res)
     print(table(res))
