@@ -44,6 +44,7 @@ nav:
       - Event-driven yielding: event_driven.md
       - Mechanical noise: mechanical_noise.md
       - Rheology (strain rate, imposed stress, thermal): rheology.md
+      - "Cyclic shear: the absorbing-state transition": cyclic.md
       - Performance: performance.md
       - Statistics: statistics.md
   - Developers:
