@@ -18,4 +18,4 @@ from .propagator import Propagator, add_column, add_columns_scan, initial_stress
 from .resolve import SCHEMES, SchemeChoice, SchemeRow, resolve_scheme  # noqa: F401
 from .rng import normal, uniform  # noqa: F401
 from .scheme import NEED_FFT, Scheme, check_law, compared_threshold, resolve_fft_threshold, run_with_fft  # noqa: F401
-from .timed import ARRESTED, KineticMonteCarlo, TimedEuler, TimedExact, TimedLoad, TimedScheme  # noqa: F401
+from .timed import ARRESTED, KineticMonteCarlo, TimedEuler, TimedExact, TimedLoad, TimedScheme, drive_segment  # noqa: F401

@@ -53,6 +53,12 @@ class EulerScheme(Scheme):
 
     def setup(self, rule, ctx):
         """Allocate the scheme's work buffers, resolve its FFT threshold and add the ``active`` array to the state."""
+        self.allocate(rule, ctx)
+        ctx.state.add("active", np.zeros(ctx.n_sites, dtype=np.uint8))
+
+    def allocate(self, rule, ctx):
+        """The work buffers and the FFT threshold alone (what :func:`~epframework.engine.drive_segment` needs of
+        a scheme; the preparation by flow keeps a set of its own)."""
         n, dtype = ctx.n_sites, ctx.dtype
         self.dt = ctx.numerics.dt
         self.max_steps = ctx.numerics.max_steps
@@ -70,7 +76,6 @@ class EulerScheme(Scheme):
         self.acc = np.zeros(1, dtype=np.float64)
         self.columns = 0  # kernel columns added in real space, all avalanches
         self.fft_steps = 0  # integration steps propagated by FFT
-        ctx.state.add("active", np.zeros(n, dtype=np.uint8))
 
     def stats(self):
         """Engine statistics for ``/numerics``: the FFT threshold, kernel columns added in real space and steps

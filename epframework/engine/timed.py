@@ -74,6 +74,38 @@ class TimedScheme(Scheme):
         self.setup(rule, ctx)
 
 
+def drive_segment(loop: Any, buf: Any, rule: Any, state: Any, op: Any, load: TimedLoad, dt: float, rng: Any,
+                  ints: np.ndarray, acc: np.ndarray) -> int:
+    """Run one segment of the time-stepped family's ``drive`` loop (``round(duration/dt)`` steps at the load's
+    strain rate) with the work buffers of ``buf`` (an :class:`EulerScheme`'s, or any object with the same
+    attributes) and the random stream ``rng``; ``ints`` (9) and ``acc`` (2) receive the loop's counters
+    (``ints[1]`` touched sites, ``ints[4]`` columns, ``ints[5]`` FFT steps, ``ints[6]`` steps; ``acc[0]``
+    plastic strain, ``acc[1]`` loaded strain). Every buffer is rebuilt from the state, so a resumed segment is
+    the same. Returns the loop's status (``ARRESTED``: nothing can move any more). The one place that calls
+    the loop with its positional arguments, for :class:`TimedEuler` and the preparation by flow."""
+    p = rule.params
+    sigma, eps, active, thr_arr = state["sigma"], state["eps"], state["active"], state["threshold"]
+    thr = compared_threshold(rule, state)  # as the avalanche scheme: a scalar threshold when uniform
+    lo = state["threshold_minus"] if getattr(rule, "two_sided", False) else thr_arr  # unused when one-sided
+    nsteps = max(1, int(round(load.duration / dt)))
+    sites = np.flatnonzero(active)
+    na = sites.size
+    buf.alist[:na] = sites
+    ints[:] = 0
+    ints[0] = na
+    acc[:] = 0.0
+    inc = float(load.rate) * dt
+
+    def call(entry):
+        return loop(sigma, thr, thr_arr, lo, active, eps, buf.deps, buf.alist, buf.aold, buf.amt, buf.cand,
+                    buf.touched, buf.tflag, buf.kick_i, buf.kick_a, op.greal3, dt, p["onset"], p["offset"],
+                    p["relax"], p["renew"], rng, buf.fft_threshold, inc, nsteps, entry, ints, acc)
+
+    status = run_with_fft(call, op, sigma, buf.deps, lambda: buf.alist[: ints[0]], euler_credit(eps, buf.deps, acc))
+    buf.tflag[buf.touched[: int(ints[1])]] = 0
+    return status
+
+
 class TimedEuler(TimedScheme):
     """Segments of the time-stepped family: ``nsteps = round(duration/dt)`` steps of ``drive``."""
 
@@ -92,30 +124,11 @@ class TimedEuler(TimedScheme):
 
     def run(self, rule, state, op, load):
         """Integrate one segment of ``round(duration/dt)`` steps at the load's strain rate and return its Event."""
-        b, ints, acc, p = self.base, self.ints, self.acc, rule.params
-        sigma, eps, active, thr_arr = state["sigma"], state["eps"], state["active"], state["threshold"]
-        thr = compared_threshold(rule, state)  # as the avalanche scheme: a scalar threshold when uniform
-        lo = state["threshold_minus"] if getattr(rule, "two_sided", False) else thr_arr  # unused when one-sided
-        nsteps = max(1, int(round(load.duration / self.dt)))
-        sites = np.flatnonzero(active)
-        na = sites.size
-        b.alist[:na] = sites
-        ints[:] = 0
-        ints[0] = na
-        acc[:] = 0.0
-        loop = rule.loop.drive
-        inc = float(load.rate) * self.dt
-
-        def call(entry):
-            return loop(sigma, thr, thr_arr, lo, active, eps, b.deps, b.alist, b.aold, b.amt, b.cand, b.touched, b.tflag,
-                        b.kick_i, b.kick_a, op.greal3, self.dt, p["onset"], p["offset"], p["relax"], p["renew"],
-                        rule.rng, b.fft_threshold, inc, nsteps, entry, ints, acc)
-
-        status = run_with_fft(call, op, sigma, b.deps, lambda: b.alist[: ints[0]], euler_credit(eps, b.deps, acc))
+        b, ints, acc = self.base, self.ints, self.acc
+        status = drive_segment(rule.loop.drive, b, rule, state, op, load, self.dt, rule.rng, ints, acc)
         b.columns += int(ints[4])
         b.fft_steps += int(ints[5])
         nt = int(ints[1])
-        b.tflag[b.touched[:nt]] = 0
         steps = int(ints[6])
         c = state.counters
         c["strain"] += float(acc[1])

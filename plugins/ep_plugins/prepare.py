@@ -38,30 +38,21 @@ MAX_RELAX_SEGMENTS = 10_000
 
 class FlowPreparation:
     """The timed scheme of the preparation: forward-Euler segments of the time-stepped family's ``drive``
-    loop on buffers of its own, with the random stream ``prepare``. Installed as the rule's timed scheme
+    loop (:func:`epframework.engine.drive_segment`) on buffers of its own, with the random stream ``prepare``. Installed as the rule's timed scheme
     (``rule.timed``), so that the rule runs the preparation's segments (:class:`TimedLoad`) with it."""
 
     def __init__(self, rule: Any, ctx: Any, dt: float):
-        from epframework.engine import EulerScheme, Propagator, resolve_fft_threshold, specialize
+        from epframework.engine import EulerScheme, Propagator, specialize
 
         if getattr(rule, "law_family", None) != "time_stepped" or not isinstance(getattr(rule, "op", None), Propagator):
             raise SceneError(f"driver.quasistatic.prepare: needs a time-stepped lattice rule of the engine "
                              f"(picard and its variants); rule.{rule.plugin_name()} is not one")
         if "active" not in ctx.state:
             raise SceneError(f"driver.quasistatic.prepare: rule.{rule.plugin_name()} keeps no 'active' array")
-        n, dtype = ctx.n_sites, ctx.dtype
         self.loop = specialize(EulerScheme.template, rule.pieces).drive
         self.dt = float(dt)
-        self.fft_threshold = resolve_fft_threshold(ctx, rule.op)
-        self.deps = np.zeros(n, dtype=dtype)
-        self.alist = np.zeros(n, dtype=np.int64)
-        self.aold = np.zeros(n, dtype=np.int64)
-        self.cand = np.zeros(n, dtype=np.int64)
-        self.amt = np.zeros(n, dtype=dtype)
-        self.touched = np.zeros(n, dtype=np.int64)
-        self.tflag = np.zeros(n, dtype=np.uint8)
-        self.kick_i = np.zeros(n, dtype=np.int64)
-        self.kick_a = np.zeros(n, dtype=np.float64)
+        self.buf = EulerScheme()  # the Euler scheme's work buffers (and FFT threshold), the preparation's own
+        self.buf.allocate(rule, ctx)
         self.ints = np.zeros(9, dtype=np.int64)
         self.acc = np.zeros(2, dtype=np.float64)
         self.rng = ctx.streams.compiled("prepare")
@@ -69,30 +60,10 @@ class FlowPreparation:
 
     def run(self, rule, state, op, load):
         """One segment: ``round(duration/dt)`` steps at the load's strain rate (or until arrest at rate 0)."""
-        from epframework.engine import ARRESTED, compared_threshold, euler_credit, run_with_fft
+        from epframework.engine import ARRESTED, drive_segment
 
-        ints, acc, p = self.ints, self.acc, rule.params
-        sigma, eps, active, thr_arr = state["sigma"], state["eps"], state["active"], state["threshold"]
-        thr = compared_threshold(rule, state)  # as the avalanche scheme: a scalar threshold when uniform
-        lo = state["threshold_minus"] if getattr(rule, "two_sided", False) else thr_arr  # unused when one-sided
-        nsteps = max(1, int(round(load.duration / self.dt)))
-        sites = np.flatnonzero(active)  # every buffer rebuilt from the state: a resumed segment is the same
-        na = sites.size
-        self.alist[:na] = sites
-        ints[:] = 0
-        ints[0] = na
-        acc[:] = 0.0
-        inc = float(load.rate) * self.dt
-
-        def call(entry):
-            return self.loop(sigma, thr, thr_arr, lo, active, eps, self.deps, self.alist, self.aold, self.amt,
-                             self.cand, self.touched, self.tflag, self.kick_i, self.kick_a, op.greal3, self.dt,
-                             p["onset"], p["offset"], p["relax"], p["renew"], self.rng, self.fft_threshold, inc,
-                             nsteps, entry, ints, acc)
-
-        status = run_with_fft(call, op, sigma, self.deps, lambda: self.alist[: ints[0]],
-                              euler_credit(eps, self.deps, acc))
-        self.tflag[self.touched[: int(ints[1])]] = 0
+        ints, acc = self.ints, self.acc
+        status = drive_segment(self.loop, self.buf, rule, state, op, load, self.dt, self.rng, ints, acc)
         steps = int(ints[6])
         self.steps += steps
         c = state.counters
