@@ -116,3 +116,20 @@ def make_registry():
     reg.add(Unstable, source="tests")
     reg.add(Poison, source="tests")
     return reg
+
+
+def forked_run(scene, path, registry=None) -> int:
+    """Start ``Simulation(scene).run`` writing ``path`` in a forked child (for SIGKILL tests) and return its
+    pid; the child leaves with status 0, or 3 when the run raised, without pytest's cleanup."""
+    from epframework.simulation import Simulation
+
+    pid = os.fork()
+    if pid == 0:
+        code = 0
+        try:
+            Simulation(scene, registry=registry).run(output=str(path), force=True)
+        except BaseException:
+            code = 3
+        os._exit(code)
+    return pid
+

@@ -17,7 +17,7 @@ import pytest
 from conftest import picard_scene
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from reliability_helpers import assert_identical, datasets
+from reliability_helpers import assert_identical, datasets, forked_run
 
 from epframework.config import validate_scene
 from epframework.errors import SceneError
@@ -164,15 +164,7 @@ def test_two_sided_and_one_sided_runs_agree_when_no_site_reaches_its_negative_th
 
 # --------------------------------------------------------------------------- resume
 def _child_run(scene, path):
-    pid = os.fork()
-    if pid == 0:
-        code = 0
-        try:
-            Simulation(scene).run(output=str(path), force=True)
-        except BaseException:
-            code = 3
-        os._exit(code)
-    return pid
+    return forked_run(scene, path)
 
 
 @pytest.mark.slow

@@ -21,6 +21,7 @@ from reliability_helpers import (
     cli_env,
     datasets,
     ep_cmd,
+    forked_run,
     scratch_files,
     small_scene,
 )
@@ -36,15 +37,7 @@ KILLS = 20
 
 
 def _child_run(scene, path):
-    pid = os.fork()
-    if pid == 0:  # the child: run, then leave without pytest's cleanup
-        code = 0
-        try:
-            Simulation(scene).run(output=str(path), force=True)
-        except BaseException:
-            code = 3
-        os._exit(code)
-    return pid
+    return forked_run(scene, path)
 
 
 @pytest.mark.slow

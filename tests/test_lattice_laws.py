@@ -9,7 +9,7 @@ import h5py
 import numpy as np
 import pytest
 from lattice_laws import LAWS, law_scene, plastic_strain, registry
-from reliability_helpers import assert_identical, datasets
+from reliability_helpers import assert_identical, datasets, forked_run
 
 from epframework.analysis import block_sem
 from epframework.config import scene_model
@@ -50,15 +50,7 @@ def test_identity_and_reconstruction(tmp_path, law):
 
 
 def _child(scene, path):
-    pid = os.fork()
-    if pid == 0:
-        code = 0
-        try:
-            Simulation(scene, registry=REG).run(output=str(path), force=True)
-        except BaseException:
-            code = 3
-        os._exit(code)
-    return pid
+    return forked_run(scene, path, REG)
 
 
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="needs fork and POSIX signals")

@@ -18,7 +18,7 @@ import time
 
 import numpy as np
 import pytest
-from reliability_helpers import assert_identical, datasets
+from reliability_helpers import assert_identical, datasets, forked_run
 
 from epframework.config import validate_scene
 from epframework.errors import EPError, SceneError
@@ -204,15 +204,7 @@ def test_step_grid_is_log_spaced_in_whole_steps():
 
 # --------------------------------------------------------------------------- resume
 def _child_run(scene, path):
-    pid = os.fork()
-    if pid == 0:
-        code = 0
-        try:
-            Simulation(scene).run(output=str(path), force=True)
-        except BaseException:
-            code = 3
-        os._exit(code)
-    return pid
+    return forked_run(scene, path)
 
 
 @pytest.mark.slow

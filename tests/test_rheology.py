@@ -17,7 +17,7 @@ import time
 import h5py
 import numpy as np
 import pytest
-from reliability_helpers import assert_identical, cli_env, datasets, ep_cmd
+from reliability_helpers import assert_identical, cli_env, datasets, ep_cmd, forked_run
 from scipy import stats
 
 from epframework.config import validate_scene
@@ -237,15 +237,7 @@ def test_interrupt_then_resume_is_bit_identical(tmp_path, case):
 
 
 def _child(scene, path):
-    pid = os.fork()
-    if pid == 0:
-        code = 0
-        try:
-            Simulation(scene).run(output=str(path), force=True)
-        except BaseException:
-            code = 3
-        os._exit(code)
-    return pid
+    return forked_run(scene, path)
 
 
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="needs fork and POSIX signals")
