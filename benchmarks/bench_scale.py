@@ -3,6 +3,8 @@
     python benchmarks/bench_scale.py                 # all sizes (long: minutes per size at L >= 512)
     python benchmarks/bench_scale.py --sizes 2:128,2:256
     python benchmarks/bench_scale.py --ep-run        # only the end-to-end part (L = 16, 32, 64)
+    python benchmarks/bench_scale.py --sizes 2:1024 --state runs/fss_picard2d_prepared_1024/shape1024x1024_seed1.h5
+                                                     # from a campaign's steady state instead of a transient
 
 2D Picard (Eshelby, κ = 1) and 3D, quasistatic. Each size runs in its own subprocess (so that its peak
 resident memory, ru_maxrss, is its own). In it: the local scheme runs a transient to the strain given
@@ -21,7 +23,8 @@ avalanche, the local scheme's counters (relists, tree nodes and leaf tests, sync
 benchmarks/results/bench_scale.json (merged with the rows already there).
 
 `ep run` end to end (what a user runs: build, transient, observables, output): the same scene under
-scheme local, exact and euler dt = 0.05 at L = 16, 32, 64, wall time of the subprocess.
+scheme local, exact and euler dt = 0.05 at L = 16, 32, 64 (30000, 10000, 3000 avalanches after a transient
+to strain 1), wall time of the subprocess.
 """
 from __future__ import annotations
 
@@ -70,19 +73,65 @@ def floor_pass_s(n: int) -> float:
     return best
 
 
-def bench_size(dim, L, transient, m, cap, only_local=False):
+def state_of(path: str):
+    """The state arrays (COPY) and the loaded strain of a run file's checkpoint (a finished run's or a
+    ``.partial`` one's): a steady state that a capped transient cannot reach at L >= 512."""
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        g = f["checkpoint"]
+        snap = {k: g["state/" + k][...] for k in COPY}
+        strain = float(json.loads(g.attrs["counters"])["strain"])
+    return snap, strain
+
+
+def breakdown(d, counts, fl):
+    """Where the local scheme's time per avalanche goes, from its counters and the pieces timed alone on
+    the final state: the tree's builds (one per avalanche and one per sync), the columns (their cost each
+    from 8 columns in one pass less the same pass without columns), the rest (listings' descents,
+    proposals, block spectra); in ms and in floor passes."""
+    from epframework.engine import local as lc
+
+    w = d.sim.rule.scheme.av.w
+    sigma, thr = d.state["sigma"].ravel().copy(), d.state["threshold"].ravel()
+
+    def best(f, r=5):
+        b = float("inf")
+        for _ in range(r):
+            t0 = time.process_time()
+            f()
+            b = min(b, time.process_time() - t0)
+        return b
+
+    sites = np.random.default_rng(0).integers(0, sigma.size, 8).astype(np.int64)
+    amt = np.full(8, 1e-12, sigma.dtype)
+    t_tree = best(lambda: lc.build_tree(sigma, thr, w))
+    t_cols = (best(lambda: lc.add_columns_tree(sigma, thr, w, sites, amt, 8, True))
+              - best(lambda: lc.add_columns_tree(sigma, thr, w, sites, amt, 0, True))) / 8
+    lc.build_tree(d.state["sigma"].ravel(), thr, w)  # leave the tree as the loop does (rebuilt anyway)
+    trees = (1 + counts["syncs"] - counts["fft_syncs"]) * t_tree
+    cols = counts["columns"] * max(t_cols, 0.0)
+    return {"tree_build_ms": 1e3 * t_tree, "column_ms": 1e3 * t_cols, "trees_ms_per_aval": 1e3 * trees,
+            "columns_ms_per_aval": 1e3 * cols, "tree_passes": t_tree / fl, "column_passes": t_cols / fl}
+
+
+def bench_size(dim, L, transient, m, cap, only_local=False, state=None):
     shape = (L,) * dim
-    loc = Driven(scene(shape, scheme="local"))
-    t_tr = loc.to_strain(transient, max_s=cap)
-    snap = {k: loc.state[k].copy() for k in COPY}
-    s0 = float(loc.c["strain"])
+    if state:
+        snap, s0 = state_of(state)
+        t_tr = 0.0
+    else:
+        loc = Driven(scene(shape, scheme="local"))
+        t_tr = loc.to_strain(transient, max_s=cap)
+        snap = {k: loc.state[k].copy() for k in COPY}
+        s0 = float(loc.c["strain"])
+        del loc
     runs = {"local": Driven(scene(shape, scheme="local"))}
     if not only_local:
         runs = {"exact": Driven(scene(shape, scheme="exact")), **runs}
-    del loc
     for d in runs.values():
         for k in COPY:
-            d.state[k][...] = snap[k]
+            d.state[k][...] = snap[k].reshape(d.state[k].shape)
         d.c["strain"] = s0
     res = {k: {"s": 0.0, "wall": 0.0, "events": 0, "sizes": [], "c0": dict(d.sim.rule.scheme.av.counts)} for k, d in runs.items()}
     chunk = max(1, m // 4)
@@ -101,7 +150,8 @@ def bench_size(dim, L, transient, m, cap, only_local=False):
         done += n
     fl = floor_pass_s(int(np.prod(shape)))
     row = {"dim": dim, "L": L, "N": int(np.prod(shape)), "avalanches": m, "transient_strain": s0,
-           "transient_asked": transient, "transient_s": t_tr, "floor_pass_us": 1e6 * fl}
+           "transient_asked": transient, "transient_s": t_tr, "floor_pass_us": 1e6 * fl,
+           "state": Path(state).name if state else None}
     for name, r in res.items():
         d = runs[name]
         cnt = {k: (v - r["c0"][k]) / m for k, v in d.sim.rule.scheme.av.counts.items()}
@@ -109,6 +159,10 @@ def bench_size(dim, L, transient, m, cap, only_local=False):
         row[name] = {"ms_per_aval": ms, "wall_ms_per_aval": 1e3 * r["wall"] / m, "ms_per_strain": 1e3 * r["s"] / max(sum(r["sizes"]), 1e-300),
                      "floor_passes_per_aval": ms * 1e-3 / fl, "events_per_aval": r["events"] / m,
                      "mean_size": float(np.mean(r["sizes"])), "counts_per_aval": cnt}
+    lo = row["local"]
+    lo["breakdown"] = breakdown(runs["local"], lo["counts_per_aval"], fl)
+    lo["breakdown"]["rest_ms_per_aval"] = (lo["ms_per_aval"] - lo["breakdown"]["trees_ms_per_aval"]
+                                           - lo["breakdown"]["columns_ms_per_aval"])
     if "exact" in row:
         row["speedup"] = row["exact"]["ms_per_aval"] / row["local"]["ms_per_aval"]
         row["speedup_per_strain"] = row["exact"]["ms_per_strain"] / row["local"]["ms_per_strain"]
@@ -142,7 +196,7 @@ seed: 1
 def ep_run(tmp: Path):
     ep = Path(sys.executable).parent / "ep"
     rows = []
-    for L, n in [(16, 4000), (32, 2000), (64, 500)]:
+    for L, n in [(16, 30000), (32, 10000), (64, 3000)]:
         row = {"L": L, "avalanches": n}
         for scheme in ("local", "exact", "euler"):
             sc = tmp / f"ep_{L}_{scheme}.yaml"
@@ -164,6 +218,9 @@ def main():
     ap.add_argument("--sizes", default="", help="only these, e.g. 2:256,3:32")
     ap.add_argument("--ep-run", action="store_true", help="only the end-to-end `ep run` timings")
     ap.add_argument("--memory", default="", help="peak memory of a local run at these sizes, e.g. 2:2048")
+    ap.add_argument("--state", default="", help="start from this run file's checkpoint (a steady state of the "
+                    "one size given by --sizes, e.g. a finished campaign run) instead of a capped transient")
+    ap.add_argument("--avalanches", type=int, default=0, help="avalanches per scheme (default: the size's own)")
     ap.add_argument("--child", default="", help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.child:  # one size in this process
@@ -174,8 +231,10 @@ def main():
             Driven(scene((8, 8), scheme="exact")).to_strain(0.3)  # load the compiled code first
             Driven(scene((8, 8), scheme="local")).to_strain(0.3)
             dim, L = int(v[0]), int(v[1])
-            s = next(s for s in SIZES if s[:2] == (dim, L))
-            print(json.dumps(bench_size(*s)))
+            s = list(next(s for s in SIZES if s[:2] == (dim, L)))
+            if a.avalanches:
+                s[3] = a.avalanches
+            print(json.dumps(bench_size(*s, state=a.state or None)))
         return
     out = json.loads(OUT.read_text()) if OUT.exists() else {}
     rows = {(r["dim"], r["L"]): r for r in out.get("rows", [])}
@@ -201,8 +260,11 @@ def main():
                 print(json.dumps(m), flush=True)
                 mem[(dim, L)] = m
             out["memory"] = list(mem.values())
+        if a.state and len(want) != 1:
+            raise SystemExit("--state needs exactly one size in --sizes")
+        extra = (["--state", a.state] if a.state else []) + (["--avalanches", str(a.avalanches)] if a.avalanches else [])
         for dim, L, *_ in want:
-            r = subprocess.run([sys.executable, __file__, "--child", f"size:{dim}:{L}"], capture_output=True,
+            r = subprocess.run([sys.executable, __file__, "--child", f"size:{dim}:{L}", *extra], capture_output=True,
                                text=True)
             if r.returncode != 0:
                 print(r.stderr[-2000:], flush=True)
@@ -214,6 +276,11 @@ def main():
                   f"S={e['mean_size']:.1f}), local {lo['ms_per_aval']:.2f} ms/av ({lo['floor_passes_per_aval']:.0f} "
                   f"passes, S={lo['mean_size']:.1f}); x{row['speedup']:.1f} per avalanche, "
                   f"x{row['speedup_per_strain']:.1f} per strain; {row['peak_rss_mib']:.0f} MiB", flush=True)
+            b = lo.get("breakdown")
+            if b:
+                print(f"  local: trees {b['trees_ms_per_aval']:.2f} ms, columns {b['columns_ms_per_aval']:.2f} ms "
+                      f"({b['column_passes']:.2f} passes each), rest {b['rest_ms_per_aval']:.2f} ms per avalanche",
+                      flush=True)
         out["rows"] = sorted(rows.values(), key=lambda r: (r["dim"], r["L"]))
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text(json.dumps(out, indent=1))

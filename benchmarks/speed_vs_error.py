@@ -162,7 +162,7 @@ def exact_rows(res, limits):
 
 
 def choose_dt(rows):
-    """Cheapest float64 dt whose fitted bias of <x_min>, flow stress and P(low x) is within 1%
+    """Cheapest float64 dt whose fitted bias of ⟨x_min⟩, flow stress and P(low x) is within 1%
     of the dt → 0 limit (at the fitted slope's central value)."""
     ok = [r for r in rows if r["dtype"] == "float64" and r["dt"] in DTS
           and all(abs(r[k + "_bias"][0]) <= 0.01 for k in ("xmin", "stress", "p_low"))]
@@ -190,7 +190,7 @@ def default_scheme_section(res, limits, b) -> list[str]:
             "integrate; docs/architecture.md). The measurements below are why: per unit of plastic strain the "
             f"exact scheme is {lo1:.1f}–{hi1:.1f}× faster than Euler at dt = 0.01 and {lo5:.1f}–{hi5:.1f}× "
             f"faster than at dt = 0.05 ({len(per)} sizes, 2D and 3D: {verdict}), and it has no dt bias: against "
-            f"the fitted dt → 0 limit of Euler at L = {res['L']}, <x_min> {pct(*e['xmin_limit'])}%, flow stress "
+            f"the fitted dt → 0 limit of Euler at L = {res['L']}, ⟨x_min⟩ {pct(*e['xmin_limit'])}%, flow stress "
             f"{pct(*e['stress_limit'])}%, P(x<0.05) {pct(*e['p_low_limit'])}% (float64), while Euler at "
             "dt = 0.01 is biased by the amounts in the table of the dt → 0 limit below. Under a strain rate or "
             "an imposed stress `numerics.scheme: exact` can be asked for: its speed against Euler's dt bias "
@@ -238,22 +238,25 @@ def local_scale_section(b):
     """The local scheme against the exact scheme (benchmarks/bench_scale.py)."""
     lines = ["", "### The local scheme against the exact scheme, by size", "",
              "From `python benchmarks/bench_scale.py` (benchmarks/results/bench_scale.json): 2D Picard, Eshelby "
-             "κ = 1, and 3D; per size, one process: the local scheme runs a transient (capped in wall time, so at "
-             "L ≥ 512 a short one: the loaded strain reached is in the table, the stress is not yet flat there), "
-             "its state is copied into a run of the exact scheme and a fresh run of the local scheme, and the two "
+             "κ = 1, and 3D; per size, one process: the state of a steady-state run (`--state RUN.h5`, named in "
+             "the column state: a campaign's run file) or, where none is named, of a transient of the local scheme (capped in "
+             "wall time: the loaded strain reached is in the table) is copied into a run of the exact scheme and "
+             "a fresh run of the local scheme, and the two "
              "run M avalanches each, interleaved in 4 chunks. Times are CPU times of the process (the 2-core "
-             "machine was shared and loaded, load average about 5 for these rows, 7–9 for earlier ones: wall times were 2–10× longer and erratic). "
+             "machine was shared and loaded, by how much for each row is in the notes: wall times were up to "
+             "2–10× longer and erratic). "
              "passes = ms per avalanche over one compiled read+write of the stress at that size (floor µs, "
              "measured in the same process); × = exact over local, per avalanche and per unit of plastic strain "
              "(the two draw different avalanches; at small M the mean sizes differ by tens of %). Local counters "
              "per avalanche: relists (candidate listings), boxes visited, columns added to σ.", "",
-             "| system | L | M | strain | floor µs | exact ms/aval | passes | S | local ms/aval | passes | S | "
+             "| system | L | state | M | strain | floor µs | exact ms/aval | passes | S | local ms/aval | passes | S | "
              "relists | boxes | columns | × per aval | × per strain | peak MiB |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in b.get("rows", []):
         e, lo = r["exact"], r["local"]
         c = lo["counts_per_aval"]
-        lines.append(f"| {r['dim']}D | {r['L']} | {r['avalanches']} | {r['transient_strain']:.2f} | "
+        lines.append(f"| {r['dim']}D | {r['L']} | {r.get('state') or 'transient'} | {r['avalanches']} | "
+                     f"{r['transient_strain']:.2f} | "
                      f"{r['floor_pass_us']:.1f} | {e['ms_per_aval']:.3g} | {e['floor_passes_per_aval']:.0f} | "
                      f"{e['mean_size']:.1f} | {lo['ms_per_aval']:.3g} | {lo['floor_passes_per_aval']:.0f} | "
                      f"{lo['mean_size']:.1f} | {c['relists']:.0f} | {c['nodes']:.0f} | {c['columns']:.0f} | "
@@ -265,40 +268,39 @@ def local_scale_section(b):
             lines += ["", f"Memory at {m['dim']}D L = {m['L']} (N = {m['N']}): a local run built and three avalanches "
                       f"from its initial state peak at {m['peak_rss_mib']:.0f} MiB resident (the local scheme's work "
                       f"bundle: {m['work_bundle_mib']:.0f} MiB)."]
-    lines += ["", "What limits the local scheme, measured: cycle counters in the loop (a temporary instrumentation, "
-              "not in the code) on one steady-state snapshot at 2D L = 256 / 512, before the tree's faster build: "
-              "the listings' descents took 52% / 43% of the loop's time (10⁴–10⁵ boxes per avalanche, one term "
-              "per source box each), the syncs 20% / 38% (each rebuilt the tree, about 25 floor passes, and adds "
-              "its columns, about 2.5 floor passes each: the kernel's row and σ's are two streams), the block "
-              "spectra 19% / 14% (an eigh at every switch, 10–35 µs), the proposals 2%, the tree's build at the "
-              "start 1.5%; the driver's load (distances, argmin and σ += x in numpy, outside the scheme) adds "
-              "about 30 floor passes per avalanche. The tree's upper levels are now built row by row from their "
-              "children (build_tree 20 → 5.5 floor passes at L = 512, a sync's tree about 30 → 8), which is what the "
-              "rows above measure. A frontier of boxes and watched sites kept with reservations that only grow "
-              "(each new or raised reservation adds one term per frontier box and watched site; branch "
-              "fast-frontier of the repository) cut the boxes visited 8–10× but not the time: each charge scans "
-              "the whole frontier (about 10³ entries) and a budget round charges every active source, so the "
-              "scans cost what the descents did (bench_scale on the same machine, per unit strain: ×0.5 / 0.8 / "
-              "1.6 at L = 128 / 256 / 512, against ×0.6 / 1.1 / 2.8 for the rows above). Both schemes pay the "
-              "same spectra and the same load, and the local scheme's columns are about one per activation, "
-              "so at these sizes its lead over the exact scheme is a few × at most whatever its listing costs, "
-              "far from the 10× aimed at. What would move it: charges that touch only the boxes near the new "
-              "source (the far ones through a per-level potential, as in Barnes–Hut or a fast multipole "
-              "method), an O(m²) update of the block's spectrum when one site enters or leaves it (arrowhead "
-              "eigenproblem), and columns at one floor pass each. The ratios also move with the machine's "
-              "state: at L = 128 the transient is not capped, so the trajectories are those of the previous "
-              "measurement (identical counters), and the times went from 3.24 / 3.46 ms per avalanche (exact / "
-              "local, load average 7–9) to 1.21 / 2.08 (load average about 5)."]
+    bd = [r for r in b.get("rows", []) if r["local"].get("breakdown")]
+    if bd:
+        lines += ["", "Where the local scheme's time goes (rows measured from a steady state, `--state`): its counters per "
+                  "avalanche times the pieces timed alone on the same state: the tree's builds (one per avalanche "
+                  "and one per sync; one pass over σ and the thresholds), the columns (each inactive source's strain "
+                  "added to σ once; timed as 8 columns in one pass less the same pass without them), and the rest "
+                  "(the listings' descents, proposals and the block spectra); ms per avalanche, and in floor passes "
+                  "(one tree build, one column).", "",
+                  "| system | L | local ms/aval | syncs | trees ms | columns | columns ms | rest ms | tree passes | "
+                  "column passes |", "|---|---|---|---|---|---|---|---|---|---|"]
+        for r in bd:
+            lo = r["local"]
+            x, c = lo["breakdown"], lo["counts_per_aval"]
+            lines.append(f"| {r['dim']}D | {r['L']} | {lo['ms_per_aval']:.3g} | {c['syncs']:.1f} | "
+                         f"{x['trees_ms_per_aval']:.3g} ({100 * x['trees_ms_per_aval'] / lo['ms_per_aval']:.0f}%) | "
+                         f"{c['columns']:.0f} | {x['columns_ms_per_aval']:.3g} "
+                         f"({100 * x['columns_ms_per_aval'] / lo['ms_per_aval']:.0f}%) | "
+                         f"{x['rest_ms_per_aval']:.3g} ({100 * x['rest_ms_per_aval'] / lo['ms_per_aval']:.0f}%) | "
+                         f"{x['tree_passes']:.1f} | {x['column_passes']:.1f} |")
+    if b.get("limits"):
+        lines += ["", b["limits"]]
     if b.get("ep_run"):
         lines += ["", "`ep run` end to end (build, transient to strain 1, observables xmin, avalanches, stress, "
-                  "output), wall time of the process, same scene under each scheme; at these sizes the process's "
-                  "start (imports, loading the compiled loops) is a large share, and the wall times carry the "
-                  "machine's load:", "",
-                  "| L | avalanches | local s | exact s | Euler dt = 0.05 s | Euler / local | exact / local |",
+                  "output), wall time of the process, same scene under each scheme (`auto`, the default, runs "
+                  "exact here); the process's start (imports, loading the compiled loops: about 3 s) is a large "
+                  "share, and the wall times carry the machine's load (two repeats differed by up to about 10%):", "",
+                  "| L | avalanches | local s | exact s | Euler dt = 0.05 s | Euler / exact | Euler / local |",
                   "|---|---|---|---|---|---|---|"]
         for r in b["ep_run"]:
             lines.append(f"| {r['L']} | {r['avalanches']} | {r['local_s']:.1f} | {r['exact_s']:.1f} | {r['euler_s']:.1f} | "
-                         f"{r['euler_over_local']:.2f} | {r['exact_over_local']:.2f} |")
+                         f"{r['euler_s'] / r['exact_s']:.2f} | {r['euler_over_local']:.2f} |")
+        if b.get("ep_run_notes"):
+            lines += ["", b["ep_run_notes"]]
     return lines
 
 
@@ -319,7 +321,7 @@ def render(res, bench=None, bench_exact=None, bench_scale=None):
         "`P(x<0.05)` is P(x) averaged over [0, 0.05]; `L1(P)` is ∫|P − P_ref| dx on [0, 1] "
         "(its noise floor is the value two statistically equivalent runs give). "
         "Errors are block-averaged standard errors; relative differences are (run − reference)/reference.", "",
-        "| dt | dtype | s / 1000 aval | steps/aval | <x_min> | Δ<x_min> % | Δ flow stress % | Δ P(x<0.05) % | L1(P) |",
+        "| dt | dtype | s / 1000 aval | steps/aval | ⟨x_min⟩ | Δ⟨x_min⟩ % | Δ flow stress % | Δ P(x<0.05) % | L1(P) |",
         "|---|---|---|---|---|---|---|---|---|"]
     erows = exact_rows(res, limits)
     for r in sorted(rows, key=lambda r: (r["dtype"], -r["dt"])) + erows:
@@ -336,7 +338,7 @@ def render(res, bench=None, bench_exact=None, bench_scale=None):
                   f"{t['euler_0.01_s_per_1000']:.2f} for Euler dt = 0.01 "
                   f"({t['euler_0.01_s_per_1000'] / t['exact_s_per_1000']:.1f}× faster; {t['avalanches']} avalanches each). "
                   "Against the fitted dt → 0 limit below (relative difference ± combined error): "
-                  + "; ".join(f"{r['dtype']}: <x_min> {pct(*r['xmin_limit'])}%, flow stress {pct(*r['stress_limit'])}%, "
+                  + "; ".join(f"{r['dtype']}: ⟨x_min⟩ {pct(*r['xmin_limit'])}%, flow stress {pct(*r['stress_limit'])}%, "
                               f"P(x<0.05) {pct(*r['p_low_limit'])}%" for r in erows) + "."]
     if bench_exact:
         lines += exact_bench_section(bench_exact)
@@ -348,7 +350,7 @@ def render(res, bench=None, bench_exact=None, bench_scale=None):
               "runs, so it is less noisy than one run's difference to the reference.", "",
               "| observable | dt → 0 | slope | bias at dt=0.2 | 0.1 | 0.05 | 0.02 | 0.01 |", "|---|---|---|---|---|---|---|---|"]
     f64 = {r["dt"]: r for r in rows if r["dtype"] == "float64"}
-    names = {"xmin": "<x_min>", "stress": "flow stress", "p_low": "P(x<0.05)"}
+    names = {"xmin": "⟨x_min⟩", "stress": "flow stress", "p_low": "P(x<0.05)"}
     for k in ("xmin", "stress", "p_low"):
         lim = limits[k]
         lines.append(f"| {names[k]} | {lim['value']:.5g} ± {lim['err']:.2g} | {lim['slope']:.3g} ± {lim['slope_err']:.2g} | "
@@ -362,7 +364,7 @@ def render(res, bench=None, bench_exact=None, bench_scale=None):
                      f"{f['s_per_1000'] / a['s_per_1000']:.1f} |")
     f32 = {r["dt"]: r for r in rows if r["dtype"] == "float32"}
     lines += ["", "### float32 against float64", "",
-              "| dt | Δ<x_min> % (f32 − f64)/f64 | Δ flow stress % | time f32 / f64 |", "|---|---|---|---|"]
+              "| dt | Δ⟨x_min⟩ % (f32 − f64)/f64 | Δ flow stress % | time f32 / f64 |", "|---|---|---|---|"]
     for dt in DTS:
         a, b = f64[dt], f32[dt]
         dx = (b["xmin"][0] - a["xmin"][0]) / a["xmin"][0]
@@ -372,13 +374,13 @@ def render(res, bench=None, bench_exact=None, bench_scale=None):
         lines.append(f"| {dt} | {pct(dx, ex)} | {pct(ds, es)} | {b['s_per_1000'] / a['s_per_1000']:.2f} |")
     lines += ["", "### Default dt", ""]
     if best is not None:
-        lines.append(f"**dt = {best['dt']}**: the cheapest dt whose fitted bias of <x_min>, flow stress and "
+        lines.append(f"**dt = {best['dt']}**: the cheapest dt whose fitted bias of ⟨x_min⟩, flow stress and "
                      f"P(x<0.05) is within 1% of the dt → 0 limit "
-                     f"(<x_min> {pct(*best['xmin_bias'])}%, flow stress {pct(*best['stress_bias'])}%, "
+                     f"(⟨x_min⟩ {pct(*best['xmin_bias'])}%, flow stress {pct(*best['stress_bias'])}%, "
                      f"P(x<0.05) {pct(*best['p_low_bias'])}%; {best['s_per_1000']:.2f} s per 1000 avalanches at L = {res['L']}).")
     else:
         lines.append("No dt in the list is within 1% of the dt → 0 limit on all three observables.")
-    lines += ["", "Resolution: the statistical error of <x_min> in one run is "
+    lines += ["", "Resolution: the statistical error of ⟨x_min⟩ in one run is "
               f"{100 * f64[0.05]['xmin'][1] / f64[0.05]['xmin'][0]:.2f}% and of the fitted dt → 0 limit "
               f"{100 * limits['xmin']['err'] / limits['xmin']['value']:.2f}%, so biases below about that level are "
               "not resolved; the bias of a dt comes from the fitted slope, whose error is given above.", ""]

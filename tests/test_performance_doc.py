@@ -1,0 +1,41 @@
+"""docs/performance.md is generated from the committed benchmark results (benchmarks/results/*.json) by
+`python benchmarks/speed_vs_error.py --render`: rendering them again gives the committed page, so the page
+cannot drift from its numbers (or be edited by hand and lose the edit at the next run)."""
+import importlib.util
+import json
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _module():
+    spec = importlib.util.spec_from_file_location("speed_vs_error", ROOT / "benchmarks" / "speed_vs_error.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_the_committed_results_render_the_committed_page():
+    sve = _module()
+    res = sve.RESULTS
+
+    def load(name):
+        p = res / name
+        return json.loads(p.read_text()) if p.exists() else None
+
+    text, _ = sve.render(load("speed_vs_error.json"), load("bench.json"), load("bench_exact.json"),
+                         load("bench_scale.json"))
+    page = (ROOT / "docs" / "performance.md").read_text()
+    assert text == page, "docs/performance.md differs from its render: run python benchmarks/speed_vs_error.py --render"
+
+
+def test_every_row_of_the_scale_breakdown_adds_up():
+    """The breakdown's three parts sum to the measured time per avalanche (the rest is the difference,
+    so a part measured larger than the whole would show as a negative rest)."""
+    b = json.loads((ROOT / "benchmarks" / "results" / "bench_scale.json").read_text())
+    rows = [r for r in b["rows"] if r["local"].get("breakdown")]
+    assert rows
+    for r in rows:
+        x, ms = r["local"]["breakdown"], r["local"]["ms_per_aval"]
+        assert min(x["trees_ms_per_aval"], x["columns_ms_per_aval"], x["rest_ms_per_aval"]) > 0.0, r["L"]
+        assert abs(x["trees_ms_per_aval"] + x["columns_ms_per_aval"] + x["rest_ms_per_aval"] - ms) < 1e-9 * ms
