@@ -54,7 +54,10 @@ class _Progress:
         now = time.monotonic()
         if now - self.last >= self.every_s:
             self.last = now
-            phase = "steady" if measured else f"transient (strain {c['strain']:.3f} of {self.transient:g})"
+            try:
+                phase = sim.driver.phase(sim.state)  # what the driver's transient waits for
+            except Exception as e:  # noqa: BLE001 - a driver's phase text must not stop the run
+                phase = f"phase unknown ({type(e).__name__})"
             rate = c["avalanches"] / max(now - self.t0, 1e-9)
             click.echo(f"[ep] {phase}: {measured}/{self.total} measured, {int(c['avalanches'])} {self.events}, "
                        f"{rate:.0f}/s", err=True)
@@ -241,9 +244,11 @@ def show(ctx: click.Context, run_path: str, as_json: bool) -> None:
 @click.option("--dry-run", is_flag=True, help="list the points and which are done, partial or to run; run nothing")
 @click.option("--list", "list_", is_flag=True, help="print one `ep run` command per point (job arrays)")
 @click.option("--index", type=int, default=None, metavar="I", help="run point I only (0-based, as --list numbers them)")
+@click.option("--progress-every", "progress_every", type=click.FloatRange(min=0.0), default=300.0, show_default=True,
+              metavar="SECONDS", help="seconds between progress lines of each point run in this process (0: none)")
 @click.pass_context
 def sweep(ctx: click.Context, sweep_path: str, jobs: int | None, scheduler: str | None, overrides: tuple[str, ...],
-          dry_run: bool, list_: bool, index: int | None) -> None:
+          dry_run: bool, list_: bool, index: int | None, progress_every: float) -> None:
     """Run a sweep (a grid of overrides of one scene): finished points are skipped, interrupted ones continue.
 
     Exit status: 0 every point done; 1 some points failed (listed, the others ran); 2 error (one line);
@@ -264,9 +269,10 @@ def sweep(ctx: click.Context, sweep_path: str, jobs: int | None, scheduler: str 
         elif list_:
             click.echo("\n".join(sw.list_commands(sweep_path, sets)))
         elif index is not None:
-            sw.run_index(sweep_path, index, echo=echo, overrides=sets)
+            sw.run_index(sweep_path, index, echo=echo, overrides=sets, progress_every_s=progress_every)
         else:
-            sw.run_sweep(sweep_path, jobs=jobs, echo=echo, scheduler=scheduler, overrides=sets, debug=debug)
+            sw.run_sweep(sweep_path, jobs=jobs, echo=echo, scheduler=scheduler, overrides=sets, debug=debug,
+                         progress_every_s=progress_every)
     except Interrupted as e:  # --index: the point wrote a checkpoint
         click.echo(f"stopped: {e}; continue with: ep sweep {sweep_path} --index {index}", err=True)
         sys.exit(128 + e.signum)

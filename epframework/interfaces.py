@@ -257,6 +257,12 @@ class Driver(Plugin, ABC):
         """Whether the run is over (for example: enough measured events)."""
         return state.counters["measured"] >= self.config.avalanches
 
+    def phase(self, state: State) -> str:
+        """Where the protocol stands, in a few words, for the progress lines of logs (``ep run`` without a
+        terminal, ``ep sweep``): default ``steady`` once an event has been measured, else ``transient``.
+        Drivers with a longer transient say what it waits for."""
+        return "steady" if state.counters["measured"] else "transient"
+
     def loading_direction(self, state: State) -> int:
         """The direction of the next load: +1 when it raises the strain, −1 when it lowers it (default +1:
         drivers that reverse the load override it). Observables of distances to threshold under a two-sided rule read it: the distance

@@ -345,6 +345,36 @@ class Tally:
             self.echo(f"[ep sweep] {self.line()}")
 
 
+class PointReport:
+    """Progress lines of one running point (inline sweeps: its run is in this process): every ``every_s``
+    seconds, what its driver says of its phase (:meth:`~epframework.interfaces.Driver.phase`: the
+    preparation, the transient and what it waits for, or steady), the measured events against the
+    number asked, the events so far and their rate in this session, and the time since the point
+    started here. Hours-long campaign points otherwise print nothing between their start and end."""
+
+    def __init__(self, name: str, echo: Callable[[str], None], every_s: float):
+        self.name, self.echo, self.every_s = name, echo, every_s
+        self.t0 = self.last = time.monotonic()
+        self.first: int | None = None
+
+    def __call__(self, sim: Any) -> None:
+        c = sim.state.counters
+        if self.first is None:
+            self.first = int(c["avalanches"])
+        now = time.monotonic()
+        if now - self.last < self.every_s:
+            return
+        self.last = now
+        n = int(c["avalanches"])
+        rate = (n - self.first) / max(now - self.t0, 1e-9)
+        try:
+            phase = sim.driver.phase(sim.state)
+        except Exception as e:  # noqa: BLE001 - a driver's phase text must not stop the run
+            phase = f"phase unknown ({type(e).__name__})"
+        self.echo(f"[ep sweep] {self.name}: {phase}; {int(c['measured'])}/{sim.driver.config.avalanches} measured, "
+                  f"{n} events ({rate:.3g}/s), {_fmt_s(now - self.t0)} here")
+
+
 class SignalFlag:
     """SIGINT/SIGTERM set ``signum`` and ``event`` (the sweep stops); a second signal sets ``hard``."""
 
@@ -429,14 +459,15 @@ def prepare(path: str | Path, overrides: dict[str, Any] | None = None) -> tuple[
 
 def run_sweep(path: str | Path, jobs: int | None = None, echo: Callable[[str], None] = print, *,
               scheduler: str | None = None, overrides: dict[str, Any] | None = None,
-              debug: bool = False) -> list[dict[str, Any]]:
+              debug: bool = False, progress_every_s: float = 300.0) -> list[dict[str, Any]]:
     """Run every point of the sweep not done yet; return the points (see :func:`plan`).
 
     ``jobs`` (default: the sweep's) worker processes of a local Dask cluster, or ``scheduler``, the
     address of a running Dask scheduler, or the sweep file's ``cluster:``. ``jobs == 1`` runs the points
     one after another in this process. A failed point does not stop the others: they are listed at
     the end and :class:`~epframework.errors.EPError` is raised. SIGINT/SIGTERM stop the sweep after
-    the running points have written a checkpoint: :class:`SweepStopped` (exit 130/143)."""
+    the running points have written a checkpoint: :class:`SweepStopped` (exit 130/143). Points run in this
+    process print a progress line every ``progress_every_s`` seconds (:class:`PointReport`; 0: none)."""
     sweep, runs, todo = prepare(path, overrides)
     out = _output_dir(sweep)
     mode, n = _resolve(sweep, jobs, scheduler)
@@ -458,7 +489,7 @@ def run_sweep(path: str | Path, jobs: int | None = None, echo: Callable[[str], N
             if not todo:
                 pass
             elif mode == "inline":
-                _run_inline(todo, tally, flag)
+                _run_inline(todo, tally, flag, progress_every_s)
             else:
                 from .sweep_dask import run_on_dask
 
@@ -479,13 +510,14 @@ def _output_dir(sweep: SweepConfig) -> Path:
     return out
 
 
-def _run_inline(todo: list[dict], tally: Tally, flag: SignalFlag) -> None:
+def _run_inline(todo: list[dict], tally: Tally, flag: SignalFlag, every_s: float = 0.0) -> None:
     for r in todo:
         if flag.signum is not None:
             return
         tally.running = 1
+        report = PointReport(r["name"], tally.echo, every_s) if every_s > 0 else None
         try:
-            res = run_point(r["scene"].to_json(), r["path"])
+            res = run_point(r["scene"].to_json(), r["path"], report=report)
         except Interrupted as e:
             flag.signum = flag.signum or e.signum
             tally.stopped.append(r["name"])
@@ -545,7 +577,7 @@ def list_commands(path: str | Path, overrides: dict[str, Any] | None = None) -> 
 
 
 def run_index(path: str | Path, index: int, echo: Callable[[str], None] = print,
-              overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+              overrides: dict[str, Any] | None = None, progress_every_s: float = 300.0) -> dict[str, Any]:
     """Run point ``index`` (0-based, as ``--list`` and ``--dry-run`` number them) in this process:
     done already → nothing; a checkpoint → continued. Holds a shared lock on the output directory
     (array tasks run side by side; a whole ``ep sweep`` on the directory is refused meanwhile).
@@ -563,7 +595,8 @@ def run_index(path: str | Path, index: int, echo: Callable[[str], None] = print,
     out = _output_dir(sweep)
     with DirectoryLock(out, shared=True):
         echo(f"[ep sweep] point {index} of {len(runs)}: {r['name']}" + (f" ({detail})" if detail else ""))
-        res = run_point(r["scene"].to_json(), r["path"])
+        report = PointReport(r["name"], echo, progress_every_s) if progress_every_s > 0 else None
+        res = run_point(r["scene"].to_json(), r["path"], report=report)
     echo(f"[ep sweep] done {r['name']} in {res['seconds']:.1f} s: {r['path']}")
     return r
 

@@ -8,7 +8,7 @@ import os
 import threading
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 from .config import validate_scene
 from .errors import SceneError
@@ -76,14 +76,16 @@ def stop_requested(token: str | None) -> int | None:
         return _stop_signal.get("*") or (_stop_signal.get(token) if token else None)
 
 
-def run_point(scene_json: str, path: str, token: str | None = None) -> dict[str, Any]:
+def run_point(scene_json: str, path: str, token: str | None = None,
+              report: Callable[[Any], None] | None = None) -> dict[str, Any]:
     """Run one point of a sweep into ``PATH.partial``, renamed to ``PATH`` when complete; a checkpoint
     left in ``PATH.partial`` (or an incomplete ``PATH`` written by ``ep run``) is continued,
     bit-identically. Returns ``{"status": "done" | "not started", "seconds", "from_avalanche"}``.
 
     In the main thread, SIGINT/SIGTERM stop the run after a checkpoint (:class:`Interrupted`); in a
     worker thread the same happens when :func:`request_stop` is called for ``token`` (or the worker
-    process got a signal). ``Interrupted`` is never caught here."""
+    process got a signal). ``Interrupted`` is never caught here. ``report(sim)``, if given, is called
+    after every event of the run (the sweep's progress lines)."""
     from .config import scene_from_json
     from .simulation import Simulation, resume_run
 
@@ -101,7 +103,14 @@ def run_point(scene_json: str, path: str, token: str | None = None) -> dict[str,
             if s:
                 sim.request_stop(s)
 
-        progress = poll if threading.current_thread() is not threading.main_thread() else None
+        worker = threading.current_thread() is not threading.main_thread()
+
+        def poll_and_report(sim: Any) -> None:
+            poll(sim)
+            if report is not None:
+                report(sim)
+
+        progress: Callable[[Any], None] | None = poll_and_report if worker else report
         start = 0
         if final.exists():  # incomplete: written by `ep run ... --output PATH` (ep sweep --list)
             start = _file_info(final)["avalanches"]

@@ -103,3 +103,78 @@ def test_prepare_with_the_exact_scheme_runs_the_flow_by_euler(tmp_path):
     sim = run(tmp_path / "exact.h5", scheme="exact")
     assert sim.ctx.numerics.scheme == "exact"
     assert sim.state.counters["prepare_phase"] == 2 and sim.state.counters["measured"] == 200
+
+
+def test_the_driver_says_where_the_preparation_and_the_transient_stand(tmp_path, reference):
+    """Driver.phase, read after every event (as the progress lines of logs read it): the flow with its strain,
+    the relaxation, the transient's strain since the preparation and, once that strain is reached, how many
+    sites have not yielded since the preparation (the count the run's own test makes, from the state), then
+    steady; reading it changes nothing in the run."""
+    path, _ = reference
+    seen = []
+
+    def note(sim):
+        st, c = sim.state, sim.state.counters
+        left = int(np.count_nonzero(st["eps"] == st["eps_prepared"])) if c["prepare_phase"] == 2 else None
+        seen.append((sim.driver.phase(st), left, int(c["measured"])))
+
+    sim = Simulation(validate_scene(prepared_scene(tmp_path / "watched.h5")))
+    sim.run(progress=note)
+    assert_identical(tmp_path / "watched.h5", path)
+    phases = [p for p, _, _ in seen]
+    assert phases[0].startswith("preparation: flow at rate 0.1, strain ")
+    assert any(p.startswith("preparation: relaxing after the flow") for p in phases)
+    waits = [(p, left) for p, left, m in seen if "waiting for every site" in p]
+    assert waits, phases[-5:]
+    for p, left in waits:  # the count it gives is the state's: sites not yielded since the preparation
+        assert p.startswith("transient: strain ") and " since the preparation, of 1;" in p
+        assert f": {left} of 256 (" in p
+    assert all(p == "steady" for p, _, m in seen if m > 0) and phases[-1] == "steady"
+    assert [p for p, _, _ in seen].index("steady") > phases.index(waits[-1][0])
+
+
+def test_ep_sweep_prints_where_each_point_stands(tmp_path):
+    """ep sweep --progress-every: a line per interval for the point running in this process, with its
+    driver's phase, the measured events against those asked and the events so far; 0: none."""
+    import yaml
+    from click.testing import CliRunner
+
+    from epframework.cli import main
+
+    d = prepared_scene(tmp_path / "unused.h5", avalanches=20)
+    sc = tmp_path / "scene.yaml"
+    sc.write_text(yaml.safe_dump(d))
+    sw = tmp_path / "sweep.yaml"
+    sw.write_text(yaml.safe_dump({"scene": str(sc), "grid": {"seed": [3]}, "output_dir": str(tmp_path / "out"),
+                                  "jobs": 1}))
+    out = CliRunner().invoke(main, ["sweep", str(sw), "--progress-every", "1e-9"]).output
+    lines = [ln for ln in out.splitlines() if ln.startswith("[ep sweep] seed3: ")]
+    assert any(": preparation: flow at rate 0.1" in ln for ln in lines), out[-2000:]
+    assert any(": transient: strain " in ln for ln in lines)
+    assert lines[-1].startswith("[ep sweep] seed3: steady; 19/20 measured, ") or \
+        lines[-1].startswith("[ep sweep] seed3: steady; 20/20 measured, "), lines[-1]
+    again = CliRunner().invoke(main, ["sweep", str(sw), "--progress-every", "0"]).output
+    assert "seed3: " not in again  # done already; and no progress lines
+    (tmp_path / "out" / "seed3.h5").unlink()
+    quiet = CliRunner().invoke(main, ["sweep", str(sw), "--progress-every", "0"]).output
+    assert "[ep sweep] done seed3" in quiet and "[ep sweep] seed3: " not in quiet
+    (tmp_path / "out" / "seed3.h5").unlink()
+    one = CliRunner().invoke(main, ["sweep", str(sw), "--index", "0", "--progress-every", "1e-9"]).output
+    assert "[ep sweep] seed3: preparation: flow at rate 0.1" in one and "[ep sweep] seed3: steady; " in one
+
+
+def test_ep_run_log_lines_say_what_the_transient_waits_for(tmp_path):
+    """ep run without a terminal prints the driver's phase in its progress lines (not only the strain)."""
+    import yaml
+    from click.testing import CliRunner
+
+    from epframework.cli import main
+
+    d = prepared_scene(tmp_path / "run.h5", avalanches=10)
+    d["output"]["progress_every_s"] = 1e-9
+    sc = tmp_path / "scene.yaml"
+    sc.write_text(yaml.safe_dump(d))
+    out = CliRunner().invoke(main, ["run", str(sc)]).output
+    assert "[ep] preparation: flow at rate 0.1, strain " in out
+    assert "waiting for every site to yield since the preparation: " in out
+    assert "[ep] steady: 10/10 measured, " in out

@@ -125,16 +125,43 @@ class Quasistatic(Driver):
             ok = ok and c.get("failures", 0) >= tf * self.n_sites
         if ok and self.config.transient_all_yielded and not self.all_yielded:
             # a function of the state (a resumed run decides the same); once true it stays true
-            eps = state["eps"]
-            if self.prep is not None:  # yielded since the preparation
-                same = int(np.count_nonzero(eps == state["eps_prepared"]))
-            else:
-                same = eps.size - int(np.count_nonzero(eps))
-            self.all_yielded = same <= self.n_pinned
+            self.all_yielded = self._unyielded(state) <= 0
             ok = self.all_yielded
         if ok and self.prep is not None and c["steady_strain"] < 0.0:
             c["steady_strain"] = float(c["strain"])  # where the measurement starts (stored with the counters)
         return ok
+
+    def _unyielded(self, state) -> int:
+        """Free sites that have not yielded (since the preparation, with one): their plastic strain is the one they
+        had then (0 without a preparation); the pinned sites never yield and are not counted."""
+        eps = state["eps"]
+        if self.prep is not None:
+            same = int(np.count_nonzero(eps == state["eps_prepared"]))
+        else:
+            same = eps.size - int(np.count_nonzero(eps))
+        return same - self.n_pinned
+
+    def phase(self, state) -> str:
+        """The preparation's stage, or the transient's loaded strain against ``transient_strain`` (counted from
+        the preparation's end) and, with ``transient_all_yielded``, the share of the free sites that have not
+        yielded yet (known once the strain is reached), or ``steady``."""
+        c = state.counters
+        if self.prep is not None and c["prepare_phase"] != 2:
+            p = self.config.prepare
+            if c["prepare_phase"] == 0:
+                return f"preparation: flow at rate {p.rate:g}, strain {c['strain']:.3g} of {p.strain:g}"
+            return f"preparation: relaxing after the flow (segment {int(c['prepare_segments'])})"
+        if c["measured"]:
+            return "steady"
+        since = " since the preparation" if self.prep is not None else ""
+        done = c["strain"] - c.get("prepare_strain", 0.0)
+        text = f"transient: strain {done:.3g}{since}, of {self.config.transient_strain:g}"
+        if self.config.transient_all_yielded and done >= self.config.transient_strain:
+            left = self._unyielded(state)  # one pass over the plastic strain, at each progress line only
+            free = max(self.n_sites - self.n_pinned, 1)
+            text += (f"; waiting for every site to yield{since}: {left} of {free} ({100.0 * left / free:.2g}%) "
+                     "not yet")
+        return text
 
     def load(self, state, rule) -> Load:
         """Add ``max(x_min, 0)`` to every stress (and to the counter ``strain``) and return the Load that triggers the
