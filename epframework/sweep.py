@@ -348,8 +348,8 @@ class Tally:
 class PointReport:
     """Progress lines of one running point (inline sweeps: its run is in this process): every ``every_s``
     seconds, what its driver says of its phase (:meth:`~epframework.interfaces.Driver.phase`: the
-    preparation, the transient and what it waits for, or steady), the measured events against the
-    number asked, the events so far and their rate in this session, and the time since the point
+    preparation, the transient and what it waits for, or steady), the measured events (or the driver's
+    ``progress_counter``: cycles) against the number asked, the events so far and their rate in this session, and the time since the point
     started here. Hours-long campaign points otherwise print nothing between their start and end."""
 
     def __init__(self, name: str, echo: Callable[[str], None], every_s: float):
@@ -371,8 +371,11 @@ class PointReport:
             phase = sim.driver.phase(sim.state)
         except Exception as e:  # noqa: BLE001 - a driver's phase text must not stop the run
             phase = f"phase unknown ({type(e).__name__})"
-        self.echo(f"[ep sweep] {self.name}: {phase}; {int(c['measured'])}/{sim.driver.config.avalanches} measured, "
-                  f"{n} events ({rate:.3g}/s), {_fmt_s(now - self.t0)} here")
+        cfg = sim.driver.config
+        counter = getattr(cfg, "progress_counter", "measured")  # what the driver counts to ``avalanches``: cycles
+        self.echo(f"[ep sweep] {self.name}: {phase}; {int(c.get(counter, 0))}/{cfg.avalanches} "
+                  f"{'measured' if counter == 'measured' else counter}, {n} events ({rate:.3g}/s), "
+                  f"{_fmt_s(now - self.t0)} here")
 
 
 class SignalFlag:

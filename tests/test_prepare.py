@@ -178,3 +178,23 @@ def test_ep_run_log_lines_say_what_the_transient_waits_for(tmp_path):
     assert "[ep] preparation: flow at rate 0.1, strain " in out
     assert "waiting for every site to yield since the preparation: " in out
     assert "[ep] steady: 10/10 measured, " in out
+
+
+def test_sweep_point_lines_count_what_the_driver_counts():
+    """A driver whose progress counts another counter (cyclic: cycles) is reported in it."""
+    from types import SimpleNamespace
+
+    from epframework.sweep import PointReport
+
+    lines = []
+    rep = PointReport("p", lines.append, 0.0)
+    cfg = SimpleNamespace(avalanches=300, progress_counter="cycle")
+    sim = SimpleNamespace(state=SimpleNamespace(counters={"avalanches": 50, "measured": 0, "cycle": 7}),
+                          driver=SimpleNamespace(config=cfg, phase=lambda st: "cycling"))
+    rep(sim)
+    rep(sim)
+    assert lines[-1].startswith("[ep sweep] p: cycling; 7/300 cycle, 50 events (")
+    sim.driver.config = SimpleNamespace(avalanches=20)
+    sim.driver.phase = lambda st: 1 / 0  # a failing phase text does not stop the run
+    rep(sim)
+    assert lines[-1].startswith("[ep sweep] p: phase unknown (ZeroDivisionError); 0/20 measured, ")
