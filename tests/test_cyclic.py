@@ -361,3 +361,26 @@ def test_distance_histogram_takes_the_distance_in_the_direction_of_loading(tmp_p
     assert np.array_equal(got_loading, loading) and np.array_equal(got_nearest, nearest)
     assert not np.array_equal(loading, nearest)
     assert xmin.min() >= 0.0 and xmin.size > 50
+
+
+def test_the_driver_says_which_cycle_and_leg_it_is_in(tmp_path):
+    """Driver.phase for the progress lines: the cycle under way, its leg, the sites the last cycle changed
+    (the counter the stroboscopic comparison writes), and the absorbing state once found."""
+    seen = []
+
+    def note(sim):
+        c = sim.state.counters
+        seen.append((sim.driver.phase(sim.state), int(c["cycle"]), int(c["phase"]), int(c["strobe_changed"])))
+
+    sim = Simulation(validate_scene(cyclic_scene(tmp_path / "p.h5", amplitude=0.7, cycles=100)))
+    sim.run(progress=note, force=True)
+    legs = ("0 → +γmax", "+γmax → −γmax", "−γmax → 0")
+    absorbed = [t for t in seen if t[0].startswith("absorbing since cycle ")]
+    assert absorbed and seen[-1][0] == absorbed[0][0]
+    for text, cycle, leg, changed in seen:
+        if text.startswith("absorbing"):
+            assert text == f"absorbing since cycle {sim.state.counters['absorbing_cycle']} (period 1)"
+            continue
+        assert text.startswith(f"cycle {cycle + 1} of 100, {legs[leg]}")
+        assert (f"; the last cycle changed {changed} sites" in text) == (cycle > 0)
+    assert {leg for _, _, leg, _ in seen} == {0, 1, 2}

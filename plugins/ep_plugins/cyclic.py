@@ -94,6 +94,18 @@ class Cyclic(Driver):
                       "stroboscopic states (row k mod max_period: cycle k; driver.cyclic)")
         self.rule = rule
 
+    def phase(self, state) -> str:
+        """The cycle under way and its leg, and what the last stroboscopic state gave (sites whose plastic strain
+        changed over that cycle), or the absorbing state found."""
+        c = state.counters
+        legs = ("0 → +γmax", "+γmax → −γmax", "−γmax → 0")
+        if c["absorbing"]:
+            return f"absorbing since cycle {int(c['absorbing_cycle'])} (period {int(c['absorbing_period'])})"
+        text = f"cycle {int(c['cycle']) + 1} of {self.config.cycles}, {legs[int(c['phase']) % 3]}"
+        if c["cycle"] > 0:
+            text += f"; the last cycle changed {int(c['strobe_changed'])} sites"
+        return text
+
     def finished(self, state) -> bool:
         """After ``cycles`` cycles, or at the first absorbing state (``stop_when_absorbing``)."""
         c = state.counters
