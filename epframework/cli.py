@@ -54,10 +54,7 @@ class _Progress:
         now = time.monotonic()
         if now - self.last >= self.every_s:
             self.last = now
-            try:
-                phase = sim.driver.phase(sim.state)  # what the driver's transient waits for
-            except Exception as e:  # noqa: BLE001 - a driver's phase text must not stop the run
-                phase = f"phase unknown ({type(e).__name__})"
+            phase = sim.phase()  # what the driver's transient waits for
             rate = c["avalanches"] / max(now - self.t0, 1e-9)
             click.echo(f"[ep] {phase}: {measured}/{self.total} measured, {int(c['avalanches'])} {self.events}, "
                        f"{rate:.0f}/s", err=True)

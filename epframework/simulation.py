@@ -137,6 +137,14 @@ class Simulation:
         self.avalanche_progress = (events, active)
         return self._stop_signal is not None
 
+    def phase(self) -> str:
+        """The driver's :meth:`~epframework.interfaces.Driver.phase`, for progress lines; a driver whose text fails
+        gives ``phase unknown (ErrorType)`` instead (a progress line must not stop the run)."""
+        try:
+            return str(self.driver.phase(self.state))
+        except Exception as e:  # noqa: BLE001 - a plugin's text, read for display only
+            return f"phase unknown ({type(e).__name__})"
+
     def request_stop(self, signum: int) -> None:
         """Ask the run to stop after the running avalanche, with a checkpoint (as SIGINT/SIGTERM do);
         it then raises :class:`~epframework.errors.Interrupted` with ``signum``. Safe from another thread."""

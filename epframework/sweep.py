@@ -349,8 +349,8 @@ class PointReport:
     """Progress lines of one running point (inline sweeps: its run is in this process): every ``every_s``
     seconds, what its driver says of its phase (:meth:`~epframework.interfaces.Driver.phase`: the
     preparation, the transient and what it waits for, or steady), the measured events (or the driver's
-    ``progress_counter``: cycles) against the number asked, the events so far and their rate in this session, and the time since the point
-    started here. Hours-long campaign points otherwise print nothing between their start and end."""
+    ``progress_counter``: cycles) against the number asked, the events so far and their rate in this
+    session, and the time since the point started here. Hours-long campaign points otherwise print nothing between their start and end."""
 
     def __init__(self, name: str, echo: Callable[[str], None], every_s: float):
         self.name, self.echo, self.every_s = name, echo, every_s
@@ -367,10 +367,7 @@ class PointReport:
         self.last = now
         n = int(c["avalanches"])
         rate = (n - self.first) / max(now - self.t0, 1e-9)
-        try:
-            phase = sim.driver.phase(sim.state)
-        except Exception as e:  # noqa: BLE001 - a driver's phase text must not stop the run
-            phase = f"phase unknown ({type(e).__name__})"
+        phase = sim.phase()
         cfg = sim.driver.config
         counter = getattr(cfg, "progress_counter", "measured")  # what the driver counts to ``avalanches``: cycles
         self.echo(f"[ep sweep] {self.name}: {phase}; {int(c.get(counter, 0))}/{cfg.avalanches} "

@@ -184,6 +184,7 @@ def test_sweep_point_lines_count_what_the_driver_counts():
     """A driver whose progress counts another counter (cyclic: cycles) is reported in it."""
     from types import SimpleNamespace
 
+    from epframework.simulation import Simulation
     from epframework.sweep import PointReport
 
     lines = []
@@ -191,6 +192,7 @@ def test_sweep_point_lines_count_what_the_driver_counts():
     cfg = SimpleNamespace(avalanches=300, progress_counter="cycle")
     sim = SimpleNamespace(state=SimpleNamespace(counters={"avalanches": 50, "measured": 0, "cycle": 7}),
                           driver=SimpleNamespace(config=cfg, phase=lambda st: "cycling"))
+    sim.phase = lambda: Simulation.phase(sim)
     rep(sim)
     rep(sim)
     assert lines[-1].startswith("[ep sweep] p: cycling; 7/300 cycle, 50 events (")
