@@ -1,0 +1,177 @@
+"""Probes behind the prose of docs/performance.md ("What limits the local scheme", the `ep run` notes): timings
+of variants that are not in the engine, so that the numbers quoted for them can be measured again.
+
+    python benchmarks/probe_local.py columns --L 1024      # one kernel column: the engine's row add, a cache-resident
+                                                           # kernel, half the kernel, four columns fused per row
+    python benchmarks/probe_local.py kmax RUN.h5 --L 1024 --avalanches 320 --kmax 8,16,24
+                                                           # the local scheme's kmax from one steady state
+    python benchmarks/probe_local.py overhead --L 16       # µs per avalanche of load + relax called from Python
+
+CPU times (``time.process_time``), best of several repeats; nothing is written, the results are printed.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from numba import njit
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import Driven, scene  # noqa: E402
+
+from epframework.engine.exact import _coords  # noqa: E402
+from epframework.engine.propagator import _row_add  # noqa: E402
+
+
+@njit(cache=False)
+def _columns(sigma, g, sites, amt, n, mode):
+    """``n`` columns added row by row as the local scheme's sync does (mode 0); mode 1: every row read is one
+    of n kernel rows (cache-resident); mode 2: rows read from the first half of the kernel (its reflection
+    symmetry, valid for the Eshelby kernel)."""
+    L0, L1, L2 = g.shape
+    for i0 in range(L0):
+        for i1 in range(L1):
+            base = (i0 * L1 + i1) * L2
+            for k in range(n):
+                j0, j1, j2 = _coords(sites[k], L1, L2)
+                d0 = i0 - j0
+                if d0 < 0:
+                    d0 += L0
+                d1 = i1 - j1
+                if d1 < 0:
+                    d1 += L1
+                if mode == 1:
+                    d0, d1 = 0, k
+                elif mode == 2 and d1 > L1 - d1:
+                    d1 = L1 - d1
+                _row_add(sigma, base, g[d0, d1], amt[k], j2, L2)
+
+
+@njit(cache=False)
+def _columns_fused4(sigma, g, sites, amt, n):
+    """The same sums as mode 0, four columns per pass over each row segment (the row split where any of the
+    four wraps around)."""
+    L0, L1, L2 = g.shape
+    gf = g.ravel()
+    for q in range(0, n - n % 4, 4):
+        c = np.empty((4, 3), np.int64)
+        for u in range(4):
+            c[u, 0], c[u, 1], c[u, 2] = _coords(sites[q + u], L1, L2)
+        cuts = np.sort(np.array([0, c[0, 2], c[1, 2], c[2, 2], c[3, 2], L2]))
+        for i0 in range(L0):
+            for i1 in range(L1):
+                base = (i0 * L1 + i1) * L2
+                rb = np.empty(4, np.int64)
+                for u in range(4):
+                    d0 = (i0 - c[u, 0]) % L0
+                    d1 = (i1 - c[u, 1]) % L1
+                    rb[u] = (d0 * L1 + d1) * L2 - c[u, 2]
+                for s in range(5):
+                    t0, t1 = cuts[s], cuts[s + 1]
+                    r0 = rb[0] + (L2 if t0 < c[0, 2] else 0)
+                    r1 = rb[1] + (L2 if t0 < c[1, 2] else 0)
+                    r2 = rb[2] + (L2 if t0 < c[2, 2] else 0)
+                    r3 = rb[3] + (L2 if t0 < c[3, 2] else 0)
+                    a0, a1, a2, a3 = amt[q], amt[q + 1], amt[q + 2], amt[q + 3]
+                    for t in range(t0, t1):
+                        sigma[np.uint64(base + t)] += (a0 * gf[np.uint64(r0 + t)] + a1 * gf[np.uint64(r1 + t)]
+                                                       + a2 * gf[np.uint64(r2 + t)] + a3 * gf[np.uint64(r3 + t)])
+
+
+def best(f, r=7):
+    b = float("inf")
+    for _ in range(r):
+        t0 = time.process_time()
+        f()
+        b = min(b, time.process_time() - t0)
+    return b
+
+
+def columns(L: int, n: int = 8) -> None:
+    g = Driven(scene((L, L), scheme="local")).sim.rule.op.greal3
+    sigma = np.zeros(g.size)
+    rng = np.random.default_rng(0)
+    sites = rng.integers(0, sigma.size, n).astype(np.int64)
+    amt = rng.random(n) * 1e-3
+    ref = np.zeros_like(sigma)
+    _columns(ref, g, sites, amt, n, 0)
+    fused = np.zeros_like(sigma)
+    _columns_fused4(fused, g, sites, amt, n)
+    print(f"L = {L}, {n} columns per pass; fused against the engine's sums: max |diff| {np.max(np.abs(fused - ref)):.1e}")
+    for name, f in [("engine's row adds", lambda: _columns(sigma, g, sites, amt, n, 0)),
+                    ("kernel rows cache-resident", lambda: _columns(sigma, g, sites, amt, n, 1)),
+                    ("half the kernel", lambda: _columns(sigma, g, sites, amt, n, 2)),
+                    ("four columns fused per row", lambda: _columns_fused4(sigma, g, sites, amt, n))]:
+        f()
+        print(f"  {name}: {1e3 * best(f) / n:.3f} ms per column")
+
+
+def kmax(path: str, L: int, m: int, ks: list[int], chunks: int = 8) -> None:
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        snap = {k: f["checkpoint/state/" + k][...] for k in ("sigma", "sigma0", "eps", "threshold", "active")}
+    runs = {}
+    for km in ks:
+        d = Driven(scene((L, L), scheme="local"))
+        for k, a in snap.items():
+            d.state[k][...] = a.reshape(d.state[k].shape)
+        d.sim.rule.scheme.av.kmax = km
+        d.step()
+        runs[km] = {"d": d, "t": 0.0, "n": 0, "pe": 0.0, "syncs0": d.sim.rule.scheme.av.counts["syncs"]}
+    for _ in range(chunks):  # interleaved, so that the machine's load falls on all alike
+        for r in runs.values():
+            e0 = float(r["d"].state["eps"].sum())
+            t0 = time.process_time()
+            for _ in range(m // chunks):
+                r["d"].step()
+            r["t"] += time.process_time() - t0
+            r["n"] += m // chunks
+            r["pe"] += float(r["d"].state["eps"].sum()) - e0
+    for km, r in runs.items():
+        syncs = (r["d"].sim.rule.scheme.av.counts["syncs"] - r["syncs0"]) / r["n"]
+        print(f"kmax {km}: {1e3 * r['t'] / r['n']:.2f} ms per avalanche, mean size {r['pe'] / r['n']:.1f}, "
+              f"{1e3 * r['t'] / r['pe']:.3f} ms per unit plastic strain, {syncs:.2f} syncs per avalanche")
+
+
+def overhead(L: int, n: int = 5000) -> None:
+    runs = {}
+    for s in ("exact", "euler", "local"):
+        sc = scene((L, L), scheme=s)
+        sc = sc.model_copy(update={"numerics": sc.numerics.model_copy(update={"dt": 0.05})})
+        d = Driven(sc)
+        d.to_strain(0.5)
+        runs[s] = [d, float("inf")]
+    for _ in range(5):
+        for r in runs.values():
+            t0 = time.process_time()
+            for _ in range(n):
+                r[0].step()
+            r[1] = min(r[1], time.process_time() - t0)
+    print(f"L = {L}, load + relax from Python (Euler at dt = 0.05): "
+          + ", ".join(f"{s} {1e6 * r[1] / n:.1f} µs per avalanche" for s, r in runs.items()))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("what", choices=["columns", "kmax", "overhead"])
+    ap.add_argument("state", nargs="?", help="kmax: a run file with a checkpoint (a steady state)")
+    ap.add_argument("--L", type=int, default=1024)
+    ap.add_argument("--avalanches", type=int, default=320)
+    ap.add_argument("--kmax", default="8,16,24")
+    a = ap.parse_args()
+    if a.what == "columns":
+        columns(a.L)
+    elif a.what == "kmax":
+        if not a.state:
+            raise SystemExit("kmax needs a run file (state)")
+        kmax(a.state, a.L, a.avalanches, [int(k) for k in a.kmax.split(",")])
+    else:
+        overhead(a.L)
+
+
+if __name__ == "__main__":
+    main()
