@@ -5,7 +5,7 @@
 (1) ``picard`` (engine: Picard scheme + Picard law, thresholds read per site) against the frozen old
 loop (tests/frozen_picard_loop.py, scalar threshold) at 2D L = 64…512 and 3D L = 16, 32;
 (2) ``event_driven`` (engine: event scheme, random order) against the frozen old loop
-(tests/frozen_event_loop.py) at L = 64, 128. Both pairs are bit-identical, so after a common
+(tests/frozen_event_loop.py: a column pass, then a scan, per failure) at L = 64, 128, 256, 512. Both pairs are bit-identical, so after a common
 transient both rules run exactly the same avalanches: they are timed in alternating chunks from the
 same state (the old rule's state is a copy of the engine's): chunk by chunk, both replay the same
 avalanches from a snapshot 5 times, interleaved, and the best time of each counts (robust to the load
@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import copy
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -39,7 +40,7 @@ from epframework.simulation import Simulation  # noqa: E402
 # (dim, L, transient strain, avalanches timed, chunk)
 PICARD = [(2, 64, 1.5, 1500, 100), (2, 128, 1.0, 400, 40), (2, 256, 0.9, 100, 10), (2, 512, 0.6, 24, 3),
           (3, 16, 1.5, 800, 80), (3, 32, 1.0, 60, 6)]
-EVENT = [(64, 1.0, 3000, 200), (128, 1.0, 1000, 50)]
+EVENT = [(64, 1.0, 3000, 200), (128, 1.0, 1000, 50), (256, 1.0, 300, 30), (512, 0.5, 60, 6)]
 QUICK_PICARD = [(2, 64, 1.5, 300, 30), (3, 16, 1.5, 200, 20)]
 QUICK_EVENT = [(64, 1.0, 600, 60)]
 
@@ -128,6 +129,7 @@ def main(quick: bool = False, parts=("picard", "event", "example"), sizes=None, 
     print(f"{'rule':>12} {'sys':>3} {'L':>4} {'aval':>5} {'engine ms/av':>12} {'old ms/av':>10} {'ratio':>6} "
           f"{'median':>6}", flush=True)
     t_all = time.perf_counter()
+    load0 = os.getloadavg()[0]
     for dim, L, tr, m, chunk in (QUICK_PICARD if quick else PICARD) if "picard" in parts else ():
         if sizes and L not in sizes:
             continue
@@ -149,12 +151,14 @@ def main(quick: bool = False, parts=("picard", "event", "example"), sizes=None, 
         old = old_like(new, FrozenEventDriven)
         tn, to, steps, med = paired(new, old, m, chunk)
         rows.append({"rule": "event_driven", "dim": 2, "L": L, "avalanches": m, "steps": steps, "engine_s": tn,
-                     "old_s": to, "ratio": tn / to, "median_chunk_ratio": med})
+                     "old_s": to, "ratio": tn / to, "median_chunk_ratio": med,
+                     "engine_us_per_failure": tn / steps * 1e6, "old_us_per_failure": to / steps * 1e6})
         print(f"{'event_driven':>12} {2:>2}D {L:>4} {m:>5} {tn / m * 1e3:>12.3f} {to / m * 1e3:>10.3f} {tn / to:>6.3f} "
-              f"{med:>6.3f}", flush=True)
+              f"{med:>6.3f}  ({tn / steps * 1e6:.1f} / {to / steps * 1e6:.1f} µs per failure)", flush=True)
     if "example" in parts:
         rows.append(example_vs_picard(quick))
-    out = {"rows": rows, "wall_s": time.perf_counter() - t_all, "quick": quick,
+    out = {"rows": rows, "wall_s": time.perf_counter() - t_all, "quick": quick, "cpus": os.cpu_count(),
+           "load_average": [load0, os.getloadavg()[0]],
            "note": "ratio = engine time / frozen old loop time over the same avalanches (chunks replayed from a "
                    "snapshot, best of 5, interleaved; CPU time of the process); shared machine: residual noise "
                    "of a few % per row"}

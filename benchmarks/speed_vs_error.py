@@ -304,7 +304,34 @@ def local_scale_section(b):
     return lines
 
 
-def render(res, bench=None, bench_exact=None, bench_scale=None):
+def event_section(b):
+    """The event-driven scheme against the frozen loop of a column pass then a scan, per failure."""
+    rows = [r for r in b["rows"] if r["rule"] == "event_driven" and "engine_us_per_failure" in r]
+    lines = ["", "### The event-driven scheme, per failure", "",
+             "From `python benchmarks/bench.py --engine --parts event` (benchmarks/results/bench_engine_event.json): "
+             "rule `event_driven` (random order, imposed strain) on 2D L × L, after a transient of failures per site "
+             "(0.5 at L = 512, else 1), the same avalanches replayed chunk by chunk from a snapshot with the engine's "
+             "loop and with the frozen loop `tests/frozen_event_loop.py`, best CPU time of 5 interleaved replays "
+             "(the two are bit-identical, so they run the same failures). The frozen loop pays per failure one pass "
+             "that adds the kernel column and one scan of the lattice for the unstable sites; the engine lists the "
+             "unstable sites in the column's own pass, row by row while the row is in cache (a branch-free count, "
+             "then a listing of the rare rows with one), so each failure streams σ, the thresholds and the kernel "
+             "once. Before that fusion the engine's loop and the frozen one took the same time (×1.00–1.04, "
+             "docs/architecture.md). At L = 64, where σ, the thresholds and the kernel (32 KiB each) stay in cache, "
+             "the fusion saves nothing; the saving grows as the arrays leave the caches. A failure still costs one "
+             "O(N) pass: the column of its stress drop is added to every site at once.", "",
+             "| L | avalanches | failures | engine µs/failure | frozen µs/failure | engine / frozen |",
+             "|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['L']} | {r['avalanches']} | {r['steps']} | {r['engine_us_per_failure']:.1f} | "
+                     f"{r['old_us_per_failure']:.1f} | {r['ratio']:.2f} |")
+    la = b.get("load_average")
+    lines += ["", f"{b['note']}." + (f" Load average {la[0]:.1f} at the start and {la[1]:.1f} at the end, on "
+                                     f"{b['cpus']} cores." if la else "")]
+    return lines
+
+
+def render(res, bench=None, bench_exact=None, bench_scale=None, bench_event=None):
     rows, limits = analyse(res)
     best = choose_dt(rows)
     lines = ["# Performance", "",
@@ -344,6 +371,8 @@ def render(res, bench=None, bench_exact=None, bench_scale=None):
         lines += exact_bench_section(bench_exact)
     if bench_scale:
         lines += local_scale_section(bench_scale)
+    if bench_event:
+        lines += event_section(bench_event)
     lines += ["", "### The dt → 0 limit", "",
               "Weighted linear fit `value(dt) = value(0) + slope·dt` of the float64 runs with dt ≤ 0.05 "
               "(forward Euler is first order); the bias of a dt is `slope·dt / value(0)` — it uses all "
@@ -449,7 +478,9 @@ def main():
     bench_exact = json.loads(epath.read_text()) if epath.exists() else None
     spath = RESULTS / "bench_scale.json"
     bench_scale = json.loads(spath.read_text()) if spath.exists() else None
-    text, best = render(res, bench, bench_exact, bench_scale)
+    vpath = RESULTS / "bench_engine_event.json"
+    bench_event = json.loads(vpath.read_text()) if vpath.exists() else None
+    text, best = render(res, bench, bench_exact, bench_scale, bench_event)
     DOC.write_text(text)
     print(f"wrote {DOC}; chosen dt: {best['dt'] if best else None}")
 

@@ -284,3 +284,46 @@ def test_the_scene_file_runs(tmp_path):
     assert sim.state.counters["failures"] >= 2 * 256 and stable(sim.state)
     obs = summarize_run(str(tmp_path / "s.h5"))["observables"]
     assert obs["avalanches"]["count"] == 200 and obs["avalanches"]["plastic_strain_mean"] > 0
+
+
+@pytest.mark.parametrize("scheme", ["event_random", "event_extremal", "event_synchronous"])
+@pytest.mark.parametrize("renewal", ["redrawn", "residual_noise"])
+@pytest.mark.parametrize("dtype", ["float64", "float32"])
+@pytest.mark.slow
+def test_fused_scan_is_bit_identical_to_a_column_then_a_scan(tmp_path, scheme, renewal, dtype):
+    """The event loop lists the unstable sites in the pass that adds a failure's column; the frozen
+    template (tests/frozen_event_template.py) adds the column, then scans the lattice. With threshold
+    redraws (the failing site re-decided after its renewal) and kicks (a second column), on an odd 3D
+    box, every avalanche leaves the same stress, thresholds, plastic strain and random stream."""
+    from epframework.engine.codegen import specialize
+
+    d = {"lattice": {"shape": [7, 6, 5], "initial_stress": "compatible", "initial_std": 0.1},
+         "kernel": {"name": "eshelby_normalized"},
+         "rule": {"name": "lattice_law", "scheme": scheme, "onset": "threshold_crossing",
+                  "relaxation": "drop_with_noise", "renewal": renewal, "threshold_std": 0.3,
+                  "noise_std": 0.05},
+         "driver": {"name": "quasistatic", "avalanches": 10, "transient_strain": 0.0},
+         "observables": [], "numerics": {"dtype": dtype}, "output": {"path": str(tmp_path / "f.h5")}, "seed": 3}
+    sim = Simulation(validate_scene(d))
+    sim.build()
+    s, rule, sch = sim.state, sim.rule, sim.rule.scheme
+    frozen = specialize("frozen_event_template", rule.pieces)
+    assert frozen.RENEW_KICKS == rule.loop.RENEW_KICKS == (renewal == "residual_noise")
+    failures = 0
+    for _ in range(150):
+        load = sim.driver.load(s, rule)
+        old = {k: s[k].copy() for k in ("sigma", "threshold", "eps")}
+        rng = rule.rng.copy()
+        ints, acc = np.zeros_like(sch.ints), np.zeros_like(sch.acc)
+        flags = np.zeros_like(sch.tflag)
+        st_old = frozen.avalanche(old["sigma"], old["threshold"], old["eps"], sim.op.greal3, np.zeros_like(sch.cand),
+                                  np.zeros_like(sch.amt), np.zeros_like(sch.touched), flags, rng, sch.order,
+                                  int(load.trigger), *sch.p, sch.max_steps, ints, acc)
+        ev = rule.relax(s, sim.op, load)
+        s.counters["avalanches"] += 1
+        assert st_old == 0
+        for k, v in old.items():
+            assert np.array_equal(s[k], v), k
+        assert np.array_equal(rule.rng, rng) and ev.size == float(ints[0])
+        failures += int(ints[0])
+    assert failures > 300  # avalanches of several failures, not only the trigger

@@ -24,7 +24,7 @@ def test_the_committed_results_render_the_committed_page():
         return json.loads(p.read_text()) if p.exists() else None
 
     text, _ = sve.render(load("speed_vs_error.json"), load("bench.json"), load("bench_exact.json"),
-                         load("bench_scale.json"))
+                         load("bench_scale.json"), load("bench_engine_event.json"))
     page = (ROOT / "docs" / "performance.md").read_text()
     assert text == page, "docs/performance.md differs from its render: run python benchmarks/speed_vs_error.py --render"
 
