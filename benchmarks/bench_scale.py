@@ -106,8 +106,7 @@ def breakdown(d, counts, fl):
     sites = np.random.default_rng(0).integers(0, sigma.size, 8).astype(np.int64)
     amt = np.full(8, 1e-12, sigma.dtype)
     t_tree = best(lambda: lc.build_tree(sigma, thr, w))
-    t_cols = (best(lambda: lc.add_columns_tree(sigma, thr, w, sites, amt, 8, True))
-              - best(lambda: lc.add_columns_tree(sigma, thr, w, sites, amt, 0, True))) / 8
+    t_cols = (best(lambda: lc.add_columns(sigma, w, sites, amt, 8)) - best(lambda: lc.add_columns(sigma, w, sites, amt, 0))) / 8
     lc.build_tree(d.state["sigma"].ravel(), thr, w)  # leave the tree as the loop does (rebuilt anyway)
     trees = (1 + counts["syncs"] - counts["fft_syncs"]) * t_tree
     cols = counts["columns"] * max(t_cols, 0.0)

@@ -1,8 +1,9 @@
 """Probes behind the prose of docs/performance.md ("What limits the local scheme", the `ep run` notes): timings
 of variants that are not in the engine, so that the numbers quoted for them can be measured again.
 
-    python benchmarks/probe_local.py columns --L 1024      # one kernel column: the engine's row add, a cache-resident
-                                                           # kernel, half the kernel, four columns fused per row
+    python benchmarks/probe_local.py columns --L 1024      # one kernel column: one at a time per row, the engine's
+                                                           # pass (four per sweep), a cache-resident kernel, half
+                                                           # the kernel, four columns summed first per row
     python benchmarks/probe_local.py kmax RUN.h5 --L 1024 --avalanches 320 --kmax 8,16,24
                                                            # the local scheme's kmax from one steady state
     python benchmarks/probe_local.py overhead --L 16       # µs per avalanche of load + relax called from Python
@@ -23,6 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import Driven, scene  # noqa: E402
 
 from epframework.engine.exact import _coords  # noqa: E402
+from epframework.engine.local import _clear_tree, _leaf_row, _upper_levels  # noqa: E402
 from epframework.engine.propagator import _row_add  # noqa: E402
 
 
@@ -81,6 +83,23 @@ def _columns_fused4(sigma, g, sites, amt, n):
                                                        + a2 * gf[np.uint64(r2 + t)] + a3 * gf[np.uint64(r3 + t)])
 
 
+@njit(cache=False)
+def _columns_with_leaves(sigma, thr, w, g, sites, amt, n):
+    """The sync's pass as the engine had it: one column at a time per row, then the row's gaps into the
+    tree's level-1 boxes while the row is in cache, then the upper levels."""
+    L0, L1, L2 = g.shape
+    _clear_tree(w)
+    row = np.empty(L2, np.float64)
+    for i0 in range(L0):
+        for i1 in range(L1):
+            base = (i0 * L1 + i1) * L2
+            for k in range(n):
+                j0, j1, j2 = _coords(sites[k], L1, L2)
+                _row_add(sigma, base, g[(i0 - j0) % L0, (i1 - j1) % L1], amt[k], j2, L2)
+            _leaf_row(sigma, thr, w, i0, i1, row)
+    _upper_levels(w)
+
+
 def best(f, r=7):
     b = float("inf")
     for _ in range(r):
@@ -91,7 +110,11 @@ def best(f, r=7):
 
 
 def columns(L: int, n: int = 8) -> None:
-    g = Driven(scene((L, L), scheme="local")).sim.rule.op.greal3
+    from epframework.engine import local as lo
+
+    op = Driven(scene((L, L), scheme="local")).sim.rule.op
+    g = op.greal3
+    w = lo.make_work(op)
     sigma = np.zeros(g.size)
     rng = np.random.default_rng(0)
     sites = rng.integers(0, sigma.size, n).astype(np.int64)
@@ -101,10 +124,21 @@ def columns(L: int, n: int = 8) -> None:
     fused = np.zeros_like(sigma)
     _columns_fused4(fused, g, sites, amt, n)
     print(f"L = {L}, {n} columns per pass; fused against the engine's sums: max |diff| {np.max(np.abs(fused - ref)):.1e}")
-    for name, f in [("engine's row adds", lambda: _columns(sigma, g, sites, amt, n, 0)),
+    thr = np.ones_like(sigma)
+    eng = np.zeros_like(sigma)
+    lo.add_columns(eng, w, sites, amt, n)
+    print(f"  the engine's column pass against one column at a time per row: bit-identical {np.array_equal(eng, ref)}")
+    for name, f in [("one column at a time per row (the engine before the four-column sweep)",
+                     lambda: _columns(sigma, g, sites, amt, n, 0)),
+                    ("the engine's column pass (lo.add_columns: four columns per sweep of a row, same sums)",
+                     lambda: lo.add_columns(sigma, w, sites, amt, n)),
+                    ("the tree's leaves in the column pass (the engine before; per column, tree included)",
+                     lambda: _columns_with_leaves(sigma, thr, w, g, sites, amt, n)),
+                    ("the column pass, then the tree built apart (the engine now; per column, tree included)",
+                     lambda: (lo.add_columns(sigma, w, sites, amt, n), lo.build_tree(sigma, thr, w))),
                     ("kernel rows cache-resident", lambda: _columns(sigma, g, sites, amt, n, 1)),
                     ("half the kernel", lambda: _columns(sigma, g, sites, amt, n, 2)),
-                    ("four columns fused per row", lambda: _columns_fused4(sigma, g, sites, amt, n))]:
+                    ("four columns summed, then added (other sums)", lambda: _columns_fused4(sigma, g, sites, amt, n))]:
         f()
         print(f"  {name}: {1e3 * best(f) / n:.3f} ms per column")
 

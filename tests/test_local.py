@@ -331,3 +331,28 @@ def test_local_is_refused_under_a_time_driven_driver(tmp_path):
     d["observables"] = [{"name": "flow"}]
     with pytest.raises((SceneError, ValueError), match="local"):
         Simulation(validate_scene(d)).build()
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31), shape=st.sampled_from(SHAPES + [(5, 3), (3, 3, 3)]), n=st.integers(0, 13),
+       dtype=st.sampled_from(["float64", "float32"]))
+@pytest.mark.slow
+def test_column_pass_is_bit_identical_to_one_column_at_a_time(seed, shape, n, dtype):
+    """The sync's column pass adds four columns per sweep of a row (one load and store per element):
+    every element must get the same additions in the same order as from one :func:`add_column` per
+    source, bit for bit, with repeated sources and sources on a row's wrap-around points."""
+    from epframework.engine.propagator import add_column
+
+    rng = np.random.default_rng(seed)
+    op = Propagator(eshelby_gq(shape, float(rng.uniform(0, 1))), dtype=np.dtype(dtype))
+    w = lo.make_work(op, np.dtype(dtype))
+    sites = rng.integers(0, op.n, max(n, 1)).astype(np.int64)
+    if n > 2:
+        sites[1] = sites[0]  # a site twice
+    amt = (rng.normal(size=max(n, 1)) * 10.0 ** rng.uniform(-3, 1, max(n, 1))).astype(dtype)
+    sigma = rng.uniform(0.0, 1.0, op.n).astype(dtype)
+    ref = sigma.copy()
+    for k in range(n):
+        add_column(ref, w.greal3, int(sites[k]), amt[k])
+    lo.add_columns(sigma, w, sites, amt, n)
+    assert sigma.dtype == ref.dtype and np.array_equal(sigma, ref)

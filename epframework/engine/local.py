@@ -35,7 +35,7 @@ from numba import njit
 
 from .avalanche import ExactScheme
 from .exact import _coords, _g_at, _stress_now
-from .propagator import _row_add, threshold_at
+from .propagator import _row_add, _row_add4, cuts4, threshold_at
 from .scheme import resolve_fft_threshold, run_with_fft
 
 DONE, NEED_FFT, TOO_MANY_EVENTS = 0, 1, 2
@@ -145,20 +145,17 @@ def _leaf_row(sigma, thr, w, i0, i1, row):
         row[i2] = float(threshold_at(thr, np.uint64(base + i2))) - float(sigma[np.uint64(base + i2)])
     rb = off + ((i0 >> s0) * n1 + (i1 >> s1)) * n2
     if s2 == 0:  # boxes one site long on this axis (level 1 has sides 1 or 2)
-        for b2 in range(n2):
-            x = row[b2]
-            if x < tree[rb + b2]:
-                tree[rb + b2] = x
+        for b2 in range(n2):  # selects, unsigned indices: vectorized
+            x = row[np.uint64(b2)]
+            y = tree[np.uint64(rb + b2)]
+            tree[np.uint64(rb + b2)] = x if x < y else y
     else:
         for b2 in range(n2):
-            x = tree[rb + b2]
-            a = row[2 * b2]
-            c = row[2 * b2 + 1]
-            if a < x:
-                x = a
-            if c < x:
-                x = c
-            tree[rb + b2] = x
+            x = tree[np.uint64(rb + b2)]
+            a = row[np.uint64(2 * b2)]
+            c = row[np.uint64(2 * b2 + 1)]
+            x = a if a < x else x
+            tree[np.uint64(rb + b2)] = c if c < x else x
 
 
 @njit(cache=True)
@@ -380,36 +377,46 @@ def keep_unstable(sigma, thr, w):
     return nc
 
 
+@njit(inline="always", cache=True)
+def _wrap(d, L):
+    """``d mod L`` for ``−L ≤ d < L``."""
+    return d + L if d < 0 else d
+
+
 @njit(cache=True)
-def add_columns_tree(sigma, thr, w, sites, amt, n, tree):
-    """``sigma += Σ_{k<n} amt[k] G(· − sites[k])`` in one pass, row by row along the last axis, and (if
-    ``tree``) the tree rebuilt from the new stress in the same pass."""
+def add_columns(sigma, w, sites, amt, n):
+    """``sigma += Σ_{k<n} amt[k] G(· − sites[k])`` in one pass, row by row along the last axis; each row
+    gets the columns in the order k = 0, 1, …, four at a time (:func:`_row_add4`: the same additions as
+    one at a time). The tree is not rebuilt here: a separate :func:`build_tree` after the pass was
+    measured faster than the tree's leaves computed in the same pass (docs/architecture.md)."""
     L0, L1, L2 = w.greal3.shape
-    if tree:
-        _clear_tree(w)
-    row = np.empty(L2, np.float64)
+    jc = np.empty((n, 3), np.int64)
+    for k in range(n):
+        jc[k, 0], jc[k, 1], jc[k, 2] = _coords(sites[k], L1, L2)
+    n4 = n - n % 4
+    cuts = np.empty((n4 // 4, 6), np.int64)
+    offs = np.empty((n4 // 4, 5, 4), np.int64)
+    for q in range(n4 // 4):
+        cuts[q], offs[q] = cuts4(jc[4 * q: 4 * q + 4, 2], L2)
+    g = w.greal3
     for i0 in range(L0):
         for i1 in range(L1):
             base = (i0 * L1 + i1) * L2
-            for k in range(n):
-                j0, j1, j2 = _coords(sites[k], L1, L2)
-                d0 = i0 - j0
-                if d0 < 0:
-                    d0 += L0
-                d1 = i1 - j1
-                if d1 < 0:
-                    d1 += L1
-                _row_add(sigma, base, w.greal3[d0, d1], amt[k], j2, L2)
-            if tree:
-                _leaf_row(sigma, thr, w, i0, i1, row)
-    if tree:
-        _upper_levels(w)
+            for q in range(n4 // 4):
+                k = 4 * q
+                _row_add4(sigma, base, g[_wrap(i0 - jc[k, 0], L0), _wrap(i1 - jc[k, 1], L1)],
+                          g[_wrap(i0 - jc[k + 1, 0], L0), _wrap(i1 - jc[k + 1, 1], L1)],
+                          g[_wrap(i0 - jc[k + 2, 0], L0), _wrap(i1 - jc[k + 2, 1], L1)],
+                          g[_wrap(i0 - jc[k + 3, 0], L0), _wrap(i1 - jc[k + 3, 1], L1)],
+                          amt[k], amt[k + 1], amt[k + 2], amt[k + 3], cuts[q], offs[q])
+            for k in range(n4, n):
+                _row_add(sigma, base, g[_wrap(i0 - jc[k, 0], L0), _wrap(i1 - jc[k, 1], L1)], amt[k], jc[k, 2], L2)
 
 
 @njit(cache=True)
 def flush(sigma, thr, eps, active, w, fft_threshold, tree):
     """Move the inactive sites of K into σ and ε: their pending strains, as run-dtype amounts, go to ε
-    and to σ (columns, with the tree rebuilt in the same pass if ``tree``; or left in ``deps``, returning
+    and to σ (columns, then the tree rebuilt if ``tree``; or left in ``deps``, returning
     True, when there are more than ``fft_threshold``, for the caller's FFT, after which the tree must be
     rebuilt); they leave K. The active sites stay in K with their pending strains."""
     st = w.st[0]
@@ -433,7 +440,9 @@ def flush(sigma, thr, eps, active, w, fft_threshold, tree):
             w.deps[sites[k]] = w.amt[k]
         st.fft_syncs += 1
     else:
-        add_columns_tree(sigma, thr, w, sites, w.amt, n, tree)
+        add_columns(sigma, w, sites, w.amt, n)
+        if tree:
+            build_tree(sigma, thr, w)
         st.columns += n
     st.syncs += 1
     q = 0

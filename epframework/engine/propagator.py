@@ -76,6 +76,38 @@ def _row_add(sigma, base, g, a, j2, L2):
         sigma[np.uint64(b2 + t)] += a * g[np.uint64(t)]
 
 
+@njit(cache=True)
+def cuts4(j2s, L2):
+    """The segments of a row on which four columns of last coordinates ``j2s[0..3]`` each read their
+    kernel row contiguously (the row split where any of them wraps around): ``(cuts, offs)`` with
+    segment s = ``cuts[s] .. cuts[s + 1] − 1`` and column u reading ``g_u[t + offs[s, u]]`` there."""
+    cuts = np.empty(6, np.int64)
+    cuts[0] = 0
+    cuts[1:5] = np.sort(j2s[:4])
+    cuts[5] = L2
+    offs = np.empty((5, 4), np.int64)
+    for s in range(5):
+        for u in range(4):
+            offs[s, u] = (L2 if cuts[s] < j2s[u] else 0) - j2s[u]
+    return cuts, offs
+
+
+@njit(inline="always", cache=True)
+def _row_add4(sigma, base, g0, g1, g2, g3, a0, a1, a2, a3, cuts, offs):
+    """Four :func:`_row_add` calls in one pass over the row: every element gets ``+ a0 g0[·]``, then
+    ``+ a1 g1[·]``, ``+ a2 g2[·]``, ``+ a3 g3[·]``, in that order (the same arithmetic, bit for bit),
+    with one load and one store of the element instead of four. ``cuts, offs``: :func:`cuts4`."""
+    for s in range(5):
+        o0, o1, o2, o3 = offs[s, 0], offs[s, 1], offs[s, 2], offs[s, 3]
+        for t in range(cuts[s], cuts[s + 1]):
+            x = sigma[np.uint64(base + t)]
+            x += a0 * g0[np.uint64(t + o0)]
+            x += a1 * g1[np.uint64(t + o1)]
+            x += a2 * g2[np.uint64(t + o2)]
+            x += a3 * g3[np.uint64(t + o3)]
+            sigma[np.uint64(base + t)] = x
+
+
 def threshold_at(thr, i):
     """``thr[i]`` for a threshold array, ``thr`` for a uniform (scalar) threshold; resolved at
     compile time, so the engine's loops take either (a scalar saves one memory stream)."""
