@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 import math
 import re
+import signal
 import sys
 import time
 
@@ -271,7 +272,8 @@ def sweep(ctx: click.Context, sweep_path: str, jobs: int | None, scheduler: str 
             sw.run_sweep(sweep_path, jobs=jobs, echo=echo, scheduler=scheduler, overrides=sets, debug=debug,
                          progress_every_s=progress_every)
     except Interrupted as e:  # --index: the point wrote a checkpoint
-        click.echo(f"stopped: {e}; continue with: ep sweep {sweep_path} --index {index}", err=True)
+        click.echo(f"stopped: interrupted by {signal.Signals(e.signum).name} after avalanche {e.avalanches}: "
+                   f"checkpoint written to {e.path}; continue with: ep sweep {sweep_path} --index {index}", err=True)
         sys.exit(128 + e.signum)
     except KeyboardInterrupt:
         click.echo("stopped at once (second signal); the last checkpoints are kept: run the same command again", err=True)

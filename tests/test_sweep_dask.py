@@ -426,3 +426,20 @@ def test_cluster_section_builds_a_slurm_job_script(tmp_path):
         jobqueue_cluster(read_sweep(p).cluster, scale=False)
     with pytest.raises(SceneError, match="cluster.type"):
         read_sweep(write_sweep(tmp_path / "bad2", cluster={"type": "torque"}))
+
+
+def test_a_stopped_index_point_names_one_way_to_continue(tmp_path, monkeypatch):
+    """``ep sweep --index`` stopped by a signal: one line, the checkpoint and the sweep command to run again
+    (not also the ``ep run --resume`` of the point's own message)."""
+    import epframework.sweep as sw
+    from epframework.errors import Interrupted
+
+    def stopped(path, index, **kw):
+        raise Interrupted(15, tmp_path / "p.h5.partial", 7)
+
+    monkeypatch.setattr(sw, "run_index", stopped)
+    (tmp_path / "s.yaml").write_text("")
+    r = cli("sweep", str(tmp_path / "s.yaml"), "--index", "0")
+    assert r.exit_code == 143
+    assert r.stderr.strip() == (f"stopped: interrupted by SIGTERM after avalanche 7: checkpoint written to "
+                                f"{tmp_path / 'p.h5.partial'}; continue with: ep sweep {tmp_path / 's.yaml'} --index 0")
