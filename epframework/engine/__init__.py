@@ -8,7 +8,8 @@ share; :mod:`~epframework.engine.avalanche`: Euler, exact continuous-time, event
 Importing this package compiles (or loads from numba's cache) the engine; ``import epframework``
 alone does not.
 """
-from . import laws, slots  # noqa: F401
+# _cache first (before any engine module compiles): numba's cache of the engine keyed by all its sources
+from . import _cache, laws, slots  # noqa: F401
 from .avalanche import EulerScheme, EventScheme, ExactScheme, euler_credit  # noqa: F401
 from .codegen import specialize  # noqa: F401
 from .lattice import EventDrivenRule, LatticeRule  # noqa: F401
