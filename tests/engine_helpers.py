@@ -36,6 +36,29 @@ def step(sim):
     return load, ev
 
 
+def slow_dispatch_calls(sim, warm=30, n=50):
+    """The calls to numba's ``Dispatcher._compile_for_args`` (its slow path, taken when the fast type match
+    fails, ~1 ms a call) during ``n`` avalanches of ``sim`` after ``warm`` of warm-up: their functions' names."""
+    from numba.core.dispatcher import Dispatcher
+
+    for _ in range(warm):
+        step(sim)
+    calls = []
+    orig = Dispatcher._compile_for_args
+
+    def counting(self, *a, **kw):
+        calls.append(self.py_func.__name__)
+        return orig(self, *a, **kw)
+
+    Dispatcher._compile_for_args = counting
+    try:
+        for _ in range(n):
+            step(sim)
+    finally:
+        Dispatcher._compile_for_args = orig
+    return calls
+
+
 def cache_probe_twice(probe: str, tmp_path, files: bool = False):
     """Run the Python source ``probe`` (its argument: a fresh folder) in two fresh processes sharing one
     empty scheme cache (``EPFRAMEWORK_CACHE_DIR``); the JSON each prints on its last line, and (``files``)

@@ -8,7 +8,7 @@ import sys
 
 import numpy as np
 import pytest
-from engine_helpers import step
+from engine_helpers import slow_dispatch_calls, step
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from reliability_helpers import assert_identical, datasets, scratch_files
@@ -333,22 +333,6 @@ def test_fused_scan_is_bit_identical_to_a_column_then_a_scan(tmp_path, scheme, r
 def test_the_event_loop_never_goes_through_the_compile_path_per_call(tmp_path, order):
     """After warm-up, 50 avalanches call numba's ``Dispatcher._compile_for_args`` (its slow path, taken
     when the fast type match fails, ~1 ms a call) at most twice, in every order."""
-    from numba.core.dispatcher import Dispatcher
-
     sim = built(path=tmp_path / "c.h5", shape=(12, 12), order=order)
-    for _ in range(30):
-        step(sim)
-    calls = []
-    orig = Dispatcher._compile_for_args
-
-    def counting(self, *a, **kw):
-        calls.append(self.py_func.__name__)
-        return orig(self, *a, **kw)
-
-    Dispatcher._compile_for_args = counting
-    try:
-        for _ in range(50):
-            step(sim)
-    finally:
-        Dispatcher._compile_for_args = orig
+    calls = slow_dispatch_calls(sim)
     assert len(calls) <= 2, calls[:5]

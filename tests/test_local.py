@@ -12,7 +12,7 @@ import os
 
 import numpy as np
 import pytest
-from engine_helpers import cache_probe_twice, eshelby_gq, step
+from engine_helpers import cache_probe_twice, eshelby_gq, slow_dispatch_calls, step
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -271,24 +271,8 @@ def test_statistics_equal_the_exact_schemes(tmp_path):
 def test_the_loop_never_goes_through_the_compile_path_per_call(tmp_path, scheme):
     """After warm-up, 50 avalanches of a tiny run call numba's ``Dispatcher._compile_for_args`` (the slow
     path taken when the fast type match fails, ~1 ms a call) at most twice."""
-    from numba.core.dispatcher import Dispatcher
-
     sim = driven(scene(tmp_path / "r.h5", shape=(12, 12), scheme=scheme))
-    for _ in range(30):
-        step(sim)
-    calls = []
-    orig = Dispatcher._compile_for_args
-
-    def counting(self, *a, **kw):
-        calls.append(self.py_func.__name__)
-        return orig(self, *a, **kw)
-
-    Dispatcher._compile_for_args = counting
-    try:
-        for _ in range(50):
-            step(sim)
-    finally:
-        Dispatcher._compile_for_args = orig
+    calls = slow_dispatch_calls(sim)
     assert len(calls) <= 2, calls[:5]
 
 
