@@ -12,6 +12,7 @@ stress −Σ is the mirror image of +Σ bit for bit. Refusals: a reversing drive
 imposed stress with a one-sided rule.
 """
 import copy
+import json
 import math
 
 import numpy as np
@@ -48,8 +49,8 @@ def one_site_drive(segments, dt, thr, lo, g):
     """The Euler drive (engine/schemes/euler_template.py, ``drive`` and one step of ``avalanche``) for one site of
     self-interaction ``g`` whose switches always happen: per step the drive adds γ̇ dt; an active site relaxes
     δε = Σ dt (Σ += g δε) and stops; an inactive site beyond either threshold starts. A step that starts with
-    the site inactive and stable is skipped ahead (one addition of k γ̇ dt) to the step before it can pass its
-    positive threshold (γ̇ > 0 only, as the engine). ``segments``: (γ̇, steps). Returns per segment the stress,
+    the site inactive and stable is skipped ahead (one addition of k γ̇ dt) to the step before it can pass the
+    threshold the drive moves it toward (the positive one while γ̇ > 0, the negative one while γ̇ < 0). ``segments``: (γ̇, steps). Returns per segment the stress,
     the plastic strain and the loaded strain (the counter, summed per segment as the engine does)."""
     s = e = strain = 0.0
     active = False
@@ -63,7 +64,7 @@ def one_site_drive(segments, dt, thr, lo, g):
         acc, done = 0.0, 0
         while done < nsteps:
             if inc != 0.0 and not active and not beyond(s):
-                k = min(int((thr - s) / inc), nsteps - done - 1)
+                k = min(int(((thr - s) if inc > 0.0 else (s + lo)) / abs(inc)), nsteps - done - 1)
                 if k > 0:
                     s += k * inc
                     acc += k * inc
@@ -159,6 +160,36 @@ def test_stress_identity_over_many_reversals_of_an_oscillation(tmp_path, fft_thr
         assert sim.rule.fft_steps > 0
     else:
         assert sim.rule.fft_steps == 0
+
+
+def test_a_slow_elastic_oscillation_is_skipped_ahead_on_both_legs(tmp_path):
+    """γ0 = 10⁻⁶, ω = 10⁻⁹ (a period of 1.3·10¹¹ steps of 0.05), 16×16, every site far from both thresholds: each
+    segment is one addition of k γ̇ dt and one step, on the rising and on the falling legs (before the falling
+    skip, the falling half alone was 6·10¹⁰ steps of the lattice: hours; the run is in a subprocess so that a
+    regression fails on the timeout instead of hanging). Nothing yields, the loaded strain ends each segment at
+    γ0 sin(2πj/16), and Σ = Σ(0) + γ site by site to round-off."""
+    import subprocess
+    import sys
+
+    import yaml
+
+    path = tmp_path / "slow.h5"
+    d = base(path, osc(1e-6, 1e-9, 1, 16), shape=(16, 16), initial="compatible", std=0.1, dt=0.05,
+             observables=[{"name": "oscillatory"}])
+    (tmp_path / "slow.yaml").write_text(yaml.safe_dump(d))
+    r = subprocess.run([sys.executable, "-m", "epframework.cli", "run", str(tmp_path / "slow.yaml")],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    with read_run(path) as f:
+        counters = json.loads(f["checkpoint"].attrs["counters"])
+        st = {k: f["checkpoint/state"][k][...] for k in ("sigma", "sigma0", "eps")}
+    assert counters["steps"] == 16 * round(2 * math.pi / 1e-9 / 16 / 0.05) > 10**11
+    g, e = series(path, "oscillatory", "strain"), series(path, "oscillatory", "plastic_strain")
+    j = np.arange(1, 17) % 16
+    assert np.max(np.abs(g - 1e-6 * np.sin(2 * np.pi * j / 16))) < 1e-18
+    assert np.all(e == 0.0) and np.all(st["eps"] == 0.0)
+    assert abs(counters["strain"]) < 1e-18  # a whole cycle: back to γ = 0
+    assert np.max(np.abs(st["sigma"] - st["sigma0"] - counters["strain"])) < 1e-15
 
 
 def _drop(d):

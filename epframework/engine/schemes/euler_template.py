@@ -260,6 +260,31 @@ def avalanche(sigma, thr, thr_arr, lo, active, eps, deps, alist, aold, amt, cand
     return status
 
 
+@njit(inline="always", cache=True)
+def idle_steps(sigma, thr, lo, inc, kmax):
+    """Steps of ``inc`` (γ̇ dt) after which no site is beyond a threshold yet, at most ``kmax``, when none is
+    now: the least distance to the threshold the drive moves every stress toward, over ``|inc|``, rounded
+    down. ``inc > 0``: ``min_i (thr_i − Σ_i)``. ``inc < 0``: ``min_i (Σ_i + lo_i)`` under a two-sided law;
+    a one-sided law's stresses move away from their thresholds, so every remaining step is idle."""
+    if inc > 0.0:
+        x = threshold_at(thr, 0) - sigma[0]
+        for i in range(1, sigma.size):
+            v = threshold_at(thr, i) - sigma[i]
+            if v < x:
+                x = v
+        q = x / inc
+    elif ONSET_TWO_SIDED:
+        x = sigma[0] + threshold_at(lo, 0)
+        for i in range(1, sigma.size):
+            v = sigma[i] + threshold_at(lo, i)
+            if v < x:
+                x = v
+        q = x / -inc
+    else:
+        return kmax
+    return kmax if q >= kmax else int(q)  # compared as floats first: a huge quotient does not overflow the int
+
+
 @njit(cache=True, nogil=True)
 def drive(sigma, thr, thr_arr, lo, active, eps, deps, alist, aold, amt, cand, touched, tflag, kick_i, kick_a, greal3,
           dt, p_onset, p_offset, p_relax, p_renew, rng, fft_threshold, inc, nsteps, entry, ints, acc):
@@ -268,8 +293,9 @@ def drive(sigma, thr, thr_arr, lo, active, eps, deps, alist, aold, amt, cand, to
     ``inc > 0`` (finite strain rate): each step adds ``inc`` to every stress, then runs one step of
     :func:`avalanche` (relax the active sites from the stresses after the drive, propagate, switch: a
     first-order splitting of the two terms). A step that starts with no active and no unstable site
-    is skipped ahead in one addition to the first step at which a site is above threshold (the steps
-    skipped change nothing else, draw nothing), never past the segment's end.
+    is skipped ahead in one addition to the first step at which a site can be beyond a threshold
+    (:func:`idle_steps`: the positive one while ``inc > 0``, the negative one of a two-sided law while
+    ``inc < 0``; the steps skipped change nothing else, draw nothing), never past the segment's end.
     ``inc == 0`` (imposed stress with a stress-conserving kernel): :func:`avalanche` runs the
     remaining steps at once; when it stops because no site is active or unstable the system has
     arrested (status 3), for nothing changes any more — unless the onset is offered to every site
@@ -289,14 +315,7 @@ def drive(sigma, thr, thr_arr, lo, active, eps, deps, alist, aold, amt, cand, to
             ints[E_STEPS] = 0
             if inc != 0.0:
                 if not ONSET_EVERY_SITE and ints[E_ACTIVE] == 0 and scan(sigma, thr, lo, cand) == 0:
-                    x = threshold_at(thr, 0) - sigma[0]
-                    for i in range(1, sigma.size):
-                        v = threshold_at(thr, i) - sigma[i]
-                        if v < x:
-                            x = v
-                    k = int(x / inc)  # steps after which no site is above threshold yet
-                    if k > nsteps - done - 1:
-                        k = nsteps - done - 1
+                    k = idle_steps(sigma, thr, lo, inc, nsteps - done - 1)
                     if k > 0:
                         add = sigma.dtype.type(k * inc)
                         for i in range(sigma.size):
