@@ -89,11 +89,15 @@ def breakdown(d, counts, fl):
     """Where the local scheme's time per avalanche goes, from its counters and the pieces timed alone on
     the final state: the tree's builds (one per avalanche and one per sync), the columns (their cost each
     from 8 columns in one pass less the same pass without columns), the rest (listings' descents,
-    proposals, block spectra); in ms and in floor passes."""
+    proposals, block spectra); in ms and in floor passes. The tree is built with the threshold the loop
+    compares with (one value when every site has the same, as in these scenes)."""
     from epframework.engine import local as lc
+    from epframework.engine.scheme import compared_threshold
 
     w = d.sim.rule.scheme.av.w
-    sigma, thr = d.state["sigma"].ravel().copy(), d.state["threshold"].ravel()
+    sigma = d.state["sigma"].ravel().copy()
+    thr = compared_threshold(d.sim.rule, d.state)  # as the loop compares: one value when uniform
+    thr = thr.ravel() if np.ndim(thr) else thr
 
     def best(f, r=5):
         b = float("inf")

@@ -4,6 +4,7 @@ of variants that are not in the engine, so that the numbers quoted for them can 
     python benchmarks/probe_local.py columns --L 1024      # one kernel column: one at a time per row, the engine's
                                                            # pass (four per sweep), a cache-resident kernel, half
                                                            # the kernel, four columns summed first per row
+    python benchmarks/probe_local.py tree [RUN.h5] --L 1024  # the tree's build against the build before (by rows)
     python benchmarks/probe_local.py kmax RUN.h5 --L 1024 --avalanches 320 --kmax 8,16,24
                                                            # the local scheme's kmax from one steady state
     python benchmarks/probe_local.py overhead --L 16       # µs per avalanche of load + relax called from Python
@@ -13,6 +14,7 @@ CPU times (``time.process_time``), best of several repeats; nothing is written, 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
@@ -24,8 +26,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import Driven, scene  # noqa: E402
 
 from epframework.engine.exact import _coords  # noqa: E402
-from epframework.engine.local import _clear_tree, _leaf_row, _upper_levels  # noqa: E402
-from epframework.engine.propagator import _row_add  # noqa: E402
+from epframework.engine.local import _upper_levels  # noqa: E402
+from epframework.engine.propagator import _row_add, threshold_at  # noqa: E402
 
 
 @njit(cache=False)
@@ -81,6 +83,51 @@ def _columns_fused4(sigma, g, sites, amt, n):
                     for t in range(t0, t1):
                         sigma[np.uint64(base + t)] += (a0 * gf[np.uint64(r0 + t)] + a1 * gf[np.uint64(r1 + t)]
                                                        + a2 * gf[np.uint64(r2 + t)] + a3 * gf[np.uint64(r3 + t)])
+
+
+@njit(inline="always", cache=False)
+def _leaf_row(sigma, thr, w, i0, i1, row):
+    """(The engine's leaf pass before the write-once one, kept here to time it against.) Lower the level-1 boxes' minimum gaps by the gaps ``Σth_i − σ_i`` of the lattice row ``(i0, i1)``
+    (``row``: a scratch row of the last axis' length)."""
+    lvl, tree = w.lvl, w.tree
+    _, L1, L2 = w.g64.shape
+    n1, n2, s0, s1, s2, off = lvl[1, 1], lvl[1, 2], lvl[1, 3], lvl[1, 4], lvl[1, 5], lvl[1, 6]
+    base = (i0 * L1 + i1) * L2
+    for i2 in range(L2):  # vectorized (unsigned indices: no wrap-around test)
+        row[i2] = float(threshold_at(thr, np.uint64(base + i2))) - float(sigma[np.uint64(base + i2)])
+    rb = off + ((i0 >> s0) * n1 + (i1 >> s1)) * n2
+    if s2 == 0:  # boxes one site long on this axis (level 1 has sides 1 or 2)
+        for b2 in range(n2):  # selects, unsigned indices: vectorized
+            x = row[np.uint64(b2)]
+            y = tree[np.uint64(rb + b2)]
+            tree[np.uint64(rb + b2)] = x if x < y else y
+    else:
+        for b2 in range(n2):
+            x = tree[np.uint64(rb + b2)]
+            a = row[np.uint64(2 * b2)]
+            c = row[np.uint64(2 * b2 + 1)]
+            x = a if a < x else x
+            tree[np.uint64(rb + b2)] = c if c < x else x
+
+
+@njit(cache=False)
+def _clear_tree(w):
+    """Level 1's boxes to +inf (the rows lower them; the levels above are assigned from their children)."""
+    lvl, tree = w.lvl, w.tree
+    for b in range(lvl[1, 6], lvl[1, 6] + lvl[1, 0] * lvl[1, 1] * lvl[1, 2]):
+        tree[b] = math.inf
+
+
+@njit(cache=False)
+def _tree_by_rows(sigma, thr, w):
+    """The tree as the engine built it before: level 1 cleared to +inf, lowered row by row, then the levels above."""
+    L0, L1, L2 = w.g64.shape
+    _clear_tree(w)
+    row = np.empty(L2, np.float64)
+    for i0 in range(L0):
+        for i1 in range(L1):
+            _leaf_row(sigma, thr, w, i0, i1, row)
+    _upper_levels(w)
 
 
 @njit(cache=False)
@@ -143,6 +190,42 @@ def columns(L: int, n: int = 8) -> None:
         print(f"  {name}: {1e3 * best(f) / n:.3f} ms per column")
 
 
+def tree(L: int, path: str | None) -> None:
+    """The tree's build: the engine's (write-once leaf boxes) against the build before (cleared, lowered row by
+    row), with a uniform (scalar) threshold as the loop passes it and with a threshold array; the stress of a
+    run file's checkpoint (``path``) or U(0, 0.9). Both must give the same tree."""
+    from epframework.engine import local as lo
+
+    op = Driven(scene((L, L), scheme="local")).sim.rule.op
+    w = lo.make_work(op)
+    if path:
+        import h5py
+
+        with h5py.File(path, "r") as f:
+            sigma = f["checkpoint/state/sigma"][...].ravel().astype(np.float64)
+    else:
+        sigma = np.random.default_rng(0).random(op.n) * 0.9
+    a = np.zeros(op.n)
+
+    @njit(cache=False)
+    def rw(x):
+        for i in range(x.size):
+            x[i] += 1e-30
+
+    rw(a)
+    fl = best(lambda: rw(a), r=20)
+    print(f"L = {L}: one read+write of the stress {1e3 * fl:.3f} ms")
+    for name, thr in [("scalar threshold", 1.0), ("threshold array", np.ones(op.n))]:
+        _tree_by_rows(sigma, thr, w)
+        old = w.tree.copy()
+        lo.build_tree(sigma, thr, w)
+        same = np.array_equal(old, w.tree)
+        t_old = best(lambda thr=thr: _tree_by_rows(sigma, thr, w), r=15)
+        t_new = best(lambda thr=thr: lo.build_tree(sigma, thr, w), r=15)
+        print(f"  {name}: before {1e3 * t_old:.3f} ms ({t_old / fl:.1f} passes), engine {1e3 * t_new:.3f} ms "
+              f"({t_new / fl:.1f} passes), engine/before {t_new / t_old:.2f}; same tree {same}")
+
+
 def kmax(path: str, L: int, m: int, ks: list[int], chunks: int = 8) -> None:
     import h5py
 
@@ -191,14 +274,17 @@ def overhead(L: int, n: int = 5000) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("what", choices=["columns", "kmax", "overhead"])
-    ap.add_argument("state", nargs="?", help="kmax: a run file with a checkpoint (a steady state)")
+    ap.add_argument("what", choices=["columns", "tree", "kmax", "overhead"])
+    ap.add_argument("state", nargs="?", help="kmax (needed), tree (optional): a run file with a checkpoint (a steady "
+                    "state)")
     ap.add_argument("--L", type=int, default=1024)
     ap.add_argument("--avalanches", type=int, default=320)
     ap.add_argument("--kmax", default="8,16,24")
     a = ap.parse_args()
     if a.what == "columns":
         columns(a.L)
+    elif a.what == "tree":
+        tree(a.L, a.state)
     elif a.what == "kmax":
         if not a.state:
             raise SystemExit("kmax needs a run file (state)")

@@ -106,6 +106,32 @@ def test_box_bound_is_at_least_every_sites_bound_and_the_list_holds_every_site_t
     assert not any(active[list(listed)]) if listed else True
 
 
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31), shape=st.sampled_from(SHAPES + [(1, 1), (2, 2, 2), (5, 1, 3), (33, 32)]),
+       dtype=st.sampled_from([np.float32, np.float64]), scalar=st.booleans())
+def test_the_tree_holds_every_boxs_minimum_gap(seed, shape, dtype, scalar):
+    """``build_tree`` (level-1 boxes written once, sides 1 or 2 per axis, then the levels above) against numpy's
+    minimum of ``Σth_i − σ_i`` (float64) over each box's sites, at every level: float32 and float64 stresses,
+    a uniform threshold (a scalar, as the loop passes it) or an array, odd and one-site axes; a stale tree is
+    overwritten."""
+    rng = np.random.default_rng(seed)
+    op = Propagator(eshelby_gq(shape, 1.0))
+    w = lo.make_work(op)
+    sigma = rng.uniform(-1.0, 1.0, op.n).astype(dtype)
+    thr = 0.9 if scalar else rng.uniform(0.5, 1.5, op.n)
+    w.tree[:] = rng.uniform(-5.0, 5.0, w.tree.size)  # stale values must not survive
+    lo.build_tree(sigma, thr, w)
+    gaps_sites = np.asarray(thr, np.float64) - sigma.astype(np.float64)
+    coords = np.indices(pad3(op.shape)).reshape(3, -1)
+    lvl = w.lvl
+    for ell in range(1, lvl.shape[0]):
+        n, s = lvl[ell, :3], lvl[ell, 3:6]
+        box = ((coords[0] >> s[0]) * n[1] + (coords[1] >> s[1])) * n[2] + (coords[2] >> s[2])
+        gaps = np.full(int(np.prod(n)), np.inf)
+        np.minimum.at(gaps, box, np.broadcast_to(gaps_sites, (op.n,)))
+        assert np.array_equal(w.tree[lvl[ell, 6]: lvl[ell, 6] + gaps.size], gaps), ell
+
+
 def test_levels_tile_every_axis_exactly():
     for shape3, top in [((1, 48, 32), 5), ((1, 33, 33), 1), ((128, 128, 4), 7), ((1, 1, 1), 1)]:
         lvl = lo.levels(shape3)

@@ -27,7 +27,6 @@ fields); the loop's scalars and counters are the fields of the one-record array 
 """
 from __future__ import annotations
 
-import math
 from collections import namedtuple
 
 import numpy as np
@@ -134,36 +133,56 @@ def make_work(op, dtype=None) -> LocalWork:
 
 # --------------------------------------------------------------------------- compiled pieces
 @njit(inline="always", cache=True)
-def _leaf_row(sigma, thr, w, i0, i1, row):
-    """Lower the level-1 boxes' minimum gaps by the gaps ``Σth_i − σ_i`` of the lattice row ``(i0, i1)``
-    (``row``: a scratch row of the last axis' length)."""
-    lvl, tree = w.lvl, w.tree
-    _, L1, L2 = w.g64.shape
-    n1, n2, s0, s1, s2, off = lvl[1, 1], lvl[1, 2], lvl[1, 3], lvl[1, 4], lvl[1, 5], lvl[1, 6]
-    base = (i0 * L1 + i1) * L2
-    for i2 in range(L2):  # vectorized (unsigned indices: no wrap-around test)
-        row[i2] = float(threshold_at(thr, np.uint64(base + i2))) - float(sigma[np.uint64(base + i2)])
-    rb = off + ((i0 >> s0) * n1 + (i1 >> s1)) * n2
-    if s2 == 0:  # boxes one site long on this axis (level 1 has sides 1 or 2)
-        for b2 in range(n2):  # selects, unsigned indices: vectorized
-            x = row[np.uint64(b2)]
-            y = tree[np.uint64(rb + b2)]
-            tree[np.uint64(rb + b2)] = x if x < y else y
-    else:
-        for b2 in range(n2):
-            x = tree[np.uint64(rb + b2)]
-            a = row[np.uint64(2 * b2)]
-            c = row[np.uint64(2 * b2 + 1)]
-            x = a if a < x else x
-            tree[np.uint64(rb + b2)] = c if c < x else x
+def _gap(thr, sigma, i):
+    """``Σth_i − σ_i`` in float64 (``i`` unsigned)."""
+    return float(threshold_at(thr, i)) - float(sigma[i])
 
 
 @njit(cache=True)
-def _clear_tree(w):
-    """Level 1's boxes to +inf (the rows lower them; the levels above are assigned from their children)."""
+def _leaf_boxes(sigma, thr, w):
+    """Every level-1 box's minimum gap, written once per box (no clearing pass, no scratch row): a box
+    has sides 1 or 2 per axis, so it spans up to four rows of the last axis; a side of 1 repeats the row
+    (a minimum is unchanged by a value taken twice), and along the last axis the loop is split so that
+    both forms run over contiguous or stride-2 loads (unsigned indices, selects: vectorized)."""
     lvl, tree = w.lvl, w.tree
-    for b in range(lvl[1, 6], lvl[1, 6] + lvl[1, 0] * lvl[1, 1] * lvl[1, 2]):
-        tree[b] = math.inf
+    _, L1, L2 = w.g64.shape
+    n0, n1, n2, s0, s1, s2, off = lvl[1, 0], lvl[1, 1], lvl[1, 2], lvl[1, 3], lvl[1, 4], lvl[1, 5], lvl[1, 6]
+    for b0 in range(n0):
+        for b1 in range(n1):
+            r0 = np.uint64(((b0 << s0) * L1 + (b1 << s1)) * L2)
+            r1 = r0 + np.uint64(s1 * L2)  # the box's second row along axis 1 (its first again when s1 = 0)
+            r2 = r0 + np.uint64(s0 * L1 * L2)  # along axis 0
+            r3 = r2 + np.uint64(s1 * L2)
+            rb = np.uint64(off + (b0 * n1 + b1) * n2)
+            if s2:
+                for b2 in range(n2):
+                    i = np.uint64(2 * b2)
+                    j = i + np.uint64(1)
+                    a = _gap(thr, sigma, r0 + i)
+                    c = _gap(thr, sigma, r0 + j)
+                    a = c if c < a else a
+                    c = _gap(thr, sigma, r1 + i)
+                    a = c if c < a else a
+                    c = _gap(thr, sigma, r1 + j)
+                    a = c if c < a else a
+                    c = _gap(thr, sigma, r2 + i)
+                    a = c if c < a else a
+                    c = _gap(thr, sigma, r2 + j)
+                    a = c if c < a else a
+                    c = _gap(thr, sigma, r3 + i)
+                    a = c if c < a else a
+                    c = _gap(thr, sigma, r3 + j)
+                    tree[rb + np.uint64(b2)] = c if c < a else a
+            else:
+                for b2 in range(n2):
+                    i = np.uint64(b2)
+                    a = _gap(thr, sigma, r0 + i)
+                    c = _gap(thr, sigma, r1 + i)
+                    a = c if c < a else a
+                    c = _gap(thr, sigma, r2 + i)
+                    a = c if c < a else a
+                    c = _gap(thr, sigma, r3 + i)
+                    tree[rb + np.uint64(b2)] = c if c < a else a
 
 
 @njit(cache=True)
@@ -213,12 +232,7 @@ def _upper_levels(w):
 def build_tree(sigma, thr, w):
     """Every box's minimum gap ``Σth_i − σ_i`` over its sites (all sites, K's included: a minimum over
     more sites is a lower bound of the minimum over the sites outside K, which is all the test needs)."""
-    L0, L1, L2 = w.g64.shape
-    _clear_tree(w)
-    row = np.empty(L2, np.float64)
-    for i0 in range(L0):
-        for i1 in range(L1):
-            _leaf_row(sigma, thr, w, i0, i1, row)
+    _leaf_boxes(sigma, thr, w)
     _upper_levels(w)
 
 
