@@ -72,9 +72,10 @@ class _Progress:
 
     def heartbeat(self, sim, avalanche: int, seconds: float) -> None:
         """Called from the run's watcher thread while one avalanche lasts long (a runaway one shows), with
-        its events and active sites where the scheme tells them (the exact scheme, at its pauses)."""
+        its events (or steps) and active sites where the scheme tells them (the exact scheme, and the Euler
+        scheme in a long time-driven segment, at their pauses)."""
         p = getattr(sim, "avalanche_progress", None)
-        how = f": {p[0]} events so far, {p[1]} sites active" if p is not None else ""
+        how = f": {p[0]} {p[2] if len(p) > 2 else 'events'} so far, {p[1]} sites active" if p is not None else ""
         msg = f"[ep] {self.events[:-1]} {avalanche} still running after {seconds:.0f} s{how}"
         if self.bar is not None:
             self.bar.write(msg, file=sys.stderr)

@@ -114,8 +114,9 @@ class Simulation:
         self.drift_max = 0.0  # largest stress drift found by the exact recomputations
         self.resync_s = 0.0
         self.avalanche_started: float | None = None  # monotonic time the running avalanche began
-        #: (events, active sites) of the running avalanche at the scheme's last pause (exact scheme), or None
-        self.avalanche_progress: tuple[int, int] | None = None
+        #: (events or steps, active sites, which of the two) of the running avalanche or segment at the
+        #: scheme's last pause (exact scheme; Euler in a long time-driven segment), or None
+        self.avalanche_progress: tuple[int, int, str] | None = None
         #: the load of an avalanche given up at a stop request (its state put back to before it): the
         #: checkpoint keeps it and a resumed run relaxes it first, without loading again
         self.pending_load: Any = None
@@ -131,10 +132,11 @@ class Simulation:
 
         return [(observable_label(c), o) for c, o in zip(self.scene.observables, self.observables, strict=True)]
 
-    def _watch_avalanche(self, events: int, active: int) -> bool:
-        """Called by a scheme that pauses inside a long avalanche: note its progress (for the heartbeat)
-        and say whether the run is being stopped (the scheme then gives the avalanche up)."""
-        self.avalanche_progress = (events, active)
+    def _watch_avalanche(self, events: int, active: int, what: str = "events") -> bool:
+        """Called by a scheme that pauses inside a long avalanche or segment: note its progress (``events``
+        counted as ``what``: events, or steps of a time-stepped segment; for the heartbeat) and say whether
+        the run is being stopped (the scheme then gives the avalanche up)."""
+        self.avalanche_progress = (events, active, what)
         return self._stop_signal is not None
 
     def phase(self) -> str:

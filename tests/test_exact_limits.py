@@ -156,6 +156,77 @@ def test_sigterm_inside_a_long_segment_through_the_cli(tmp_path):
     assert_identical(out, ref)
 
 
+def _rate_euler(path, sample_strain):
+    """Euler, strain rate 0.01 at L = 32 with dt = 0.05: a segment of 2000 steps per unit of sample strain, nearly
+    every one of them run (the flow keeps sites active)."""
+    return {"lattice": {"shape": [32, 32], "initial_stress": "compatible", "initial_std": 0.3},
+            "kernel": {"name": "eshelby", "kappa": 1.0}, "rule": {"name": "picard"},
+            "driver": {"name": "strain_rate", "rate": 0.01, "transient_strain": 0.0, "strain": 2 * sample_strain,
+                       "sample_strain": sample_strain},
+            "observables": [{"name": "flow"}], "numerics": {"scheme": "euler", "dt": 0.05},
+            "output": {"path": str(path), "progress_every_s": 0.5, "checkpoint_every_s": 0}, "seed": 1}
+
+
+def test_a_long_euler_segment_pauses_without_changing_its_trajectory(tmp_path, monkeypatch):
+    """Segments of 2·10⁴ steps paused every 700 steps run (quota lowered for the test; FFT hand-offs between the
+    pauses: the quota counts down across them): the run is bit for bit the run whose segments never pause, and
+    the watcher was asked at every pause, with the steps done so far."""
+    from epframework.engine import timed
+
+    asked = []
+    watch = Simulation._watch_avalanche
+
+    def counting(self, events, active, what="events"):
+        asked.append((events, what))
+        return watch(self, events, active, what)
+
+    monkeypatch.setattr(Simulation, "_watch_avalanche", counting)
+    monkeypatch.setattr(timed, "pause_quota", lambda n: 700)
+    paused = tmp_path / "paused.h5"
+    Simulation(validate_scene(_rate_euler(paused, 10.0))).run()
+    assert len(asked) >= 2 * (20000 // 700 - 1) and {w for _, w in asked} == {"steps"}
+    assert all(0 < e < 20000 for e, _ in asked)
+    monkeypatch.setattr(timed, "pause_quota", lambda n: 10**12)
+    whole = tmp_path / "whole.h5"
+    n = len(asked)
+    Simulation(validate_scene(_rate_euler(whole, 10.0))).run()
+    assert len(asked) == n  # no pause
+    assert_identical(paused, whole)
+
+
+@pytest.mark.slow
+def test_sigterm_inside_a_long_euler_segment_through_the_cli(tmp_path):
+    """Under Euler, a strain-rate segment of 5·10⁵ steps (seconds): the progress output reports it running
+    (steps so far, active sites), SIGTERM then stops the run within the segment (exit 143, the segment given up
+    and its load kept in the checkpoint), and the resume through `ep run` is identical to the run never stopped."""
+    ref = tmp_path / "ref.h5"
+    data = _rate_euler(ref, 250.0)
+    Simulation(validate_scene(data)).run()
+    scene = tmp_path / "scene.yaml"
+    scene.write_text(yaml.safe_dump(data))
+    out = tmp_path / "r.h5"
+    p = subprocess.Popen(ep_cmd("run", scene, "-o", out), env=cli_env(), stderr=subprocess.PIPE, text=True)
+    running = None
+    lines = []
+    assert p.stderr is not None
+    for line in p.stderr:
+        lines.append(line)
+        if "still running" in line and "steps so far" in line:
+            running = int(line.split("segment ")[1].split()[0])
+            break
+    assert running is not None, "".join(lines)
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 143, err
+    assert "continue with: ep run --resume" in err and "Traceback" not in err
+    assert checkpoint_avalanches(out) == running  # stopped inside it: the segment reported is not counted
+    with h5py.File(out) as f:
+        assert json.loads(f["checkpoint"].attrs["pending_load"])["type"] == "TimedLoad"
+    r = subprocess.run(ep_cmd("run", "--resume", out, "-q"), env=cli_env(), capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert_identical(out, ref)
+
+
 # --------------------------------------------------------------------------- limits
 def _one_line(exc):
     msg = str(exc.value)

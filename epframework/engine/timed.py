@@ -45,6 +45,7 @@ from .slots import (
     E_FFT_STEPS,
     E_INTS,
     E_LOADED,
+    E_QUOTA,
     E_SIZE,
     E_TOUCHED,
     K_ACC,
@@ -59,6 +60,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from .lattice import LatticeRule
 
 ARRESTED, LIMIT = 3, 4
+DRIVE_PAUSED = 4  # the drive loop's status after its quota of steps (engine/schemes/euler_template.py)
 
 
 @dataclass
@@ -110,13 +112,20 @@ class Segment:
 
 
 def drive_segment(loop: Any, buf: Any, rule: Any, state: Any, op: Any, load: TimedLoad, dt: float, rng: Any,
-                  ints: np.ndarray, acc: np.ndarray) -> Segment:
+                  ints: np.ndarray, acc: np.ndarray, watch: Any = None) -> Segment:
     """Run one segment of the time-stepped family's ``drive`` loop (``round(duration/dt)`` steps at the load's
     strain rate) with the work buffers of ``buf`` (an :class:`EulerScheme`'s, or any object with the same
     attributes) and the random stream ``rng``; ``ints`` (``E_INTS`` int64) and ``acc`` (``E_ACC`` float64) are
     the loop's counters (named slots: :mod:`epframework.engine.slots`). Every buffer is rebuilt from the state,
     so a resumed segment is the same. Returns what the segment did. The one place that calls the loop with its
-    positional arguments, for :class:`TimedEuler` and the preparation by flow."""
+    positional arguments, for :class:`TimedEuler` and the preparation by flow.
+
+    ``watch(steps, active)`` (a run's stop watcher, or None): a segment at a nonzero rate longer than
+    :func:`pause_quota` steps returns to Python every so many steps not skipped (the loop goes on exactly
+    where it paused, so the trajectory is the same) and asks it; True gives the segment up: the state
+    (stress, plastic strain, active flags, thresholds, the random stream), copied as the segment started,
+    is put back and :class:`AvalancheStopped` raised, for the run to checkpoint with the segment's load
+    still to do."""
     p = rule.params
     sigma, eps, active, thr_arr = state["sigma"], state["eps"], state["active"], state["threshold"]
     thr = compared_threshold(rule, state)  # as the avalanche scheme: a scalar threshold when uniform
@@ -130,16 +139,41 @@ def drive_segment(loop: Any, buf: Any, rule: Any, state: Any, op: Any, load: Tim
     acc[:] = 0.0
     inc = float(load.rate) * dt
 
+    quota = pause_quota(sigma.size)
+    kept = None
+    if watch is not None and nsteps > quota and inc != 0.0:  # may pause (at zero rate the loop runs the
+        # segment in one avalanche call): what giving it up puts back
+        names = ["sigma", "eps", "active", "threshold"] + (["threshold_minus"] if lo is not thr_arr else [])
+        kept = [(state[k], state[k].copy()) for k in names] + [(rng, rng.copy())]
+        ints[E_QUOTA] = quota
+    else:
+        ints[E_QUOTA] = nsteps + 1  # never pauses
+
     def call(entry):
         return loop(sigma, thr, thr_arr, lo, active, eps, buf.deps, buf.alist, buf.aold, buf.amt, buf.cand,
                     buf.touched, buf.tflag, buf.kick_i, buf.kick_a, op.greal3, dt, p["onset"], p["offset"],
                     p["relax"], p["renew"], rng, buf.fft_threshold, inc, nsteps, entry, ints, acc)
 
-    status = run_with_fft(call, op, sigma, buf.deps, lambda: buf.alist[: ints[E_ACTIVE]],
-                          euler_credit(eps, buf.deps, acc))
+    credit = euler_credit(eps, buf.deps, acc)
+    while True:
+        status = run_with_fft(call, op, sigma, buf.deps, lambda: buf.alist[: ints[E_ACTIVE]], credit)
+        if status != DRIVE_PAUSED:
+            break
+        if kept is not None and watch(int(ints[E_DONE]), int(ints[E_ACTIVE])):
+            buf.tflag[buf.touched[: int(ints[E_TOUCHED])]] = 0
+            for a, b in kept:
+                np.copyto(a, b)
+            raise AvalancheStopped(int(ints[E_DONE]), int(ints[E_ACTIVE]))
+        ints[E_QUOTA] = quota
     buf.tflag[buf.touched[: int(ints[E_TOUCHED])]] = 0
     return Segment(status=int(status), steps=int(ints[E_DONE]), touched=int(ints[E_TOUCHED]), size=float(acc[E_SIZE]),
                    loaded=float(acc[E_LOADED]), columns=int(ints[E_COLUMNS]), fft_steps=int(ints[E_FFT_STEPS]))
+
+
+def pause_quota(n: int) -> int:
+    """Steps (not skipped) between two returns of a long segment to Python: about 2^24 site updates (a few
+    ms to some tens of ms), at least 16."""
+    return max(16, (1 << 24) // max(1, int(n)))
 
 
 class TimedEuler(TimedScheme):
@@ -157,11 +191,15 @@ class TimedEuler(TimedScheme):
         self.dt = base.dt
         self.ints = np.zeros(E_INTS, dtype=np.int64)
         self.acc = np.zeros(E_ACC, dtype=np.float64)
+        watch = getattr(ctx, "watch", None)  # a run's stop watcher: a long segment pauses to ask it
+        self.watch = None if watch is None else (lambda steps, active: watch(steps, active, "steps"))
 
     def run(self, rule, state, op, load):
-        """Integrate one segment of ``round(duration/dt)`` steps at the load's strain rate and return its Event."""
+        """Integrate one segment of ``round(duration/dt)`` steps at the load's strain rate and return its Event
+        (a long segment under strain is given up at a stop request: :func:`drive_segment`)."""
         b = self.base
-        seg = drive_segment(rule.loop.drive, b, rule, state, op, load, self.dt, rule.rng, self.ints, self.acc)
+        seg = drive_segment(rule.loop.drive, b, rule, state, op, load, self.dt, rule.rng, self.ints, self.acc,
+                            watch=self.watch)
         b.columns += seg.columns
         b.fft_steps += seg.fft_steps
         c = state.counters

@@ -19,6 +19,7 @@ from epframework.engine.slots import (
     E_DONE,
     E_FFT_STEPS,
     E_LOADED,
+    E_QUOTA,
     E_SIZE,
     E_STEPS,
     E_TOUCHED,
@@ -301,13 +302,21 @@ def drive(sigma, thr, thr_arr, lo, active, eps, deps, alist, aold, amt, cand, to
     arrested (status 3), for nothing changes any more — unless the onset is offered to every site
     (``ONSET_EVERY_SITE``: a rate below threshold), which never arrests and is never skipped ahead.
 
-    ints: the avalanche's slots, E_DONE (steps done in this segment) and E_CALL_STEPS (the step limit of the
-    current avalanche call); acc: E_SIZE (plastic strain), E_LOADED (loaded strain) (engine/slots.py).
-    Returns 2 (segment done), 1 (propagate by FFT, then re-enter with entry = 1) or 3 (arrested).
+    ints: the avalanche's slots, E_DONE (steps done in this segment), E_CALL_STEPS (the step limit of the
+    current avalanche call) and E_QUOTA (avalanche calls left before a pause, counted down across FFT
+    re-entries); acc: E_SIZE (plastic strain), E_LOADED (loaded strain) (engine/slots.py). Returns 2 (segment
+    done), 1 (propagate by FFT, then re-enter with entry = 1), 3 (arrested) or 4 (paused: the quota is used up,
+    between two steps; with E_QUOTA refilled and re-entered with entry = 0 it goes on as if it had not
+    returned, so a caller can look at a stop request meanwhile).
     """
     done = ints[E_DONE]
     one = sigma.dtype.type(inc)
     while done < nsteps:
+        if entry != 1:  # (the re-entry after an FFT finishes the step it left)
+            if ints[E_QUOTA] <= 0:
+                ints[E_DONE] = done
+                return 4
+            ints[E_QUOTA] -= 1
         if entry == 1:
             e = 1
         else:
