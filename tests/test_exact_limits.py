@@ -123,13 +123,12 @@ def _creep(path, sample_time):
             "output": {"path": str(path), "progress_every_s": 0.5, "checkpoint_every_s": 0}, "seed": 1}
 
 
-@pytest.mark.slow
-def test_sigterm_inside_a_long_segment_through_the_cli(tmp_path):
-    """A segment of imposed stress lasting seconds: the progress output reports it running (events,
-    active sites), SIGTERM then stops the run before the segment ends (the checkpoint counts no
-    segment finished after the one reported), exit 143, and the resume through `ep run` is identical."""
+def _sigterm_inside_a_segment(tmp_path, data, unit):
+    """Run ``data`` uninterrupted, then through `ep run` with SIGTERM sent once the heartbeat reports a segment
+    running (``unit`` so far: events or steps): exit 143 with the resume command, that segment not counted (given
+    up, its load kept as ``pending_load``), and the resume through `ep run` identical to the uninterrupted run."""
     ref = tmp_path / "ref.h5"
-    data = _creep(ref, 12.0)
+    data["output"]["path"] = str(ref)
     Simulation(validate_scene(data)).run()
     scene = tmp_path / "scene.yaml"
     scene.write_text(yaml.safe_dump(data))
@@ -140,7 +139,7 @@ def test_sigterm_inside_a_long_segment_through_the_cli(tmp_path):
     assert p.stderr is not None
     for line in p.stderr:
         lines.append(line)
-        if "still running" in line and "events so far" in line:
+        if "still running" in line and f"{unit} so far" in line:
             running = int(line.split("segment ")[1].split()[0])  # the segment reported running (by that name)
             break
     assert running is not None, "".join(lines)
@@ -154,6 +153,14 @@ def test_sigterm_inside_a_long_segment_through_the_cli(tmp_path):
     r = subprocess.run(ep_cmd("run", "--resume", out, "-q"), env=cli_env(), capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert_identical(out, ref)
+
+
+@pytest.mark.slow
+def test_sigterm_inside_a_long_segment_through_the_cli(tmp_path):
+    """A segment of imposed stress lasting seconds: the progress output reports it running (events,
+    active sites), SIGTERM then stops the run before the segment ends (the checkpoint counts no
+    segment finished after the one reported), exit 143, and the resume through `ep run` is identical."""
+    _sigterm_inside_a_segment(tmp_path, _creep(tmp_path / "ref.h5", 12.0), "events")
 
 
 def _rate_euler(path, sample_strain):
@@ -199,32 +206,7 @@ def test_sigterm_inside_a_long_euler_segment_through_the_cli(tmp_path):
     """Under Euler, a strain-rate segment of 5·10⁵ steps (seconds): the progress output reports it running
     (steps so far, active sites), SIGTERM then stops the run within the segment (exit 143, the segment given up
     and its load kept in the checkpoint), and the resume through `ep run` is identical to the run never stopped."""
-    ref = tmp_path / "ref.h5"
-    data = _rate_euler(ref, 250.0)
-    Simulation(validate_scene(data)).run()
-    scene = tmp_path / "scene.yaml"
-    scene.write_text(yaml.safe_dump(data))
-    out = tmp_path / "r.h5"
-    p = subprocess.Popen(ep_cmd("run", scene, "-o", out), env=cli_env(), stderr=subprocess.PIPE, text=True)
-    running = None
-    lines = []
-    assert p.stderr is not None
-    for line in p.stderr:
-        lines.append(line)
-        if "still running" in line and "steps so far" in line:
-            running = int(line.split("segment ")[1].split()[0])
-            break
-    assert running is not None, "".join(lines)
-    p.send_signal(signal.SIGTERM)
-    _, err = p.communicate(timeout=120)
-    assert p.returncode == 143, err
-    assert "continue with: ep run --resume" in err and "Traceback" not in err
-    assert checkpoint_avalanches(out) == running  # stopped inside it: the segment reported is not counted
-    with h5py.File(out) as f:
-        assert json.loads(f["checkpoint"].attrs["pending_load"])["type"] == "TimedLoad"
-    r = subprocess.run(ep_cmd("run", "--resume", out, "-q"), env=cli_env(), capture_output=True, text=True)
-    assert r.returncode == 0, r.stderr
-    assert_identical(out, ref)
+    _sigterm_inside_a_segment(tmp_path, _rate_euler(tmp_path / "ref.h5", 250.0), "steps")
 
 
 # --------------------------------------------------------------------------- limits
