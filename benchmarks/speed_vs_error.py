@@ -304,6 +304,38 @@ def local_scale_section(b):
     return lines
 
 
+def _short(name: str) -> str:
+    """A function's name in the profile table: the module path of the engine dropped, a generated loop named by
+    its template."""
+    import re
+
+    name = re.sub(r"^_ep_(\w+?)_template_[0-9a-f]+\.", r"\1 loop: ", name)
+    name = name.replace("epframework.engine.", "").replace("libscipy_openblas", "LAPACK (openblas)")
+    return re.sub(r"(-[0-9a-f]{8})?\.so[.0-9]*$|\.cpython-311-x86_64-linux-gnu\.so$", "", name)
+
+
+def profile_section(p):
+    """Where the compiled loops spend their time (benchmarks/profile_loop.py)."""
+    lines = ["", "### Where the time goes, sampled", "",
+             "From `python benchmarks/profile_loop.py` (benchmarks/results/profile_loop.json): load + relax of M "
+             "avalanches sampled by Linux `perf` (999 Hz, CPU time of the process; the 2-core machine shared with a "
+             "campaign), each sample attributed to the compiled function whose code holds it (what numba inlined "
+             "into a function counts as that function) or to the library it fell in: LAPACK (the block spectra), "
+             "libpython (the Python around the loops), `NRT_incref`/`NRT_decref` (numba's reference counts of arrays). "
+             "The state is a campaign's steady state where one is named, else a run after a transient to strain 0.5. "
+             "Shares of at least 2 %:", "",
+             "| scheme | system | L | state | M | ms/aval | S | samples | shares |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in p["rows"]:
+        top = ", ".join(f"{_short(k)} {100 * v:.0f}%" for k, v in r["shares"].items() if v >= 0.02)
+        state = Path(r["state"]).name if r["state"] else "transient"
+        lines.append(f"| {r['scheme']} | {r['dim']}D | {r['L']} | {state} | {r['avalanches']} | "
+                     f"{r['us_per_avalanche'] / 1e3:.3g} | {r['plastic_strain_per_avalanche']:.1f} | {r['samples']} | "
+                     f"{top} |")
+    if p.get("notes"):
+        lines += ["", p["notes"]]
+    return lines
+
+
 def event_section(b):
     """The event-driven scheme against the frozen loop of a column pass then a scan, per failure."""
     rows = [r for r in b["rows"] if r["rule"] == "event_driven" and "engine_us_per_failure" in r]
@@ -331,7 +363,7 @@ def event_section(b):
     return lines
 
 
-def render(res, bench=None, bench_exact=None, bench_scale=None, bench_event=None):
+def render(res, bench=None, bench_exact=None, bench_scale=None, bench_event=None, profile=None):
     rows, limits = analyse(res)
     best = choose_dt(rows)
     lines = ["# Performance", "",
@@ -371,6 +403,8 @@ def render(res, bench=None, bench_exact=None, bench_scale=None, bench_event=None
         lines += exact_bench_section(bench_exact)
     if bench_scale:
         lines += local_scale_section(bench_scale)
+    if profile:
+        lines += profile_section(profile)
     if bench_event:
         lines += event_section(bench_event)
     lines += ["", "### The dt → 0 limit", "",
@@ -480,7 +514,9 @@ def main():
     bench_scale = json.loads(spath.read_text()) if spath.exists() else None
     vpath = RESULTS / "bench_engine_event.json"
     bench_event = json.loads(vpath.read_text()) if vpath.exists() else None
-    text, best = render(res, bench, bench_exact, bench_scale, bench_event)
+    ppath = RESULTS / "profile_loop.json"
+    profile = json.loads(ppath.read_text()) if ppath.exists() else None
+    text, best = render(res, bench, bench_exact, bench_scale, bench_event, profile)
     DOC.write_text(text)
     print(f"wrote {DOC}; chosen dt: {best['dt'] if best else None}")
 

@@ -24,7 +24,7 @@ def test_the_committed_results_render_the_committed_page():
         return json.loads(p.read_text()) if p.exists() else None
 
     text, _ = sve.render(load("speed_vs_error.json"), load("bench.json"), load("bench_exact.json"),
-                         load("bench_scale.json"), load("bench_engine_event.json"))
+                         load("bench_scale.json"), load("bench_engine_event.json"), load("profile_loop.json"))
     page = (ROOT / "docs" / "performance.md").read_text()
     assert text == page, "docs/performance.md differs from its render: run python benchmarks/speed_vs_error.py --render"
 
@@ -39,3 +39,13 @@ def test_every_row_of_the_scale_breakdown_adds_up():
         x, ms = r["local"]["breakdown"], r["local"]["ms_per_aval"]
         assert min(x["trees_ms_per_aval"], x["columns_ms_per_aval"], x["rest_ms_per_aval"]) > 0.0, r["L"]
         assert abs(x["trees_ms_per_aval"] + x["columns_ms_per_aval"] + x["rest_ms_per_aval"] - ms) < 1e-9 * ms
+
+
+def test_every_profile_row_is_a_whole_sample():
+    """Each sampled profile's shares are fractions of its samples that add up to one, from a non-empty window."""
+    rows = json.loads((ROOT / "benchmarks" / "results" / "profile_loop.json").read_text())["rows"]
+    assert rows
+    for r in rows:
+        assert r["samples"] > 100, r["scheme"]
+        assert abs(sum(r["shares"].values()) - 1.0) < 1e-9, r["scheme"]
+        assert all(0.0 < v <= 1.0 for v in r["shares"].values())
