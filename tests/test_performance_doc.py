@@ -49,3 +49,16 @@ def test_every_profile_row_is_a_whole_sample():
         assert r["samples"] > 100, r["scheme"]
         assert abs(sum(r["shares"].values()) - 1.0) < 1e-9, r["scheme"]
         assert all(0.0 < v <= 1.0 for v in r["shares"].values())
+
+
+def test_the_profiler_names_numbas_functions():
+    """benchmarks/profile_loop.py reads numba's mangled names back into dotted paths (what its table shows)."""
+    spec = importlib.util.spec_from_file_location("profile_loop", ROOT / "benchmarks" / "profile_loop.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    name = ("_ZN11epframework6engine5local11add_columnsB4v224B40c8tJTIeFIjxB2IKSgI4CrvSCKg1MMfAwK4LIaQIAE5ArrayIdLi1E1C7"
+            "mutable7alignedE")
+    assert mod.demangle(name) == "epframework.engine.local.add_columns"
+    assert mod.demangle("_ZN7cpython11epframework6engine5exact9sync_passB3v1E") == "cpython.epframework.engine.exact.sync_pass"
+    assert mod.demangle("NRT_incref") == "NRT_incref"
+    assert _module()._short("_ep_local_template_a41a972c041a72a0bb4e.avalanche") == "local loop: avalanche"
