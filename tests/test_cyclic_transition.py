@@ -97,6 +97,40 @@ def test_censoring_lowers_the_crossing():
     assert res["critical_by_cap"]["300"]["16"] == pytest.approx(0.875)
 
 
+def test_the_grid_interval_of_a_crossing():
+    assert mod.bracket_width([0.78, 0.79, 0.795, 0.8], 0.7975) == pytest.approx(0.005)
+    assert mod.bracket_width([0.78, 0.79, 0.8], 0.79) == 0.0  # on a grid point
+    assert mod.bracket_width([0.78, 0.79], 0.9) == 0.0  # outside the grid
+    assert math.isnan(mod.bracket_width([0.78, 0.79], float("nan")))
+    v = {"amplitudes": [0.79, 0.795], "gamma_c": 0.7925, "boot_std": 0.0}
+    assert mod.crossing_error(v) == pytest.approx(0.005 / math.sqrt(12))  # the grid alone bounds it
+    v["boot_std"] = 0.01
+    assert mod.crossing_error(v) == 0.01  # the bootstrap's spread is larger
+
+
+def test_the_finite_size_fit_recovers_a_known_power_law():
+    """Crossings on γc(L) = 0.79 + 0.9 L^(−1.1) exactly, with errors of 0.001: the fit returns the three
+    parameters and χ² ≈ 0; perturbed by one error at one size, χ² grows and γ∞ moves by less than its error."""
+    Ls = [16, 32, 64, 128, 256]
+
+    def crit(shift=0.0):
+        out = {}
+        for L in Ls:
+            g = 0.79 + 0.9 * L ** -1.1 + (shift if L == 64 else 0.0)
+            out[L] = {"gamma_c": g, "boot_std": 0.001, "amplitudes": [g - 0.0005, g + 0.0005]}
+        return out
+
+    f = mod.finite_size_fit(crit())
+    assert f["fitted"] and f["sizes"] == Ls
+    assert f["gamma_inf"] == pytest.approx(0.79, abs=1e-6)
+    assert f["b"] == pytest.approx(1.1, abs=1e-4) and f["a"] == pytest.approx(0.9, abs=1e-4)
+    assert f["chi2_dof"] < 1e-8
+    g = mod.finite_size_fit(crit(0.001))
+    assert g["chi2_dof"] > 0.05 and abs(g["gamma_inf"] - 0.79) < g["gamma_inf_err"]
+    few = mod.finite_size_fit({L: v for L, v in crit().items() if L < 128})
+    assert few["fitted"] is False  # three sizes, three parameters: no fit
+
+
 def test_the_committed_records_regenerate_the_committed_table():
     records = mod.load_records()
     assert len(records) >= 2 * 4 * 5, "the campaign's records are committed under docs/figures/records/"

@@ -218,6 +218,55 @@ def critical_amplitude(records: list[dict[str, Any]], cap: int | None = None, n_
     return out
 
 
+def bracket_width(amps: list[float], gc: float) -> float:
+    """The width of the grid interval ``[a_k, a_{k+1}]`` that holds the crossing ``gc`` (0 on a grid point or
+    outside the grid, NaN for a NaN crossing)."""
+    if not math.isfinite(gc):
+        return float("nan")
+    for lo, hi in zip(amps, amps[1:], strict=False):
+        if lo < gc < hi:
+            return float(hi - lo)
+    return 0.0
+
+
+def crossing_error(v: dict[str, Any]) -> float:
+    """The error of one size's crossing for the finite-size fit: the larger of the bootstrap's standard
+    deviation and the grid's resolution. A crossing that every resample puts in the same grid interval (all runs
+    on one side at each of its two amplitudes) has a bootstrap spread of 0 but is only known to lie in that
+    interval, of width h: uniform there, a standard deviation h/√12."""
+    h = bracket_width(v["amplitudes"], v["gamma_c"])
+    boot = v["boot_std"] if math.isfinite(v["boot_std"]) else 0.0
+    return float(max(boot, h / math.sqrt(12.0)))
+
+
+def finite_size_fit(crit: dict[int, dict[str, Any]]) -> dict[str, Any]:
+    """Weighted least squares of ``γc(L) = γ∞ + a L^(−b)`` over the sizes (errors :func:`crossing_error`):
+    the parameters with their errors (the covariance scaled by the reduced χ² where it exceeds 1), χ²/dof, and
+    the sizes. None of the three is fixed; with fewer than four sizes no fit is made."""
+    from scipy.optimize import curve_fit
+
+    Ls = np.array(sorted(int(L) for L in crit), dtype=float)
+    y = np.array([crit[int(L)]["gamma_c"] for L in Ls])
+    e = np.array([crossing_error(crit[int(L)]) for L in Ls])
+    ok = np.isfinite(y) & (e > 0)
+    Ls, y, e = Ls[ok], y[ok], e[ok]
+    if Ls.size < 4:
+        return {"sizes": [int(L) for L in Ls], "fitted": False}
+
+    def model(L, g, a, b):
+        return g + a * L ** (-b)
+
+    p, cov = curve_fit(model, Ls, y, p0=(float(y[-1]), float((y[0] - y[-1]) * Ls[0]), 1.0), sigma=e,
+                       absolute_sigma=True, maxfev=20000)
+    dof = Ls.size - 3
+    chi2 = float(np.sum(((y - model(Ls, *p)) / e) ** 2) / dof) if dof > 0 else float("nan")
+    cov = cov * max(chi2, 1.0) if math.isfinite(chi2) else cov
+    err = np.sqrt(np.diag(cov))
+    return {"sizes": [int(L) for L in Ls], "fitted": True, "gamma_inf": float(p[0]), "gamma_inf_err": float(err[0]),
+            "a": float(p[1]), "a_err": float(err[1]), "b": float(p[2]), "b_err": float(err[2]), "chi2_dof": chi2,
+            "errors": [float(x) for x in e]}
+
+
 def analyse(records: list[dict[str, Any]], caps: tuple[int, ...] = (50, 100, 200)) -> dict[str, Any]:
     """Everything the table, the figure and the JSON need: per-cell numbers, the crossing per L at the cycle
     cap run and, censoring the same runs at fewer cycles, at each of ``caps`` (how the estimate moves with the
@@ -230,7 +279,7 @@ def analyse(records: list[dict[str, Any]], caps: tuple[int, ...] = (50, 100, 200
     by_cap[str(cap_run)] = {str(L): v["gamma_c"] for L, v in crit.items()}
     return {"cycle_cap": cap_run, "runs": len(records), "last_cycles": LAST, "n_boot": N_BOOT,
             "cells": {str(L): rows for L, rows in cells.items()}, "critical": {str(L): v for L, v in crit.items()},
-            "critical_by_cap": by_cap,
+            "critical_by_cap": by_cap, "fit": finite_size_fit(crit),
             "wall_s": {str(L): float(np.nansum([np.nan if r["wall_s"] is None else r["wall_s"] for r in records
                                                  if r["L"] == L])) for L in cells}}
 
@@ -267,6 +316,15 @@ def table(res: dict[str, Any]) -> str:
         lines.append(f"| {L} | {v['runs']} | {fmt(v['gamma_c'], 3)} | {fmt(v['boot_std'], 3)} | "
                      f"[{fmt(v['boot_p16'], 3)}, {fmt(v['boot_p84'], 3)}] | {v['boot_unbracketed']:.3f} | {other} | "
                      f"{res['wall_s'][L] / 60:.1f} min |")
+    f = res.get("fit", {})
+    if f.get("fitted"):
+        lines += ["", f"Finite-size fit γc(L) = γ∞ + a L^(−b) over L = {f['sizes'][0]}…{f['sizes'][-1]} (weighted least "
+                  "squares; each crossing's error is the larger of its bootstrap spread and h/√12, h the width of the "
+                  "grid interval holding it, which is all that bounds it where every run on each side agrees: "
+                  + ", ".join(f"{e:.4f}" for e in f["errors"]) + "): "
+                  f"γ∞ = {f['gamma_inf']:.4f} ± {f['gamma_inf_err']:.4f}, b = {f['b']:.2f} ± {f['b_err']:.2f}, "
+                  f"a = {f['a']:.3g} ± {f['a_err']:.2g}, χ²/dof = {f['chi2_dof']:.2f} "
+                  f"({len(f['sizes']) - 3} degrees of freedom)."]
     return "\n".join(lines)
 
 
@@ -286,7 +344,7 @@ def figure(res: dict[str, Any], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
+    fig, (ax1, ax2, ax3) = plt.subplots(1, 3, figsize=(15, 4))
     for L, rows in res["cells"].items():
         a = np.array([c["amplitude"] for c in rows])
         f = np.array([c["fraction"] for c in rows])
@@ -311,6 +369,21 @@ def figure(res: dict[str, Any], path: Path) -> None:
     ax2.set_xlabel("strain amplitude γmax")
     ax2.set_ylabel("cycles to absorption (absorbed runs)")
     ax2.legend(fontsize=8)
+    fit = res.get("fit", {})
+    Ls = [int(L) for L in res["critical"]]
+    gcs = [res["critical"][str(L)]["gamma_c"] for L in Ls]
+    errs = [crossing_error(res["critical"][str(L)]) for L in Ls]
+    ax3.errorbar(Ls, gcs, yerr=errs, marker="o", ls="none", capsize=3, color="k", label="crossing of 1/2")
+    if fit.get("fitted"):
+        xs = np.geomspace(min(Ls), 4 * max(Ls), 100)
+        ax3.plot(xs, fit["gamma_inf"] + fit["a"] * xs ** (-fit["b"]), color="C3",
+                 label=f"γ∞ + a L^(−b): γ∞ = {fit['gamma_inf']:.3f} ± {fit['gamma_inf_err']:.3f}, b = {fit['b']:.2f} ± "
+                       f"{fit['b_err']:.2f}")
+        ax3.axhline(fit["gamma_inf"], color="C3", ls=":", lw=1)
+    ax3.set_xscale("log", base=2)
+    ax3.set_xlabel("L")
+    ax3.set_ylabel("γc(L)")
+    ax3.legend(fontsize=8)
     fig.suptitle("2D Picard, athermal quasistatic cyclic shear: absorbing states")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
