@@ -54,11 +54,10 @@ def strict(obj: Any) -> Any:
 
 
 def amp(a: float) -> str:
-    """An amplitude with two decimals, three where the grid is finer (0.785)."""
-    return f"{a:.2f}" if abs(round(a, 2) - a) < 1e-12 else f"{a:.3f}"
+    """An amplitude with two decimals, more where the grid is finer (0.785, 0.7925)."""
+    return f"{a:.2f}" if abs(round(a, 2) - a) < 1e-12 else f"{a:g}"
 
 
-# ---- records ---------------------------------------------------------------------------------------------
 def record_from_run(path: Path) -> dict[str, Any]:
     """The compact record of one run file: scene parameters, cycle cap, whether and when it absorbed, and the
     sites that yielded in each of its last :data:`LAST` cycles."""
