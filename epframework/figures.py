@@ -225,7 +225,11 @@ def fss_figure_object(table: dict[str, Any], title: str | None = None) -> Any:
             if min(seeds, default=1) >= 2 else "single seed: no error bars on P(x) and P(S)")
     from .steady import table_warning
 
-    warning = table_warning(table)  # one line in red under the title when a size is not in its steady state
+    warning = table_warning(table)  # in red under the title when a size is not in its steady state
+    if warning:  # wrapped to the figure's width (about 11 characters of 9 pt per inch)
+        import textwrap
+
+        warning = "\n".join(textwrap.wrap(warning, width=max(40, int(11 * fig.get_size_inches()[0]))))
     head = f"{title}\n({note})" if title else note
     fig.suptitle(head + (f"\n{warning}" if warning else ""), fontsize=11 if not warning else 9,
                  color="black" if not warning else "darkred")

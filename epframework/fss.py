@@ -21,6 +21,9 @@ Definitions (per run, from the stored histogram and series):
 - ``xmin_drift``: (mean of the last 3 − mean of the first 3 of 10 blocks of ``x_min``) / ``<x_min>``;
   per size ``xmin_drift_max`` and ``xmin_seed_chi2``, the reduced χ² of the seeds' ``<x_min>`` about
   their mean: values ≫ 1 say the seeds disagree beyond their error bars (transient not over);
+- ``xmin_halves_z``, ``stress_halves_z``: the difference between the two halves of a run's measurement of
+  ``x_min`` and of the stress, in errors (:func:`epframework.steady.halves_z`); per size the largest over
+  seeds, ``xmin_halves_z_max`` and ``stress_halves_z_max`` (``ep fss`` warns above 3);
 - ``theta_w`` (with ``theta_w_err``, ``theta_w_window``, ``theta_w_x_c``, ``theta_w_chi2`` and the whole
   table ``theta_w_windows``): θ of the seeds' pooled ``P(x)`` (errors ``P_err``) from the widest window above the plateau
   crossover that a straight line fits (:func:`epframework.analysis.theta_windows`); the error of each
@@ -120,8 +123,10 @@ def run_record(path: str | Path) -> dict[str, Any]:
         counters = json.loads(f["checkpoint"].attrs["counters"]) if "checkpoint" in f else {}
         stress = float("nan"), float("nan")  # the flow stress: mean stress after the measured avalanches
         sig = np.asarray(fss_inputs(groups, classes).get(FSS_STRESS, ()), dtype=np.float64)
+        stress_z = float("nan")
         if sig.size:
             stress = float(sig.mean()), block_sem(sig)
+            stress_z = halves_z(sig)
     shape = json.loads(scene)["lattice"]["shape"]
     # sites whose plastic strain is still exactly zero at the end: they never yielded, so the run has not
     # forgotten its initial state there (plastic strain that stays in bands of the kernel's soft
@@ -135,7 +140,7 @@ def run_record(path: str | Path) -> dict[str, Any]:
             "avalanches": int(x.size), "xmin": float(x.mean()), "xmin_err": block_sem(x), "xmin_drift": drift,
             "never_yielded": never, "plane_share": planes, "observables": obs,
             "never_yielded_since": "start" if prepared is None else "preparation", "xmin_halves_z": halves_z(x),
-            "stress_mean": stress[0], "stress_err": stress[1],
+            "stress_mean": stress[0], "stress_err": stress[1], "stress_halves_z": stress_z,
             "eps_cv": float(np.std(eps) / np.mean(eps)) if eps is not None and eps.size and np.mean(eps) > 0
             else float("nan"),
             "strain": float(counters.get("strain", np.nan)), "prepare_strain": counters.get("prepare_strain"),
@@ -213,8 +218,11 @@ def read_record(path: str | Path) -> dict[str, Any]:
             raise ValueError(f"xmin {r['xmin']!r} is not a finite positive number")
         if not (math.isfinite(out["xmin_err"]) and out["xmin_err"] >= 0):
             raise ValueError(f"xmin_err {r['xmin_err']!r} is not a finite number ≥ 0")
-        z = r.get("xmin_halves_z")  # records written before the steady-state checks lack it
-        out["xmin_halves_z"] = float("nan") if z is None else float(z)
+        for k in ("xmin_halves_z", "stress_halves_z"):  # records written before these checks lack them
+            z = r.get(k)
+            if z is not None and (isinstance(z, bool) or not isinstance(z, (int, float))):
+                raise ValueError(f"{k} {z!r} is not a number")
+            out[k] = float("nan") if z is None else float(z)
         out["never_yielded_since"] = str(r.get("never_yielded_since", "start"))
         shape, seed = scene["lattice"]["shape"], scene["seed"]
         if not (isinstance(shape, list) and shape and all(type(n) is int and n > 0 for n in shape)):
@@ -264,7 +272,8 @@ def run_metrics(run: str | Path | dict[str, Any], p0_window: tuple[float, float]
             "N": int(np.prod(shape)), "seed": scene["seed"], "xmin_drift": rec["xmin_drift"],
             "never_yielded": rec["never_yielded"], "plane_share": rec["plane_share"],
             "never_yielded_since": rec.get("never_yielded_since", "start"),
-            "xmin_halves_z": rec.get("xmin_halves_z", float("nan")), "avalanches": rec["avalanches"], "xmin": xm, "xmin_err": rec["xmin_err"], "P0": p0, "P0_err": p0e,
+            "xmin_halves_z": rec.get("xmin_halves_z", float("nan")),
+            "stress_halves_z": rec.get("stress_halves_z", float("nan")), "avalanches": rec["avalanches"], "xmin": xm, "xmin_err": rec["xmin_err"], "P0": p0, "P0_err": p0e,
             "P_xmin": px, "P_xmin_err": pxe, "theta": theta, "theta_err": theta_err,
             "theta_range": [lo, hi], "x": centre.tolist(), "P": dens.tolist(),
             "S_mean": float(sizes.mean()) if sizes.size else float("nan"),
@@ -593,8 +602,9 @@ def _series_table(runs_in: list[Path | dict[str, Any]], **kw: Any) -> dict[str, 
         row["never_yielded_max"] = float(max(r["never_yielded"] for r in rs))
         row["never_yielded_since"] = "preparation" if all(r.get("never_yielded_since") == "preparation"
                                                           for r in rs) else "start"
-        zs = np.array([r.get("xmin_halves_z", np.nan) for r in rs], dtype=float)
-        row["xmin_halves_z_max"] = float(np.nanmax(zs)) if np.isfinite(zs).any() else float("nan")
+        for k in ("xmin_halves_z", "stress_halves_z"):  # the worst seed's drift between its halves
+            zs = np.array([r.get(k, np.nan) for r in rs], dtype=float)
+            row[k + "_max"] = float(np.nanmax(zs)) if np.isfinite(zs).any() else float("nan")
         shares = np.array([r.get("plane_share", np.nan) for r in rs])
         row["plane_share_max"] = float(np.nanmax(shares)) if np.isfinite(shares).any() else float("nan")
         if len(rs) >= 2:

@@ -127,12 +127,14 @@ def warning_line(c: dict[str, Any], where: str = "") -> str | None:
 
 def table_warning(table: dict[str, Any]) -> str | None:
     """One line for a sweep table (:func:`epframework.fss.sweep_table`): the sizes that fail a check, each with
-    what fails (the largest never-yielded fraction and drift over its seeds, the seeds' χ²)."""
+    what fails (the largest never-yielded fraction and drifts of ``<x_min>`` and of the stress between the halves
+    of a seed's measurement over its seeds, the seeds' χ²)."""
     parts = []
     for s in table.get("sizes", []):
         line = warning_line({"never_yielded": s.get("never_yielded_max", float("nan")),
                              "since": s.get("never_yielded_since", "start"),
                              "xmin_halves_z": s.get("xmin_halves_z_max", float("nan")),
+                             "stress_halves_z": s.get("stress_halves_z_max", float("nan")),
                              "xmin_seed_chi2": s.get("xmin_seed_chi2", float("nan")), "seeds": s.get("seeds", 0)})
         if line:
             what = line.split("steady state: ", 1)[1].split(" (lengthen", 1)[0]

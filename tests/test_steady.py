@@ -1,6 +1,7 @@
 """Steady state checked, not assumed: the one-line warning of ep show, ep fss, Result.summary, ep.fss and
 the FSS figure (epframework/steady.py), on a cold run with no transient and on a prepared run."""
 import json
+import math
 import warnings
 
 import numpy as np
@@ -104,3 +105,27 @@ def test_seeds_that_disagree_warn():
     assert line and "seeds' <x_min> disagree" in line and "p = " in line
     z = warning_line({"xmin_halves_z": 4.2, "stress_halves_z": 1.0})
     assert z and "<x_min> drifts" in z and "stress" not in z.split("drifts")[1].split("(")[0]
+
+
+def test_a_seed_whose_stress_drifts_makes_the_sweep_warn(runs, tmp_path):
+    """The stress halves of each seed reach the sweep table and its one-line warning, from run files and from
+    records alike (a record written before the check, without the field, does not warn)."""
+    prep_dir = runs["base"] / "prep"
+    t = sweep_table(prep_dir)
+    assert all(math.isfinite(s["stress_halves_z_max"]) for s in t["sizes"])
+    assert table_warning(t) is None
+    bad = {**t, "sizes": [{**t["sizes"][0], "stress_halves_z_max": 3.4}]}
+    w = table_warning(bad)
+    assert w and "the stress drifts between the halves of the measurement by 3.4 errors" in w
+    rec = tmp_path / "records"
+    CliRunner().invoke(main, ["fss", str(prep_dir), "--save-records", str(rec), "--json"])
+    files = sorted(rec.glob("*.run.json"))
+    r = json.loads(files[0].read_text())
+    assert math.isfinite(r["stress_halves_z"])
+    r["stress_halves_z"] = 5.0
+    files[0].write_text(json.dumps(r))
+    w = table_warning(sweep_table(rec))
+    assert w and "stress drifts" in w and "5.0 errors" in w
+    del r["stress_halves_z"]
+    files[0].write_text(json.dumps(r))
+    assert table_warning(sweep_table(rec)) is None
