@@ -8,6 +8,7 @@ of variants that are not in the engine, so that the numbers quoted for them can 
     python benchmarks/probe_local.py kmax RUN.h5 --L 1024 --avalanches 320 --kmax 8,16,24
                                                            # the local scheme's kmax from one steady state
     python benchmarks/probe_local.py overhead --L 16       # µs per avalanche of load + relax called from Python
+    python benchmarks/probe_local.py refcounts --L 16      # numba's reference-count calls in the compiled loops' IR
 
 CPU times (``time.process_time``), best of several repeats; nothing is written, the results are printed.
 """
@@ -238,7 +239,7 @@ def kmax(path: str, L: int, m: int, ks: list[int], chunks: int = 8) -> None:
             d.state[k][...] = a.reshape(d.state[k].shape)
         d.sim.rule.scheme.av.kmax = km
         d.step()
-        runs[km] = {"d": d, "t": 0.0, "n": 0, "pe": 0.0, "syncs0": d.sim.rule.scheme.av.counts["syncs"]}
+        runs[km] = {"d": d, "t": 0.0, "n": 0, "pe": 0.0, "c0": dict(d.sim.rule.scheme.av.counts)}
     for _ in range(chunks):  # interleaved, so that the machine's load falls on all alike
         for r in runs.values():
             e0 = float(r["d"].state["eps"].sum())
@@ -249,9 +250,54 @@ def kmax(path: str, L: int, m: int, ks: list[int], chunks: int = 8) -> None:
             r["n"] += m // chunks
             r["pe"] += float(r["d"].state["eps"].sum()) - e0
     for km, r in runs.items():
-        syncs = (r["d"].sim.rule.scheme.av.counts["syncs"] - r["syncs0"]) / r["n"]
+        c = r["d"].sim.rule.scheme.av.counts
+        per = {k: (c[k] - r["c0"][k]) / r["n"] for k in ("syncs", "columns", "nodes", "activations")}
         print(f"kmax {km}: {1e3 * r['t'] / r['n']:.2f} ms per avalanche, mean size {r['pe'] / r['n']:.1f}, "
-              f"{1e3 * r['t'] / r['pe']:.3f} ms per unit plastic strain, {syncs:.2f} syncs per avalanche")
+              f"{1e3 * r['t'] / r['pe']:.3f} ms per unit plastic strain; per avalanche {per['syncs']:.2f} syncs, "
+              f"{per['columns']:.1f} columns for {per['activations']:.1f} activations, {per['nodes']:.0f} boxes visited")
+
+
+def refcounts(L: int = 16) -> None:
+    """The reference-count calls (``NRT_incref``/``NRT_decref``) in the LLVM IR of each scheme's compiled avalanche
+    and of ``add_columns_scan``, and the IR blocks holding the most; compiled afresh (an empty numba cache), since
+    code loaded from the cache has no IR to read."""
+    import os
+    import re
+    import subprocess
+    import sys
+    import tempfile
+
+    if os.environ.get("_PROBE_REFCOUNTS") != "1":
+        with tempfile.TemporaryDirectory() as tmp:
+            env = {**os.environ, "NUMBA_CACHE_DIR": tmp, "_PROBE_REFCOUNTS": "1"}
+            subprocess.run([sys.executable, __file__, "refcounts", "--L", str(L)], env=env, check=True)
+        return
+    from epframework.engine import propagator
+
+    for s in ("euler", "exact"):
+        d = Driven(scene((L, L), scheme=s))
+        d.step()
+        disp = d.sim.rule.loop.avalanche
+        for name, fn in ((f"{s} loop: avalanche", disp), ("propagator.add_columns_scan", propagator.add_columns_scan)):
+            if not fn.signatures:
+                continue
+            ir = fn.inspect_llvm(fn.signatures[0])
+            key = name.split(": ")[-1].split(".")[-1]
+            heads = [(re.search(r'@"?([\w.$]+)', b.split("\n", 1)[0]), b) for b in re.split(r"\ndefine ", ir)[1:]]
+            body = [b for m, b in heads if m and m.group(1).startswith("_ZN") and "cpython" not in m.group(1)
+                    and key in m.group(1)]
+            blocks: dict[str, int] = {}
+            for b in body:
+                cur = "entry"
+                for line in b.splitlines():
+                    m = re.match(r'^([A-Za-z0-9_.$"-]+):', line)
+                    if m:
+                        cur = m.group(1)
+                    if "call" in line and ("@NRT_incref" in line or "@NRT_decref" in line):
+                        blocks[cur] = blocks.get(cur, 0) + 1
+            top = sorted(blocks.items(), key=lambda kv: -kv[1])[:5]
+            print(f"{name}: {sum(blocks.values())} reference-count calls in {len(blocks)} IR blocks; most: "
+                  + ", ".join(f"{b} {n}" for b, n in top))
 
 
 def overhead(L: int, n: int = 5000) -> None:
@@ -274,7 +320,7 @@ def overhead(L: int, n: int = 5000) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("what", choices=["columns", "tree", "kmax", "overhead"])
+    ap.add_argument("what", choices=["columns", "tree", "kmax", "overhead", "refcounts"])
     ap.add_argument("state", nargs="?", help="kmax (needed), tree (optional): a run file with a checkpoint (a steady "
                     "state)")
     ap.add_argument("--L", type=int, default=1024)
@@ -289,6 +335,8 @@ def main() -> None:
         if not a.state:
             raise SystemExit("kmax needs a run file (state)")
         kmax(a.state, a.L, a.avalanches, [int(k) for k in a.kmax.split(",")])
+    elif a.what == "refcounts":
+        refcounts(a.L)
     else:
         overhead(a.L)
 
