@@ -148,7 +148,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp / "numba")}
-        args = [a for a in sys.argv[1:] if a]
+        args = [x for x in sys.argv[1:] if x]
         r = subprocess.run(["perf", "record", "-q", "-k", "1", "-F", "999", "-o", str(tmp / "perf.data"), sys.executable,
                             __file__, *args, "--child", str(tmp / "info.json")], env=env)
         if r.returncode != 0 or not (tmp / "info.json").exists():
