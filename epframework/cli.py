@@ -103,6 +103,9 @@ def main(ctx: click.Context, debug: bool) -> None:
 @click.option("--force", is_flag=True, help="overwrite an existing output file")
 @click.option("--resume", "resume_path", default=None, metavar="RUN.h5",
               help="continue the run in RUN.h5 from its last checkpoint (its stored scene; no SCENE.yaml)")
+@click.option("--extend-to", "extend_to", type=int, default=None, metavar="N",
+              help="with --resume: measure N avalanches in all, more than the run's driver.avalanches (a "
+                   "complete run goes on from its end, as if it had asked for N)")
 @click.option("--checkpoint-every", "checkpoint_every", type=float, default=None, metavar="SECONDS",
               help="wall-clock seconds between checkpoints (output.checkpoint_every_s; 0: off)")
 @click.option("--checkpoint-every-avalanches", "checkpoint_every_aval", type=int, default=None, metavar="N",
@@ -110,7 +113,8 @@ def main(ctx: click.Context, debug: bool) -> None:
 @click.option("--quiet", "-q", is_flag=True, help="no progress")
 @click.pass_context
 def run(ctx: click.Context, scene_path: str | None, overrides: tuple[str, ...], output: str | None, force: bool,
-        resume_path: str | None, checkpoint_every: float | None, checkpoint_every_aval: int | None, quiet: bool) -> None:
+        resume_path: str | None, extend_to: int | None, checkpoint_every: float | None, checkpoint_every_aval: int | None,
+        quiet: bool) -> None:
     """Run the scene SCENE.yaml and write an HDF5 file, or continue one with --resume RUN.h5.
 
     Exit status: 0 done; 2 error (one line on stderr; --debug for a traceback); 130 / 143 stopped by
@@ -128,6 +132,8 @@ def run(ctx: click.Context, scene_path: str | None, overrides: tuple[str, ...], 
         if checkpoint_every_aval is not None and checkpoint_every_aval < 0:
             raise EPError(f"--checkpoint-every-avalanches: must be ≥ 0, got {checkpoint_every_aval}")
         kw: dict = dict(checkpoint_every_s=checkpoint_every, checkpoint_every_avalanches=checkpoint_every_aval)
+        if extend_to is not None and resume_path is None:
+            raise EPError("--extend-to N lengthens a stored run: give it with --resume RUN.h5")
         if resume_path is not None:
             if scene_path or overrides or output or force:
                 raise EPError("--resume RUN.h5 continues the stored scene in place: "
@@ -137,9 +143,14 @@ def run(ctx: click.Context, scene_path: str | None, overrides: tuple[str, ...], 
 
             with read_run_checked(resume_path) as f:
                 scene = stored_scene(resume_path, f.attrs["scene"])
-            prog = None if quiet else _progress_for(scene)
+            shown = scene
+            if extend_to is not None:
+                from .simulation import extended_scene
+
+                shown = extended_scene(resume_path, scene, extend_to)  # refused here, before the run is opened
+            prog = None if quiet else _progress_for(shown)
             sim = resume_run(resume_path, progress=prog, heartbeat=prog.heartbeat if prog else None, scene=scene,
-                             **kw)
+                             extend_to=extend_to, **kw)
             if sim is None:
                 click.echo(f"{resume_path}: the run is complete; nothing to resume", err=True)
                 return
@@ -312,8 +323,8 @@ def fss(ctx: click.Context, directory: str, as_json: bool, plot: str | None, the
         records: str | None) -> None:
     """Finite-size-scaling table of a sweep directory: <x_min>, P0, P(<x_min>), θ vs N, with fits.
 
-    Runs are pooled only when their stored scenes agree in every value but the seed; runs that differ
-    are refused in one line naming the keys (use --by KEY). Incomplete run files are skipped with a message.
+    Runs are pooled only when their stored scenes agree in every value but the seed and the number of
+    measured avalanches; runs that differ are refused in one line naming the keys (use --by KEY). Incomplete run files are skipped with a message.
     The directory may hold run records (*.run.json, written by --save-records) instead of, or besides,
     run files: a campaign run over several sessions keeps those and drops the .h5 files.
     """

@@ -30,8 +30,8 @@ Definitions (per run, from the stored histogram and series):
   bin is the larger of the spread between the seeds' densities (std/√n, at least 2 seeds) and the
   pooled Poisson error (alone with one seed, which is too small for correlated snapshots);
 - runs are pooled only when their stored scenes agree in every value but the seed (and the output
-  section): runs that differ otherwise are refused, or tabulated as separate series with ``by``. The
-  scheme counts by the dynamics it runs: ``exact`` and ``local`` (and ``auto`` where it resolves to them)
+  section and ``driver.avalanches``, the length of the measurement): runs that differ otherwise are
+  refused, or tabulated as separate series with ``by``. The scheme counts by the dynamics it runs: ``exact`` and ``local`` (and ``auto`` where it resolves to them)
   are one dynamics, whose runs pool, and the ``numerics.dt`` they ignore does not count;
 - per size, values are averaged over seeds; the error is the spread between seeds (std/√n) when there
   are at least 2, else the single run's error (block sem for ``x_min``, Poisson for the densities —
@@ -346,7 +346,9 @@ def _combine(vals: list[float], errs: list[float]) -> tuple[float, float]:
 
 
 # ----------------------------------------------------------------------------- which runs pool together
-NOT_PARAMETERS = ("seed", "description", "output")  # never a reason to keep runs apart
+# never a reason to keep runs apart: the measurement's length is not a parameter of the physics (runs of the
+# same scene measured for different numbers of avalanches pool, each weighing by its own statistics)
+NOT_PARAMETERS = ("seed", "description", "output", "driver.avalanches")
 FSS_AXIS = "lattice.shape"  # the axis of the table: one row per shape
 
 
@@ -439,18 +441,35 @@ def _checksum_problem(f: Any) -> str:
 
 def _unique_runs(runs: list[dict[str, Any]], skipped: list[str]) -> list[dict[str, Any]]:
     """The runs with one entry per scene and seed: a second file of the same scene and seed (a copied
-    ``.h5``, a record renamed beside its run) is the same run, not another seed, and is left out in one line."""
-    seen: dict[str, Path] = {}
-    out = []
+    ``.h5``, a record renamed beside its run) is the same run, not another seed, and is left out in one line.
+    So is one that differs only by measuring fewer avalanches (``driver.avalanches``: the same trajectory, cut
+    shorter, as a run before it was lengthened): the longer one is kept, for its avalanches include the other's."""
+    def measured(r: dict[str, Any]) -> int:
+        n = (r["scene"].get("driver") or {}).get("avalanches") if isinstance(r["scene"].get("driver"), dict) else None
+        return n if isinstance(n, int) and not isinstance(n, bool) else 0
+
+    def same_run(r: dict[str, Any]) -> str:
+        d = dict(r["scene"])
+        if isinstance(d.get("driver"), dict):
+            d["driver"] = {k: v for k, v in d["driver"].items() if k != "avalanches"}
+        return json.dumps(d, sort_keys=True)
+
+    kept: dict[str, dict[str, Any]] = {}
     for r in runs:
-        key = json.dumps(r["scene"], sort_keys=True)
-        if key in seen:
-            skipped.append(f"{r['path']}: the same scene and seed as {seen[key]} (a copy of one run, not another "
-                           f"seed), skipped")
+        key = same_run(r)
+        other = kept.get(key)
+        if other is None:
+            kept[key] = r
             continue
-        seen[key] = r["path"]
-        out.append(r)
-    return out
+        if measured(r) == measured(other):
+            skipped.append(f"{r['path']}: the same scene and seed as {other['path']} (a copy of one run, not "
+                           f"another seed), skipped")
+            continue
+        short, long_ = sorted((r, other), key=measured)
+        skipped.append(f"{short['path']}: the same run as {long_['path']} measured for fewer avalanches "
+                       f"({measured(short)} of {measured(long_)}: its avalanches are the other's first), skipped")
+        kept[key] = long_
+    return [r for r in runs if kept[same_run(r)] is r]  # in the directory's order
 
 
 def collect_runs(directory: str | Path, skipped: list[str]) -> list[dict[str, Any]]:
@@ -508,9 +527,10 @@ def collect_runs(directory: str | Path, skipped: list[str]) -> list[dict[str, An
 
 
 def split_series(runs: list[dict[str, Any]], by: tuple[str, ...] = ()) -> list[tuple[dict[str, Any], list[dict]]]:
-    """Runs grouped into series: equal in every scene value except the seed, the output section and
-    the lattice shape (the table's axis), and except the ``by`` keys, one series per combination of
-    those. Runs that differ in any other key are refused in one line naming the keys."""
+    """Runs grouped into series: equal in every scene value except :data:`NOT_PARAMETERS` (the seed, the
+    output section, the number of measured avalanches), the lattice shape (the table's axis) and the ``by``
+    keys, one series per combination of those. Runs that differ in any other key are refused in one line
+    naming the keys."""
     from .errors import RunError
 
     keys = set().union(*(r["flat"] for r in runs))

@@ -112,6 +112,7 @@ class Simulation:
         self.writer: Any = None  # the RunWriter while the run writes
         self._stop_signal: int | None = None
         self.drift_max = 0.0  # largest stress drift found by the exact recomputations
+        self.extending = False  # a resume that raises driver.avalanches (resume_run(extend_to=...))
         self.resync_s = 0.0
         self.avalanche_started: float | None = None  # monotonic time the running avalanche began
         #: (events or steps, active sites, which of the two) of the running avalanche or segment at the
@@ -298,6 +299,7 @@ class Simulation:
 
         if resume:  # the value the run was started with (a measured threshold is not measured again)
             self.fixed_fft_threshold = checkpoint.stored_fft_threshold(writer.path)
+            self._keep_fft_backend(writer.path)
         self.build()  # a refused kernel (positive Fourier mode...) stops here: nothing is written
         self.preflight()
         try:
@@ -327,6 +329,25 @@ class Simulation:
         finally:
             self.wall_s = self.elapsed() - self.wall_before
 
+    def _keep_fft_backend(self, path: Path) -> None:
+        """A resumed run whose scene leaves ``numerics.fft_backend`` to ``auto`` keeps the backend it was started
+        with (stored in its versions): what ``auto`` picks for a size may change between versions, and the two
+        backends' FFT steps differ at round-off. A stored pyfftw that is not installed any more falls back to
+        ``auto`` (the resume then warns that results may not be bit-identical, as for any version change)."""
+        import importlib.util
+
+        from .storage import read_run_checked
+
+        if self.ctx.numerics.fft_backend != "auto":
+            return
+        with read_run_checked(path) as f:
+            try:
+                stored = json.loads(f.attrs.get("versions", "{}")).get("fft_backend")
+            except (ValueError, TypeError, AttributeError):  # malformed versions: the resume warns of them
+                stored = None
+        if stored == "scipy" or (stored == "pyfftw" and importlib.util.find_spec("pyfftw") is not None):
+            self.ctx.numerics = self.ctx.numerics.model_copy(update={"fft_backend": stored})
+
     def _start_observables(self, writer) -> None:
         from .config import observable_json
 
@@ -343,7 +364,15 @@ class Simulation:
 
         writer.open_existing()
         self._start_observables(writer)
-        lengths = checkpoint.restore(self, writer.file["checkpoint"])
+        lengths = checkpoint.restore(self, writer.file["checkpoint"])  # verified against the stored scene
+        if self.extending:  # the longer scene from the next checkpoint on (its checksum covers the scene)
+            f = writer.file
+            f.attrs["scene"] = self.scene.to_json()
+            f.attrs["complete"] = False
+            sessions = json.loads(f.attrs.get("sessions", "[]"))
+            if sessions:
+                sessions[-1]["extended_to"] = int(self.scene.driver.avalanches)
+                f.attrs["sessions"] = json.dumps(sessions)
         self._t0 = time.perf_counter()
         for rec in writer.recorders:
             rec.truncate(lengths.get(rec.gpath, {}))
@@ -568,11 +597,37 @@ def stored_scene(path: Any, scene_json: Any, registry: Registry | None = None) -
         raise SceneError(f"{path}: stored scene: {e}") from None
 
 
+def extended_scene(path: Any, scene: Any, measured: int, registry: Registry | None = None) -> Any:
+    """The stored ``scene`` of the run in ``path`` with ``driver.avalanches`` raised to ``measured`` (validated
+    again); a driver that does not count measured avalanches, or a count that is not larger, is one
+    ``SceneError``."""
+    from .config import scene_from_json
+
+    data = json.loads(scene.to_json())
+    current = data["driver"].get("avalanches")  # a field of the driver's config (not a property of it)
+    if not isinstance(current, int) or isinstance(current, bool):
+        raise SceneError(f"{path}: --extend-to: the driver {scene.driver.name!r} does not end on a number of "
+                         f"measured avalanches (driver.avalanches)")
+    if isinstance(measured, bool) or not isinstance(measured, int) or measured <= current:
+        raise SceneError(f"{path}: --extend-to {measured!r}: must be a number of measured avalanches larger than "
+                         f"the run's driver.avalanches = {current}")
+    data["driver"]["avalanches"] = measured
+    try:
+        return scene_from_json(json.dumps(data), registry)
+    except SceneError as e:
+        raise SceneError(f"{path}: --extend-to {measured}: {e}") from None
+
+
 def resume_run(path: str | Path, registry: Registry | None = None, progress: Callable | None = None,
-               scene: Any = None, **kw: Any) -> Simulation | None:
+               scene: Any = None, extend_to: int | None = None, **kw: Any) -> Simulation | None:
     """Continue the run stored in ``path`` from its checkpoint, in place; return the Simulation, or
     None when the run in ``path`` is already complete. The scene is the one stored in the file
-    (``scene``: that scene, when the caller has already validated it with :func:`stored_scene`)."""
+    (``scene``: that scene, when the caller has already validated it with :func:`stored_scene`).
+
+    ``extend_to``: measure that many avalanches in all instead of the stored ``driver.avalanches`` (more): a
+    complete run goes on from its end (its final checkpoint) as if it had asked for them from the start — the
+    same avalanches, bit for bit, as a run of the longer scene, but for one extra drift check in ``/numerics``
+    at the old end — and the file's scene says the new count from its next checkpoint on."""
     from .storage import read_run_checked
 
     with read_run_checked(path) as f:
@@ -586,6 +641,11 @@ def resume_run(path: str | Path, registry: Registry | None = None, progress: Cal
             raise RunError(f"{path}: malformed run file ({type(e).__name__}: {' '.join(str(e).split())})") from None
         if not complete and "checkpoint" not in f:
             raise RunError(f"{path}: has no checkpoint to resume from")
+    if extend_to is not None:
+        registry = registry or get_registry()
+        base = scene if scene is not None else stored_scene(path, scene_json, registry)
+        scene = extended_scene(path, base, extend_to, registry)
+        complete = False
     if complete:
         # a writer killed after publishing the complete file leaves its lock sidecar behind: take the
         # lock (refused if a writer is still alive) and release it, which removes the stale sidecar
@@ -602,6 +662,7 @@ def resume_run(path: str | Path, registry: Registry | None = None, progress: Cal
         if stored_versions.get(key) != now.get(key):
             log.warning("%s: written with %s %s, resumed with %s: results may not be bit-identical",
                         path, key, stored_versions.get(key), now.get(key))
+    sim.extending = extend_to is not None
     sim.run(output=str(path), resume=True, progress=progress, **kw)
     return sim
 

@@ -48,6 +48,7 @@ from .sweep_point import (  # noqa: F401 - part of this module's interface (ep s
     request_stop,
     run_point,
     running_points,
+    shorter_measurement,
     stop_requested,
     stored_scene,
     work_units,
@@ -190,8 +191,10 @@ def plan(path: str | Path, overrides: dict[str, Any] | None = None) -> tuple[Swe
 
 # --------------------------------------------------------------------------- state on disk
 def point_state(run: dict[str, Any]) -> tuple[str, str]:
-    """``(state, detail)`` of a point on disk: ``done``, ``partial`` (a checkpoint to continue from),
-    ``to run``, ``stale`` (a file made with another scene) or ``unreadable``."""
+    """``(state, detail)`` of a point on disk: ``done``, ``partial`` (a checkpoint to continue from, or a
+    complete run of the same scene with fewer measured avalanches than the sweep now asks for: it goes on
+    from its end, :func:`~epframework.sweep_point.run_point`), ``to run``, ``stale`` (a file made with another
+    scene) or ``unreadable``."""
     want = json.loads(run["scene"].to_json())
     final, part = Path(run["path"]), partial_path(run["path"])
     for p in (final, part):
@@ -202,6 +205,11 @@ def point_state(run: dict[str, Any]) -> tuple[str, str]:
         except Exception as e:  # noqa: BLE001 - any malformed file: one line, never a traceback
             return "unreadable", f"{p}: {' '.join(str(e).split()) or type(e).__name__}"
         if info["scene"] != want:
+            if info["complete"] and shorter_measurement(info["scene"], want):
+                if p == final and part.exists():
+                    continue  # its extension is under way in PATH.partial
+                return "partial", (f"{p}: complete with {info['scene']['driver']['avalanches']} measured avalanches, "
+                                   f"goes on from its end to {want['driver']['avalanches']}")
             return "stale", f"{p}: exists but was made with another scene than the sweep now gives"
         if p == final and info["complete"]:
             return "done", str(p)

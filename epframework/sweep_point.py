@@ -45,6 +45,16 @@ def _file_info(path: Path) -> dict[str, Any]:
     return {"scene": stored_scene(path), "complete": complete, "avalanches": aval}
 
 
+def shorter_measurement(stored: dict[str, Any], want: dict[str, Any]) -> bool:
+    """Whether the stored scene (JSON data) is ``want`` but for fewer measured avalanches (``driver.avalanches``):
+    a complete run of it can go on from its end (``resume_run(..., extend_to=...)``)."""
+    a = stored.get("driver", {}).get("avalanches") if isinstance(stored.get("driver"), dict) else None
+    b = want.get("driver", {}).get("avalanches")
+    if any(not isinstance(v, int) or isinstance(v, bool) for v in (a, b)) or b <= a:
+        return False
+    return {**stored, "driver": {**stored["driver"], "avalanches": b}} == want
+
+
 def work_units(run: dict[str, Any]) -> float:
     """A rough cost of a point for ordering and the time estimate: sites × measured avalanches."""
     s = run["scene"]
@@ -74,6 +84,21 @@ def stop_requested(token: str | None) -> int | None:
     """The signal number that stops the points of sweep ``token`` in this process, or None."""
     with _stop_lock:
         return _stop_signal.get("*") or (_stop_signal.get(token) if token else None)
+
+
+def _copy_exclusive(src: Path, dst: Path) -> None:
+    """Copy ``src`` to ``dst`` through a temporary file renamed into place (``dst`` is whole or absent)."""
+    import shutil
+
+    tmp = dst.with_name(f".{dst.name}.copy")
+    try:
+        shutil.copyfile(src, tmp)
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, dst)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
 
 
 def run_point(scene_json: str, path: str, token: str | None = None,
@@ -111,14 +136,23 @@ def run_point(scene_json: str, path: str, token: str | None = None,
                 report(sim)
 
         progress: Callable[[Any], None] | None = poll_and_report if worker else report
+        want = json.loads(scene.to_json())
+
+        def go_on(p: Path) -> int:  # continue p; a complete run of fewer avalanches goes on from its end
+            info = _file_info(p)
+            longer = info["complete"] and shorter_measurement(info["scene"], want)
+            resume_run(p, progress=progress, extend_to=scene.driver.avalanches if longer else None)
+            return int(info["avalanches"])
+
         start = 0
-        if final.exists():  # incomplete: written by `ep run ... --output PATH` (ep sweep --list)
-            start = _file_info(final)["avalanches"]
-            resume_run(final, progress=progress)
+        final_info = _file_info(final) if final.exists() else None
+        if final_info is not None and not final_info["complete"]:  # written by `ep run ... --output PATH`
+            start = go_on(final)
         else:
+            if final_info is not None and not part.exists():  # complete and shorter (point_state): a copy goes on
+                _copy_exclusive(final, part)
             if part.exists():
-                start = _file_info(part)["avalanches"]
-                resume_run(part, progress=progress)
+                start = go_on(part)
             else:
                 Simulation(scene).run(output=str(part), progress=progress)
             os.replace(part, final)  # the final name exists only for complete runs

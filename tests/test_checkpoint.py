@@ -82,6 +82,35 @@ def test_resume_is_bit_identical_on_the_fft_path(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("backend", ["pyfftw", "scipy"])
+def test_a_resumed_run_keeps_the_fft_backend_it_was_started_with(tmp_path, monkeypatch, backend):
+    """What ``fft_backend: auto`` picks for a size may change between versions (today: scipy up to 4096 sites):
+    a run started when auto meant ``backend`` at this size resumes with it, bit-identically to the run that
+    was not stopped, although auto means the other one now."""
+    import json
+
+    from epframework.engine import propagator
+
+    if backend == "pyfftw" and not propagator.HAVE_PYFFTW:
+        pytest.skip("pyfftw is not installed")
+    then, now = (0, 10**9) if backend == "pyfftw" else (10**9, 0)  # sites up to which auto takes scipy
+    monkeypatch.setattr(propagator.Propagator, "SCIPY_UP_TO_SITES", then)
+    ref = tmp_path / "ref.h5"
+    sim = Simulation(validate_scene(small_scene(ref, fft_threshold=3)))
+    sim.run()
+    assert sim.op.backend == backend and sim.op.fft_calls > 100
+    p = tmp_path / "r.h5"
+    with pytest.raises(Stop):
+        Simulation(validate_scene(small_scene(p, fft_threshold=3))).run(progress=stop_at(160))
+    monkeypatch.setattr(propagator.Propagator, "SCIPY_UP_TO_SITES", now)
+    resumed = resume_run(p)
+    assert resumed.op.backend == backend
+    assert_identical(p, ref)
+    with h5py.File(p) as f:
+        assert json.loads(f.attrs["versions"])["fft_backend"] == backend
+
+
+@pytest.mark.slow
 def test_resume_twice_with_other_cadence_and_flush(tmp_path, reference):
     """Checkpoint cadence and flush size never change the results."""
     p = tmp_path / "r.h5"
@@ -323,3 +352,68 @@ def test_resume_is_bit_identical_with_exact_recomputations(tmp_path):
     assert_identical(tmp_path / "r.h5", ref)
     with h5py.File(tmp_path / "r.h5") as f, h5py.File(ref) as g:
         assert f["numerics"].attrs["drift_max"] == g["numerics"].attrs["drift_max"]
+
+
+# --------------------------------------------------------------------------- lengthening a measurement
+EXTRA_CHECK = ("numerics/resync_avalanche", "numerics/resync_drift")  # one drift check more, at the old end
+
+
+def test_extending_a_complete_run_gives_the_longer_runs_avalanches(tmp_path, reference):
+    """A complete run of 120 avalanches extended to 300 holds, bit for bit, what the run of 300 holds (the
+    reference), but for one drift check more in /numerics at avalanche 120's end; the file's scene says 300."""
+    import json
+
+    p = tmp_path / "r.h5"
+    Simulation(validate_scene(small_scene(p, avalanches=120))).run()
+    sim = resume_run(p, extend_to=300)
+    assert sim is not None and sim.state.counters["measured"] == 300
+    got = datasets(p)
+    for k in EXTRA_CHECK:
+        assert got[k][1][0] == reference[k][1][0] + 1, k
+    same = {k: v for k, v in got.items() if k not in EXTRA_CHECK}
+    assert same == {k: v for k, v in reference.items() if k not in EXTRA_CHECK}
+    with h5py.File(p) as f:
+        assert bool(f.attrs["complete"]) and json.loads(f.attrs["scene"])["driver"]["avalanches"] == 300
+        sessions = json.loads(f.attrs["sessions"])
+        assert sessions[-1]["extended_to"] == 300 and sessions[-1]["from_avalanche"] > 120
+        drift = f["numerics/resync_drift"][()]
+    assert drift.max() < 1e-10
+
+
+def test_an_interrupted_extension_resumes_as_the_longer_run(tmp_path, reference):
+    """Stopped during the extension, the file holds the longer scene (incomplete): a plain resume finishes it."""
+    p = tmp_path / "r.h5"
+    Simulation(validate_scene(small_scene(p, avalanches=120))).run()
+    with pytest.raises(Stop):
+        resume_run(p, extend_to=300, progress=stop_at(250))
+    with h5py.File(p) as f:
+        assert not bool(f.attrs["complete"])
+    assert resume_run(p) is not None
+    got = datasets(p)
+    assert {k: v for k, v in got.items() if k not in EXTRA_CHECK} == \
+        {k: v for k, v in reference.items() if k not in EXTRA_CHECK}
+
+
+@pytest.mark.parametrize("extend_to", [120, 119, 0, -5, True, 2.5])
+def test_an_extension_that_is_not_longer_is_refused_and_changes_nothing(tmp_path, extend_to):
+    from epframework.errors import SceneError
+
+    p = tmp_path / "r.h5"
+    Simulation(validate_scene(small_scene(p, avalanches=120))).run()
+    before = datasets(p)
+    with pytest.raises(SceneError, match="driver.avalanches = 120") as e:
+        resume_run(p, extend_to=extend_to)
+    assert "\n" not in str(e.value)
+    assert datasets(p) == before and scratch_files(p) == []
+
+
+def test_an_extension_of_a_driver_without_an_avalanche_count_is_refused(tmp_path):
+    from epframework.errors import SceneError
+
+    p = tmp_path / "r.h5"
+    d = small_scene(p, shape=(8, 8))
+    d["driver"] = {"name": "strain_rate", "rate": 0.05, "strain": 0.2, "transient_strain": 0.1, "sample_strain": 0.05}
+    d["observables"] = [{"name": "flow"}]
+    Simulation(validate_scene(d)).run()
+    with pytest.raises(SceneError, match="does not end on a number of measured avalanches"):
+        resume_run(p, extend_to=1000)

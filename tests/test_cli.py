@@ -58,3 +58,22 @@ def test_schema_and_plugins():
 def test_show_missing_file(tmp_path):
     r = ep("show", str(tmp_path / "nope.h5"))
     assert r.returncode == 2 and r.stderr.startswith("error:") and "Traceback" not in r.stderr
+
+
+def test_extend_to_lengthens_a_complete_run_and_is_refused_in_one_line_otherwise(tmp_path):
+    out = tmp_path / "r.h5"
+    base = ["--set", "lattice.shape=[12,12]", "--set", "driver.transient_strain=0.5", "--set", "driver.prepare=null",
+            "--set", "driver.transient_all_yielded=false", "--quiet"]
+    r = ep("run", str(ROOT / "configs" / "picard2d.yaml"), *base, "--set", "driver.avalanches=100", "-o", str(out))
+    assert r.returncode == 0, r.stderr
+    for args, msg in [(["run", str(ROOT / "configs" / "picard2d.yaml"), "--extend-to", "200"], "--resume"),
+                      (["run", "--resume", str(out), "--extend-to", "100"], "driver.avalanches = 100"),
+                      (["run", "--resume", str(out), "--extend-to", "0"], "--extend-to 0: must be")]:
+        r = ep(*args)
+        assert r.returncode == 2 and msg in r.stderr and len(r.stderr.strip().splitlines()) == 1, (args, r.stderr)
+    r = ep("run", "--resume", str(out), "--extend-to", "250", "--quiet")
+    assert r.returncode == 0, r.stderr
+    with h5py.File(out) as f:
+        assert f["observables/xmin/x_min"].shape == (250,) and bool(f.attrs["complete"])
+    r = ep("run", "--resume", str(out))
+    assert r.returncode == 0 and "complete" in r.stderr

@@ -364,9 +364,13 @@ def test_list_index_and_dry_run(tmp_path):
     r = cli("sweep", p, "--index", "6")
     assert r.exit_code == 2 and r.stderr.strip() == "error: --index 6: the sweep has 6 points (0 to 5)"
     # --set changes every point: the files made before are then another scene's
-    r = subprocess.run(ep_cmd("sweep", p, "--dry-run", "--set", "driver.avalanches=160"), capture_output=True,
+    r = subprocess.run(ep_cmd("sweep", p, "--dry-run", "--set", "driver.transient_strain=0.75"), capture_output=True,
                        text=True, env=cli_env(), timeout=60)
     assert r.returncode == 0 and r.stdout.strip().splitlines()[-1] == "6 points: 0 done, 0 partial, 4 to run, 2 stale"
+    # but more measured avalanches of the same scene lengthen the complete points from their ends
+    r = subprocess.run(ep_cmd("sweep", p, "--dry-run", "--set", "driver.avalanches=160"), capture_output=True,
+                       text=True, env=cli_env(), timeout=60)
+    assert r.returncode == 0 and r.stdout.strip().splitlines()[-1] == "6 points: 0 done, 2 partial, 4 to run"
 
 
 def test_failed_points_are_listed_and_do_not_stop_the_others(tmp_path):

@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from epframework.errors import SceneError
 from epframework.fss import run_metrics, sweep_table
-from epframework.sweep import plan, run_sweep
+from epframework.sweep import dry_run, plan, run_sweep
 
 ROOT = Path(__file__).parent.parent
 
@@ -69,10 +69,14 @@ def test_sweep_runs_resumes_and_analyses(tmp_path):
         assert json.loads(f.attrs["sessions"])[-1]["from_avalanche"] == 200  # it was resumed
         for k in ("xmin/x_min", "avalanches/size", "stress/stress"):
             assert np.array_equal(f["observables/" + k][()], g["observables/" + k][()])
-    # a finished run made with another scene is never silently reused
-    p2 = write_sweep(tmp_path, {"lattice.shape": [[8, 8], [16, 16]], "seed": [1, 2]}, set={"driver.avalanches": 500})
-    with pytest.raises(SceneError, match="exists but was made with another scene"):
-        run_sweep(p2, jobs=1, echo=msgs.append)
+    # a finished run made with another scene is never silently reused (a longer measurement of the same scene
+    # extends it: test_raising_driver_avalanches_extends_the_complete_points; a shorter one is another scene)
+    for other in ({"driver.avalanches": 400, "driver.transient_strain": 1.5}, {"driver.avalanches": 300,
+                                                                             "driver.transient_strain": 1.0}):
+        p2 = write_sweep(tmp_path, {"lattice.shape": [[8, 8], [16, 16]], "seed": [1, 2]}, set=other)
+        with pytest.raises(SceneError, match="exists but was made with another scene"):
+            run_sweep(p2, jobs=1, echo=msgs.append)
+    write_sweep(tmp_path, {"lattice.shape": [[8, 8], [16, 16]], "seed": [1, 2]})  # the sweep the table reads
     t = sweep_table(tmp_path / "out")
     assert [s["N"] for s in t["sizes"]] == [64, 256]
     s = t["sizes"][1]
@@ -677,3 +681,71 @@ def test_a_directory_without_a_manifest_is_titled_by_its_scene_not_its_name():
 
     t = sweep_title(ROOT / "docs/figures/records/fss_picard2d_prepared")
     assert t == "2D Picard model, Eshelby kernel, quasistatic driving: L = 64×64, 128×128, 256×256; 3 seeds"
+
+
+@pytest.mark.slow
+def test_raising_driver_avalanches_extends_the_complete_points(tmp_path):
+    """A sweep whose driver.avalanches is raised after its points are complete: ep sweep's dry run calls them
+    partial, and the sweep lengthens each from its end (resume_run(extend_to=...) on a copy, renamed when done):
+    bit for bit the points of a sweep asked for the longer measurement at once, but for one drift check."""
+    import h5py
+
+    grid = {"lattice.shape": [[8, 8]], "seed": [1, 2]}
+    short = write_sweep(tmp_path / "a", grid, set={"driver.avalanches": 150, "driver.transient_strain": 1.0})
+    runs = run_sweep(short, jobs=1, echo=lambda m: None)
+    longer = write_sweep(tmp_path / "a", grid, set={"driver.avalanches": 320, "driver.transient_strain": 1.0})
+    lines = dry_run(longer)
+    assert sum("goes on from its end to 320" in line for line in lines) == 2 and "0 done, 2 partial" in lines[-1]
+    # the second point's extension was stopped midway (its copy in PATH.partial holds the longer scene)
+    import shutil
+
+    from epframework.simulation import resume_run
+
+    class Stop(BaseException):
+        pass
+
+    def stop(sim):
+        if sim.state.counters["measured"] == 250:
+            raise Stop
+
+    part = Path(runs[1]["path"] + ".partial")
+    shutil.copyfile(runs[1]["path"], part)
+    with pytest.raises(Stop):
+        resume_run(part, extend_to=320, progress=stop, checkpoint_every_avalanches=40)
+    with h5py.File(part) as f:
+        assert not bool(f.attrs["complete"]) and json.loads(f.attrs["scene"])["driver"]["avalanches"] == 320
+    assert "checkpoint at avalanche" in dry_run(longer)[1]
+    msgs: list[str] = []
+    run_sweep(longer, jobs=1, echo=msgs.append)
+    assert "0 already done, 2 to run" in msgs[0], msgs[0]
+    assert "2 done, 0 partial" in dry_run(longer)[-1]
+    ref = run_sweep(write_sweep(tmp_path / "b", grid, set={"driver.avalanches": 320, "driver.transient_strain": 1.0}),
+                    jobs=1, echo=lambda m: None)
+    for a, b in zip(runs, ref, strict=True):
+        assert not Path(a["path"] + ".partial").exists()
+        with h5py.File(a["path"]) as f, h5py.File(b["path"]) as g:
+            sessions = json.loads(f.attrs["sessions"])
+            assert bool(f.attrs["complete"]) and any(x.get("extended_to") == 320 for x in sessions), sessions
+            for k in ("xmin/x_min", "avalanches/size", "stress/stress", "distance_histogram/log_counts"):
+                assert np.array_equal(f["observables/" + k][()], g["observables/" + k][()]), k
+            assert np.array_equal(f["checkpoint/state/sigma"][()], g["checkpoint/state/sigma"][()])
+
+
+@pytest.mark.slow
+def test_runs_measured_for_different_lengths_pool_and_a_shorter_copy_of_a_run_is_not_another_seed(tmp_path):
+    """The number of measured avalanches is not a parameter: seeds measured for 300 and 150 avalanches pool into
+    one row (300 + 150), while a copy of seed 1 kept from before it was lengthened — the same trajectory, cut
+    shorter — is the same run, skipped in one line, not a third seed."""
+    from epframework.simulation import resume_run
+
+    grid = {"lattice.shape": [[8, 8]], "seed": [1, 2]}
+    runs = run_sweep(write_sweep(tmp_path, grid, set={"driver.avalanches": 150, "driver.transient_strain": 1.0}),
+                     jobs=1, echo=lambda m: None)
+    out = tmp_path / "out"
+    shutil.copyfile(runs[0]["path"], out / "a_copy_of_seed1_before.h5")
+    resume_run(runs[0]["path"], extend_to=300)
+    skipped: list[str] = []
+    t = sweep_table(out, skipped=skipped)
+    assert len(t["sizes"]) == 1 and t["sizes"][0]["seeds"] == 2 and t["sizes"][0]["avalanches"] == 450
+    assert len(skipped) == 1 and "measured for fewer avalanches (150 of 300" in skipped[0], skipped
+    assert "a_copy_of_seed1_before.h5" in skipped[0] and "\n" not in skipped[0]
