@@ -3,6 +3,7 @@
     python benchmarks/bench_scale.py                 # all sizes (long: minutes per size at L >= 512)
     python benchmarks/bench_scale.py --sizes 2:128,2:256
     python benchmarks/bench_scale.py --ep-run        # only the end-to-end part (L = 16, 32, 64)
+    python benchmarks/bench_scale.py --ep-run --baseline ../base   # and an older checkout's, interleaved
     python benchmarks/bench_scale.py --sizes 2:1024 --state runs/fss_picard2d_prepared_1024/shape1024x1024_seed1.h5
                                                      # from a campaign's steady state instead of a transient
 
@@ -24,7 +25,9 @@ benchmarks/results/bench_scale.json (merged with the rows already there).
 
 `ep run` end to end (what a user runs: build, transient, observables, output): the same scene under
 scheme local, exact and euler dt = 0.05 at L = 16, 32, 64 (30000, 10000, 3000 avalanches after a transient
-to strain 1), wall time of the subprocess.
+to strain 1), wall time of the subprocess, the least of --repeats runs (interleaved), and the start alone (one
+avalanche, no transient). ``--baseline DIR`` times the checkout DIR too (``git worktree add DIR COMMIT``),
+interleaved with this one: the ratios base/this are the change's gain measured at the same time.
 """
 from __future__ import annotations
 
@@ -188,7 +191,7 @@ def one_avalanche_memory(dim, L):
 EP_SCENE = """lattice: {{shape: [{L}, {L}]}}
 kernel: {{name: eshelby, kappa: 1.0}}
 rule: {{name: picard}}
-driver: {{name: quasistatic, avalanches: {n}, transient_strain: 1.0}}
+driver: {{name: quasistatic, avalanches: {n}, transient_strain: {strain}}}
 observables: [{{name: xmin}}, {{name: avalanches}}, {{name: stress}}]
 numerics: {{scheme: {scheme}, dt: 0.05}}
 output: {{path: {out}}}
@@ -196,22 +199,60 @@ seed: 1
 """
 
 
-def ep_run(tmp: Path):
-    ep = Path(sys.executable).parent / "ep"
+def ep_command(tree: Path | None) -> tuple[list[str], dict]:
+    """The ``ep`` command and environment: this checkout's, or the checkout ``tree`` (an older commit's worktree,
+    the baseline: its ``epframework`` and ``plugins`` first on the path, checked)."""
+    import os
+
+    env = dict(os.environ)
+    cmd = [sys.executable, "-c", "from epframework.cli import main; main()"]  # the same launcher for both
+    if tree is None:
+        return cmd, env
+    env["PYTHONPATH"] = f"{tree}{os.pathsep}{tree / 'plugins'}"
+    r = subprocess.run([sys.executable, "-c", "import epframework, ep_plugins; print(epframework.__file__); "
+                        "print(ep_plugins.__file__)"], capture_output=True, text=True, env=env, check=True,
+                       cwd=tree.parent)  # not this checkout's directory, whose package `-c` would import first
+    if not all(Path(f).resolve().is_relative_to(tree.resolve()) for f in r.stdout.split()):
+        raise SystemExit(f"--baseline {tree}: its epframework is not the one imported ({r.stdout.split()})")
+    return cmd, env
+
+
+def ep_run(tmp: Path, repeats: int = 3, baseline: Path | None = None):
+    """Wall time of ``ep run`` per size and scheme (and of a start alone: one avalanche, no transient), each the
+    least of ``repeats`` runs, the runs of every scheme (and of the baseline checkout, if given) interleaved so
+    that the machine's load falls on all alike."""
+    trees = {"": None} | ({"base_": baseline} if baseline else {})
+    cmds = {k: ep_command(t) for k, t in trees.items()}
     rows = []
     for L, n in [(16, 30000), (32, 10000), (64, 3000)]:
-        row = {"L": L, "avalanches": n}
-        for scheme in ("local", "exact", "euler"):
-            sc = tmp / f"ep_{L}_{scheme}.yaml"
-            sc.write_text(EP_SCENE.format(L=L, n=n, scheme=scheme, out=tmp / f"ep_{L}_{scheme}.h5"))
-            t0 = time.perf_counter()
-            r = subprocess.run([str(ep), "run", str(sc), "--force", "--quiet"], capture_output=True, text=True)
-            row[f"{scheme}_s"] = time.perf_counter() - t0
-            if r.returncode != 0:
-                row[f"{scheme}_error"] = r.stderr.strip()[-300:]
-        row["euler_over_local"] = row["euler_s"] / row["local_s"]
-        row["exact_over_local"] = row["exact_s"] / row["local_s"]
-        print(json.dumps(row), flush=True)
+        row = {"L": L, "avalanches": n, "repeats": repeats}
+        jobs = [(k, scheme, n, 1.0) for k in trees for scheme in ("local", "exact", "euler")]
+        if L == 16:
+            jobs += [(k, "start", 1, 0.0) for k in trees]
+        times: dict[str, list[float]] = {}
+        for _ in range(repeats):
+            for k, scheme, m, strain in jobs:
+                sc = tmp / f"ep_{L}_{k}{scheme}.yaml"
+                sc.write_text(EP_SCENE.format(L=L, n=m, strain=strain, scheme="exact" if scheme == "start" else scheme,
+                                              out=tmp / f"ep_{L}_{k}{scheme}.h5"))
+                cmd, env = cmds[k]
+                t0 = time.perf_counter()
+                r = subprocess.run([*cmd, "run", str(sc), "--force", "--quiet"], capture_output=True, text=True, env=env,
+                                   cwd=tmp)
+                times.setdefault(f"{k}{scheme}", []).append(time.perf_counter() - t0)
+                if r.returncode != 0:
+                    row[f"{k}{scheme}_error"] = r.stderr.strip()[-300:]
+        for key, ts in times.items():
+            row[f"{key}_s"] = min(ts)
+            row[f"{key}_all_s"] = ts
+        for k in trees:
+            row[f"{k}euler_over_exact"] = row[f"{k}euler_s"] / row[f"{k}exact_s"]
+            row[f"{k}euler_over_local"] = row[f"{k}euler_s"] / row[f"{k}local_s"]
+            row[f"{k}exact_over_local"] = row[f"{k}exact_s"] / row[f"{k}local_s"]
+        if baseline:
+            for scheme in ("local", "exact", "euler") + (("start",) if L == 16 else ()):
+                row[f"{scheme}_base_over_this"] = row[f"base_{scheme}_s"] / row[f"{scheme}_s"]
+        print(json.dumps({k: v for k, v in row.items() if not k.endswith("_all_s")}), flush=True)
         rows.append(row)
     return rows
 
@@ -220,6 +261,9 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--sizes", default="", help="only these, e.g. 2:256,3:32")
     ap.add_argument("--ep-run", action="store_true", help="only the end-to-end `ep run` timings")
+    ap.add_argument("--repeats", type=int, default=3, help="--ep-run: runs of each, the least is kept")
+    ap.add_argument("--baseline", default="", help="--ep-run: also time the checkout at this path (e.g. a git "
+                    "worktree of an older commit), interleaved with this one")
     ap.add_argument("--memory", default="", help="peak memory of a local run at these sizes, e.g. 2:2048")
     ap.add_argument("--state", default="", help="start from this run file's checkpoint (a steady state of the "
                     "one size given by --sizes, e.g. a finished campaign run) instead of a capped transient")
@@ -245,7 +289,12 @@ def main():
         import tempfile
 
         with tempfile.TemporaryDirectory() as t:
-            out["ep_run"] = ep_run(Path(t))
+            out["ep_run"] = ep_run(Path(t), a.repeats, Path(a.baseline) if a.baseline else None)
+            out["ep_run_commit"] = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                                                  text=True).stdout.strip()
+            out["ep_run_baseline_commit"] = (subprocess.run(["git", "-C", a.baseline, "rev-parse", "--short", "HEAD"],
+                                                            capture_output=True, text=True).stdout.strip()
+                                             if a.baseline else None)
     else:
         want = SIZES
         if a.sizes:

@@ -9,6 +9,7 @@ of variants that are not in the engine, so that the numbers quoted for them can 
                                                            # the local scheme's kmax from one steady state
     python benchmarks/probe_local.py overhead --L 16       # µs per avalanche of load + relax called from Python
     python benchmarks/probe_local.py refcounts --L 16      # numba's reference-count calls in the compiled loops' IR
+    python benchmarks/probe_local.py fft --sizes 16,32,64,1024   # one FFT convolution, pyfftw against scipy.fft
 
 CPU times (``time.process_time``), best of several repeats; nothing is written, the results are printed.
 """
@@ -318,14 +319,38 @@ def overhead(L: int, n: int = 5000) -> None:
           + ", ".join(f"{s} {1e6 * r[1] / n:.1f} µs per avalanche" for s, r in runs.items()))
 
 
+def fft(sizes: list[int]) -> None:
+    """Wall time of one FFT convolution (``Propagator.convolve``, float64, 2D Eshelby) with each backend, best of 5
+    repeats of a loop of calls (the plan made before; pyfftw's import not counted)."""
+    from epframework.engine.propagator import HAVE_PYFFTW, Propagator
+
+    for L in sizes:
+        out = {}
+        for backend in ("pyfftw", "scipy") if HAVE_PYFFTW else ("scipy",):
+            op = Propagator(Driven(scene((L, L))).sim.op.gq, dtype=np.dtype("float64"), backend=backend)
+            f = np.random.default_rng(1).random(op.n)
+            op.convolve(f)
+            reps = max(1, 200_000 // (L * L))
+            best = math.inf
+            for _ in range(5):
+                t0 = time.perf_counter()
+                for _ in range(reps):
+                    op.convolve(f)
+                best = min(best, (time.perf_counter() - t0) / reps)
+            out[backend] = best
+        print(f"L = {L}: " + ", ".join(f"{b} {1e6 * t:.0f} µs" for b, t in out.items())
+              + (f", scipy / pyfftw {out['scipy'] / out['pyfftw']:.2f}" if len(out) == 2 else ""))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("what", choices=["columns", "tree", "kmax", "overhead", "refcounts"])
+    ap.add_argument("what", choices=["columns", "tree", "kmax", "overhead", "refcounts", "fft"])
     ap.add_argument("state", nargs="?", help="kmax (needed), tree (optional): a run file with a checkpoint (a steady "
                     "state)")
     ap.add_argument("--L", type=int, default=1024)
     ap.add_argument("--avalanches", type=int, default=320)
     ap.add_argument("--kmax", default="8,16,24")
+    ap.add_argument("--sizes", default="16,32,64,128,1024", help="fft: lattice sizes L (2D)")
     a = ap.parse_args()
     if a.what == "columns":
         columns(a.L)
@@ -337,6 +362,8 @@ def main() -> None:
         kmax(a.state, a.L, a.avalanches, [int(k) for k in a.kmax.split(",")])
     elif a.what == "refcounts":
         refcounts(a.L)
+    elif a.what == "fft":
+        fft([int(v) for v in a.sizes.split(",")])
     else:
         overhead(a.L)
 

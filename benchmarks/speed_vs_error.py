@@ -290,15 +290,24 @@ def local_scale_section(b):
     if b.get("limits"):
         lines += ["", b["limits"]]
     if b.get("ep_run"):
+        runs = b["ep_run"]
+        base = "base_exact_s" in runs[0]
+        start = next((r for r in runs if "start_s" in r), None)
         lines += ["", "`ep run` end to end (build, transient to strain 1, observables xmin, avalanches, stress, "
                   "output), wall time of the process, same scene under each scheme (`auto`, the default, runs "
-                  "exact here); the process's start (imports, loading the compiled loops: about 3 s) is a large "
-                  "share, and the wall times carry the machine's load (two repeats differed by up to about 10%):", "",
-                  "| L | avalanches | local s | exact s | Euler dt = 0.05 s | Euler / exact | Euler / local |",
-                  "|---|---|---|---|---|---|---|"]
-        for r in b["ep_run"]:
+                  f"exact here), the least of {runs[0].get('repeats', 1)} runs of each, interleaved"
+                  + (f" with those of the code of {b.get('ep_run_baseline_commit')} (base)" if base else "")
+                  + f", code of {b.get('ep_run_commit', '?')}"
+                  + (f"; the start alone (one avalanche, no transient) took {start['start_s']:.2f} s"
+                     + (f" against {start['base_start_s']:.2f} s before" if base else "") if start else "")
+                  + ":", "",
+                  "| L | avalanches | local s | exact s | Euler dt = 0.05 s | Euler / exact | Euler / local |"
+                  + (" exact: base / this | Euler: base / this |" if base else ""),
+                  "|---|---|---|---|---|---|---|" + ("---|---|" if base else "")]
+        for r in runs:
             lines.append(f"| {r['L']} | {r['avalanches']} | {r['local_s']:.1f} | {r['exact_s']:.1f} | {r['euler_s']:.1f} | "
-                         f"{r['euler_s'] / r['exact_s']:.2f} | {r['euler_over_local']:.2f} |")
+                         f"{r['euler_s'] / r['exact_s']:.2f} | {r['euler_over_local']:.2f} |"
+                         + (f" {r['exact_base_over_this']:.2f} | {r['euler_base_over_this']:.2f} |" if base else ""))
         if b.get("ep_run_notes"):
             lines += ["", b["ep_run_notes"]]
     return lines

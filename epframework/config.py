@@ -129,7 +129,12 @@ class NumericsConfig(CoreConfig):
         "(deterministic); measured: time both on this machine when the run starts (the value used "
         "is stored in /numerics; runs are then reproducible only with that value set explicitly)",
     )
-    fft_backend: Literal["auto", "pyfftw", "scipy"] = "auto"
+    fft_backend: Literal["auto", "pyfftw", "scipy"] = Field(
+        "auto",
+        description="the library of the FFT steps; auto: scipy.fft up to 4096 sites (pyfftw's import costs "
+        "about half a second, and FFT steps are rare at these sizes), pyfftw above when it is installed; a "
+        "resumed run keeps the backend it was started with",
+    )
     recompute_every: NonNegativeInt = Field(
         1000,
         description="every this many avalanches, recompute the stress exactly from the plastic "

@@ -199,7 +199,8 @@ class ActivationRule(Plugin, ABC):
     def mean_stress(self, state: State) -> float:
         """Mean stress ``<Σ_i>`` (read by the ``stress`` observable). Rules without a ``sigma`` array
         (walker systems) override it."""
-        return float(np.mean(state["sigma"], dtype=np.float64))
+        s = state["sigma"]
+        return float(np.add.reduce(s, dtype=np.float64)) / s.size  # np.mean's value, without its Python layers
 
     @abstractmethod
     def relax(self, state: State, op: Any, load: Load) -> Event:

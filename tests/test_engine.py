@@ -2,6 +2,7 @@
 propagation methods, any dimension."""
 import numpy as np
 import pytest
+from engine_helpers import eshelby_gq
 from frozen_rules import FrozenPicard
 from reference_picard import reference_avalanche
 
@@ -140,3 +141,52 @@ def test_fft_threshold_auto_and_measured_are_recorded(make_scene, tmp_path):
         assert used == sim.rule.fft_threshold >= 1
         if thr == "auto":
             assert used == sim.op.auto_fft_threshold()  # deterministic: the calibrated model
+
+
+IMPORT_PROBE = """
+import os, sys, json
+os.environ['EPFRAMEWORK_DISABLE_PLUGIN_AUTOLOAD'] = '1'
+from epframework.config import validate_scene
+from epframework.simulation import Simulation
+scene = validate_scene({'lattice': {'shape': [12, 10]}, 'kernel': {'name': 'eshelby'}, 'rule': {'name': 'picard'},
+                        'driver': {'name': 'quasistatic', 'avalanches': 30, 'transient_strain': 0.0},
+                        'numerics': {'scheme': 'euler', 'dt': 0.05, 'fft_threshold': int(sys.argv[2]),
+                                     'fft_backend': sys.argv[3]},
+                        'output': {'path': sys.argv[1]}})
+sim = Simulation(scene)
+sim.run(force=True)
+print(json.dumps({'pyfftw': 'pyfftw' in sys.modules, 'dask': 'dask.array' in sys.modules,
+                  'fft_calls': sim.op.fft_calls, 'backend': sim.op.backend}))
+"""
+
+
+@pytest.mark.slow
+def test_pyfftw_is_imported_only_when_a_pyfftw_plan_is_made(tmp_path):
+    """Importing pyfftw imports scipy.fftpack and dask.array (about half a second, most of the start of a small
+    run): a run whose avalanches all propagate by columns must not import it, nor a small one (``auto``: scipy.fft
+    up to 4096 sites) whose steps propagate by FFT; one that asks for pyfftw does, when it is installed."""
+    import json
+    import subprocess
+    import sys
+
+    from epframework.engine.propagator import HAVE_PYFFTW
+
+    out = {}
+    for threshold, backend in ((10**6, "auto"), (1, "auto"), (1, "pyfftw" if HAVE_PYFFTW else "scipy")):
+        r = subprocess.run([sys.executable, "-c", IMPORT_PROBE, str(tmp_path / f"t{threshold}{backend}.h5"),
+                            str(threshold), backend], capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+        out[threshold, backend] = json.loads(r.stdout.strip().splitlines()[-1])
+    cols, small, asked = out.values()
+    assert cols["fft_calls"] == 0 and not cols["pyfftw"] and not cols["dask"], cols
+    assert small["fft_calls"] > 0 and small["backend"] == "scipy" and not small["pyfftw"], small
+    assert asked["fft_calls"] > 0 and asked["pyfftw"] == HAVE_PYFFTW, asked
+
+
+def test_auto_fft_backend_is_scipy_up_to_4096_sites_and_pyfftw_above_when_installed():
+    from epframework.engine.propagator import HAVE_PYFFTW, Propagator
+
+    for shape, big in (((64, 64), False), ((16, 16, 16), False), ((65, 64), True), ((128, 128), True)):
+        op = Propagator(eshelby_gq(shape), dtype=np.dtype("float64"))
+        assert op.backend == ("pyfftw" if big and HAVE_PYFFTW else "scipy"), (shape, op.backend)
+        assert Propagator(eshelby_gq(shape), dtype=np.dtype("float64"), backend="scipy").backend == "scipy"

@@ -69,7 +69,9 @@ def test_walker_scene_builds_no_lattice_and_no_fft(tmp_path, monkeypatch):
     monkeypatch.setattr(prop.Propagator, "__init__", forbidden)
     monkeypatch.setattr(prop.Propagator, "_make_plan", forbidden)
     if prop.HAVE_PYFFTW:
-        monkeypatch.setattr(prop.pyfftw, "FFTW", forbidden)
+        import pyfftw
+
+        monkeypatch.setattr(pyfftw, "FFTW", forbidden)
     for name in ("fig3_gaussian_walk", "fig5_walkers_drift", "lin_wyart"):
         scene = load_scene(f"configs/{name}.yaml", ["driver.avalanches=20", "driver.transient=5",
                                                      "lattice.shape=[500]", f"output.path={tmp_path / name}.h5"])

@@ -13,7 +13,9 @@ leading 1s so that one compiled loop serves 1D, 2D and 3D.
 """
 from __future__ import annotations
 
+import importlib.util
 import math
+from typing import ClassVar
 
 import numpy as np
 from numba import njit, types
@@ -22,12 +24,9 @@ from numba.extending import overload
 from ..errors import RunError
 from ..lattice import lattice_q2  # noqa: F401  (re-exported)
 
-try:  # pyfftw is optional at run time
-    import pyfftw
-
-    HAVE_PYFFTW = True
-except ImportError:  # pragma: no cover - depends on the machine
-    HAVE_PYFFTW = False
+# pyfftw is optional at run time, and imported only when a plan is made (its import, which also imports
+# scipy.fftpack and dask.array, takes about half a second: most of the start of a small run)
+HAVE_PYFFTW = importlib.util.find_spec("pyfftw") is not None
 
 
 def pad3(shape: tuple[int, ...]) -> tuple[int, int, int]:
@@ -279,10 +278,14 @@ class Propagator:
         self.fft_calls = 0
 
     # ------------------------------------------------------------------ FFT path
-    @staticmethod
-    def _pick_backend(backend: str) -> str:
+    #: ``fft_backend: auto`` takes scipy.fft up to this many sites, pyfftw above (when installed): pyfftw's import
+    #: (which imports scipy.fftpack and dask.array) costs about half a second, once per process, while at these
+    #: sizes a convolution costs 20–40 µs with scipy and FFT steps are rare (docs/performance.md)
+    SCIPY_UP_TO_SITES: ClassVar[int] = 4096
+
+    def _pick_backend(self, backend: str) -> str:
         if backend == "auto":
-            return "pyfftw" if HAVE_PYFFTW else "scipy"
+            return "pyfftw" if HAVE_PYFFTW and self.n > self.SCIPY_UP_TO_SITES else "scipy"
         if backend == "pyfftw" and not HAVE_PYFFTW:
             raise RunError("numerics.fft_backend: pyfftw is not installed")
         return backend
@@ -292,6 +295,8 @@ class Propagator:
         cdtype = np.complex64 if self.dtype == np.float32 else np.complex128
         self._mult = np.ascontiguousarray(half.astype(self.dtype))
         if self.backend == "pyfftw":
+            import pyfftw
+
             self._in = pyfftw.empty_aligned(self.shape, dtype=self.dtype)
             self._freq = pyfftw.empty_aligned(half.shape, dtype=cdtype)
             self._out = pyfftw.empty_aligned(self.shape, dtype=self.dtype)
