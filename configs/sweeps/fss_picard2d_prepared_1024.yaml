@@ -7,9 +7,11 @@
 #   python docs/figures/collect_paper_summary.py configs/sweeps/fss_picard2d_prepared_1024.yaml --records
 #   python docs/figures/collect_paper_summary.py --join fss_picard2d_prepared fss_picard2d_prepared_512 \
 #       fss_picard2d_prepared_1024 --key fss_picard2d_prepared_all
+# Its seeds were run with driver.avalanches 10000 and then lengthened to 20000 from their ends (ep sweep does
+# that when the count is raised: docs/cluster.md), since 10^4 avalanches are only 0.39 of strain at this size.
 scene: ../picard2d.yaml
 set:
-  driver.avalanches: 10000
+  driver.avalanches: 20000
   driver.transient_strain: 3.0
   driver.transient_all_yielded: true
   driver.prepare: {name: flow, rate: 0.1, strain: 5.0}

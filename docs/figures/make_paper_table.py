@@ -32,11 +32,43 @@ CAMP_BEGIN, CAMP_END = "<!-- campaigns:begin -->", "<!-- campaigns:end -->"
 
 
 def fits(key: str):
-    return lambda s: (s["fits"][key]["exponent"], s["fits"][key]["err"])
+    get = lambda s: (s["fits"][key]["exponent"], s["fits"][key]["err"])  # noqa: E731
+    get.trend = ("exponent", key)  # type: ignore[attr-defined]  (what trend() follows when the row says no)
+    return get
 
 
 def largest(key: str):
-    return lambda s: (s["sizes"][-1][key], s["sizes"][-1][key + "_err"])
+    get = lambda s: (s["sizes"][-1][key], s["sizes"][-1][key + "_err"])  # noqa: E731
+    get.trend = ("value", key)  # type: ignore[attr-defined]
+    return get
+
+
+def trend(s: dict, kind: str, key: str, pv: float) -> str:
+    """Whether a quantity that misses the paper's value moves toward it at the largest sizes: for an exponent,
+    the local exponents d ln y / d ln N of the last two pairs of successive sizes; for a value (θ at the largest
+    size), its values at the two largest sizes. 'toward' / 'away from' when the distance to the paper's value
+    changes by more than the two errors combined, else 'not moving beyond the errors'; '' when there are too
+    few sizes."""
+    sizes = s.get("sizes", [])
+    pts = []
+    if kind == "exponent":
+        for a, b in zip(sizes[:-1], sizes[1:], strict=True):
+            ya, yb, ea, eb = a.get(key), b.get(key), a.get(key + "_err"), b.get(key + "_err")
+            if finite(ya, yb, ea, eb) and ya > 0 and yb > 0:
+                dn = math.log(b["N"] / a["N"])
+                pts.append((math.log(yb / ya) / dn, math.hypot(ea / ya, eb / yb) / dn,
+                            f"{'×'.join(map(str, a['shape']))}→{'×'.join(map(str, b['shape']))}"))
+        what = "local exponent"
+    else:
+        pts = [(r[key], r[key + "_err"], "×".join(map(str, r["shape"]))) for r in sizes
+               if finite(r.get(key), r.get(key + "_err"))]
+        what = "value"
+    if len(pts) < 2:
+        return ""
+    (a, ea, la), (b, eb, lb) = pts[-2], pts[-1]
+    change, err = abs(a - pv) - abs(b - pv), math.hypot(ea, eb)
+    how = ("toward" if change > err else "away from" if change < -err else "not moving beyond the errors from")
+    return f"; {what} {fmt(a, ea)} ({la}) → {fmt(b, eb)} ({lb}): {how} the paper's"
 
 
 def aval(key: str, err: str):
@@ -49,6 +81,7 @@ def last_local(key: str):
         a, b = s["sizes"][-2], s["sizes"][-1]
         dn = math.log(b["N"] / a["N"])
         return (math.log(b[key] / a[key]) / dn, math.hypot(a[key + "_err"] / a[key], b[key + "_err"] / b[key]) / dn)
+    get.trend = ("exponent", key)  # type: ignore[attr-defined]
     return get
 
 
@@ -280,6 +313,8 @@ def table() -> str:
             cell_paper = f"{fmt(v, e)} ({sizes_of(s)})"
             if finite(v, e):
                 agree = "yes" if abs(v - pv) <= 2 * e + tol else "no"
+                if agree == "no" and hasattr(get, "trend"):  # does it move toward the paper's value?
+                    agree += trend(s, *get.trend, pv)
                 why = unsteady(s, fam)
                 if why:  # a value from sizes that have not reached the steady state is not a result yet
                     agree = f"open: would be {agree}, but not in steady state ({why})"
