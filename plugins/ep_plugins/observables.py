@@ -21,6 +21,10 @@ from epframework.api import (
     pinned_sites,
 )
 
+from ._histogram_loops import histogram_pass, log_table
+
+_UINT = {4: np.uint32, 8: np.uint64}
+
 
 def _series(group, name, mask=None):
     """A stored 1-d series (empty when absent), optionally masked."""
@@ -100,7 +104,7 @@ class DistanceHistogramConfig(PluginConfig):
     name: Literal["distance_histogram"] = "distance_histogram"
     log_min: PositiveFloat = Field(1e-6, description="lowest edge of the log-spaced bins")
     log_max: PositiveFloat = Field(10.0, description="highest edge of the log-spaced bins")
-    bins_per_decade: PositiveInt = 20
+    bins_per_decade: PositiveInt = Field(20, description="log bins per decade of x")
     lin_max: PositiveFloat = Field(2.5, description="linear bins cover [0, lin_max]")
     lin_bins: PositiveInt = 250
     every: PositiveInt = Field(1, description="histogram every k-th measured event")
@@ -133,7 +137,8 @@ class DistanceHistogram(Observable):
 
     Datasets: ``log_edges``, ``log_counts``, ``lin_edges``, ``lin_counts`` and ``samples`` (the number
     of values histogrammed, those outside the bins included; sites of ``lattice.pinned``, at x = +∞, are
-    not). Densities are
+    not). A value falls in log bin k when ``log_edges[k] <= x < log_edges[k + 1]`` and in linear bin
+    ``floor(x / width)``; both histograms are filled in one compiled pass over the distances. Densities are
     ``counts / (samples × width)``; realizations merge by adding counts and samples.
     """
 
@@ -167,13 +172,16 @@ class DistanceHistogram(Observable):
         self.lin_counts = np.zeros(c.lin_bins, dtype=np.int64)
         self.samples = np.zeros(1, dtype=np.int64)
         self.seen = 0
+        self._tables: dict = {}
 
     def after_avalanche(self, state, load, event):
         """Add the ``x_i`` of the stable configuration to the histograms."""
         self.seen += 1
         if (self.seen - 1) % self.config.every:
             return
-        x = np.asarray(self.distances(state), dtype=np.float64)
+        x = np.asarray(self.distances(state))
+        if x.dtype not in (np.float32, np.float64):
+            x = x.astype(np.float64)
         if self.two_sided:
             back = np.asarray(state["threshold_minus"] + state["sigma"], dtype=np.float64)  # loading backward
             if self.config.side == "nearest":
@@ -181,13 +189,13 @@ class DistanceHistogram(Observable):
             elif self.direction is not None and self.direction(state) < 0:
                 x = back
         self.samples[0] += x.size - self.n_pinned
-        with np.errstate(divide="ignore", invalid="ignore"):
-            li = np.floor((np.log10(x) - self.lo) * self.per)
-        ok = (li >= 0) & (li < self.nlog)
-        self.log_counts += np.bincount(li[ok].astype(np.int64), minlength=self.nlog)
-        ki = np.floor(x * (self.config.lin_bins / self.config.lin_max))
-        ok = (ki >= 0) & (ki < self.config.lin_bins)
-        self.lin_counts += np.bincount(ki[ok].astype(np.int64), minlength=self.config.lin_bins)
+        x = np.ascontiguousarray(x).reshape(-1)
+        table = self._tables.get(x.dtype)
+        if table is None:  # once per run and dtype: the log bins' lookup table (_histogram_loops.py)
+            table = self._tables[x.dtype] = log_table(self.log_edges, x.dtype)
+        tab, key0, shift = table
+        histogram_pass(x, x.view(_UINT[x.itemsize]), self.log_edges, tab, key0, shift, self.log_counts,
+                       self.config.lin_bins / self.config.lin_max, self.lin_counts)
 
     def finish(self, state):
         """Write the histograms."""
