@@ -196,6 +196,14 @@ class ActivationRule(Plugin, ABC):
         """Distance to threshold ``x_i = Σth_i − Σ_i`` of every site."""
         return state["threshold"] - state["sigma"]
 
+    def weakest(self, state: State) -> tuple[int, float]:
+        """The site closest to its threshold and its distance: ``(k, x_k)`` with ``k = argmin_i x_i`` (the first
+        minimum, as numpy's ``argmin`` of :meth:`distances`). Lattice rules do it in one pass without making
+        the distances' array."""
+        x = self.distances(state)
+        k = int(np.argmin(x))
+        return k, float(x[k])
+
     def mean_stress(self, state: State) -> float:
         """Mean stress ``<Σ_i>`` (read by the ``stress`` observable). Rules without a ``sigma`` array
         (walker systems) override it."""

@@ -4,6 +4,8 @@ import numpy as np
 import pytest
 from engine_helpers import eshelby_gq
 from frozen_rules import FrozenPicard
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from reference_picard import reference_avalanche
 
 from ep_plugins.kernels import QuenchedRandom
@@ -190,3 +192,40 @@ def test_auto_fft_backend_is_scipy_up_to_4096_sites_and_pyfftw_above_when_instal
         op = Propagator(eshelby_gq(shape), dtype=np.dtype("float64"))
         assert op.backend == ("pyfftw" if big and HAVE_PYFFTW else "scipy"), (shape, op.backend)
         assert Propagator(eshelby_gq(shape), dtype=np.dtype("float64"), backend="scipy").backend == "scipy"
+
+
+
+class _Counters(dict):
+    """A state stand-in: the arrays, and the counters weakest() reads."""
+    counters = {"avalanches": 0}
+
+
+@settings(max_examples=80, deadline=None)
+@given(n=st.integers(1, 300), f32=st.booleans(), ties=st.booleans(), uniform=st.booleans(), pinned=st.booleans(),
+       seed=st.integers(0, 2**32 - 1))
+def test_weakest_is_numpys_argmin_of_the_distances(n, f32, ties, uniform, pinned, seed):
+    """The quasistatic driver's weakest site: numpy's argmin of ``thr − σ`` (the first minimum), its distance in
+    the arrays' dtype, and the uniform-threshold note that distances() makes, whatever the buffer held before."""
+    from epframework.engine.lattice import LatticeRule
+
+    class Rule:  # LatticeRule's distances and weakest, without a built run
+        distances = LatticeRule.distances
+        weakest = LatticeRule.weakest
+        thresholds_uniform = LatticeRule.thresholds_uniform
+        _xbuf = None
+
+    rng = np.random.default_rng(seed)
+    dt = np.float32 if f32 else np.float64
+    rule = Rule()
+    for _ in range(2):  # the second call reuses the buffer (or remakes it for another size or dtype)
+        sigma = (rng.integers(0, 3, n) * 0.25 if ties else rng.normal(size=n)).astype(dt)
+        thr = np.full(n, 1.0, dt) if uniform else rng.uniform(0.5, 1.5, n).astype(dt)
+        if pinned:
+            thr[int(rng.integers(n))] = np.inf
+        state = _Counters(threshold=thr, sigma=sigma)
+        k, xm = rule.weakest(state)
+        x = thr - sigma
+        assert k == int(np.argmin(x)) and xm == float(x[k])
+        assert rule.thresholds_uniform(state) == bool(np.all(thr == thr[0]))
+        n = max(1, n + int(rng.integers(-2, 3)))
+        dt = np.float64 if rng.random() < 0.5 else dt

@@ -211,15 +211,31 @@ class LatticeRule(ActivationRule):
         :meth:`thresholds_uniform`)."""
         thr = state["threshold"]
         x = np.empty_like(thr)
-        self._uniform_at = (state.counters["avalanches"], thr.ctypes.data, distances_uniform(thr, state["sigma"], x))
+        self._uniform_at = (state.counters["avalanches"], thr, distances_uniform(thr, state["sigma"], x))
         return x
+
+    def weakest(self, state):
+        """``(k, x_k)``, the site closest to its threshold: the distances written into a buffer the rule keeps (no
+        array made per call: a fresh n-sized one page-faults at L = 1024) in the compiled pass of
+        :meth:`distances`, which notes whether all thresholds are equal, then numpy's argmin (SIMD; a compiled
+        argmin in the same pass was measured 1.3–2× slower than the two). A subclass that redefines
+        :meth:`distances` gets the argmin of its distances."""
+        if type(self).distances is not LatticeRule.distances:
+            return super().weakest(state)
+        thr = state["threshold"]
+        x = self._xbuf
+        if x is None or x.shape != thr.shape or x.dtype != thr.dtype:
+            x = self._xbuf = np.empty_like(thr)
+        self._uniform_at = (state.counters["avalanches"], thr, distances_uniform(thr, state["sigma"], x))
+        k = int(x.argmin())
+        return k, float(x[k])
 
     def thresholds_uniform(self, state) -> bool:
         """Whether every site has the same threshold now: from the last :meth:`distances` of this
         avalanche (the driver computes them for the load), else by a scan. A driver that changes
         thresholds must do so before it asks for the distances."""
         u = getattr(self, "_uniform_at", None)
-        if u is not None and u[0] == state.counters["avalanches"] and u[1] == state["threshold"].ctypes.data:
+        if u is not None and u[0] == state.counters["avalanches"] and u[1] is state["threshold"]:  # the same array
             return u[2]
         return bool(is_uniform(state["threshold"]))
 
@@ -227,6 +243,7 @@ class LatticeRule(ActivationRule):
     #: a law that only makes sense with a clock (thermal activation): refused by avalanche drivers
     needs_clock: ClassVar[bool] = False
     timed: Any = None  # the timed scheme (a TimedScheme), built by prepare_timed
+    _xbuf: np.ndarray | None = None  # the distances of weakest() (not state: rewritten at every call)
 
     def rate_piece(self, ctx: Any) -> Piece:
         """The failure rate of a site (slot ``rate``) for the kinetic Monte Carlo scheme of the

@@ -169,9 +169,7 @@ class Quasistatic(Driver):
         if self.prep is not None and state.counters["prepare_phase"] != 2:
             return self.prepare_load(state, rule)
         steady = self.steady(state)
-        x = rule.distances(state)
-        k = int(np.argmin(x))
-        xm = float(x[k])
+        k, xm = rule.weakest(state)
         amount = max(xm, 0.0)  # an unstable start (x_min < 0) is relaxed without loading
         if amount > 0.0:
             sigma = state["sigma"]
