@@ -1,0 +1,250 @@
+"""The kernel's near/far split and its bound: the first part of deferring the far field across avalanches.
+
+docs/architecture.md ("Deferring the far field across avalanches") gives the design: a source's strain is added to
+the stress only on a patch of offsets around it (its *near* column), and the rest of its column (*far*) is kept
+in a list F until one FFT adds all of F at once. While F is pending, every stress differs from the stress that full
+columns would have given by the far sum ``Σ_{(f, a)∈F} G^far(i − f) a``, and this module's bound is what lets a
+scheme treat that sum as one more term of its candidate-list bound:
+
+    |Σ_{(f, a)∈F} G^far(i − f) a| ≤ g_R Σ_{(f, a)∈F} |a|   for every site i,   g_R = max_{r ∉ patch} |G(r)|.
+
+It is the triangle inequality over F with ``|G^far(r)| ≤ g_R`` for every offset r (G^far is G outside the patch
+and 0 inside). What is here: the patch (per axis ``|r_a| ≤ R_a``, minimal periodic image, ``R_a = min(R, (L_a −
+1) // 2)`` so that a patch never wraps onto itself), ``g_R``, the near column, the far sum at one site, and the
+flush (one FFT of F's strains with the far kernel), and the weakest site's search that the quasistatic driver will
+need while F is pending (best first over the local scheme's tree of gaps, :func:`weakest_best_first`). Tested (tests/test_farfield.py): the bound on random kernels
+(2D, 3D, κ → 0, symmetrized, quenched), near columns plus the flush equal full columns to round-off, ``g_R`` of
+the Eshelby kernel decays as 1/R^d, and the search returns numpy's argmin of the exact gaps. No scheme uses it yet.
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.fft as sfft
+from numba import njit
+
+from .propagator import pad3, threshold_at
+
+
+def patch_radii(shape3: tuple[int, int, int], radius: int) -> np.ndarray:
+    """Per axis ``R_a = min(radius, (L_a − 1) // 2)``: the patch ``|r_a| ≤ R_a`` holds ``2 R_a + 1 ≤ L_a``
+    offsets along the axis, each once (int64, three entries; padded axes of length 1 get 0)."""
+    if radius < 0:
+        raise ValueError(f"patch radius must be ≥ 0, got {radius}")
+    return np.array([min(int(radius), (int(L) - 1) // 2) for L in shape3], np.int64)
+
+
+def near_mask(shape3: tuple[int, int, int], radii: np.ndarray) -> np.ndarray:
+    """Whether each offset ``r`` (indexed as the kernel, ``r_a ∈ [0, L_a)``) lies in the patch: its minimal
+    periodic image ``min(r_a, L_a − r_a)`` is at most ``R_a`` on every axis."""
+    m = np.ones(shape3, bool)
+    for a, L in enumerate(shape3):
+        d = np.arange(L)
+        ok = np.minimum(d, L - d) <= radii[a]
+        m &= ok.reshape([L if b == a else 1 for b in range(3)])
+    return m
+
+
+def far_kernel(g3: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """``G^far``: the real-space kernel (padded to 3-d) with the patch set to 0."""
+    out = np.array(g3, dtype=np.float64, copy=True)
+    out[near_mask(out.shape, radii)] = 0.0
+    return out
+
+
+def far_bound(g3: np.ndarray, radii: np.ndarray) -> float:
+    """``g_R = max |G(r)|`` over the offsets outside the patch (0 when the patch covers the lattice)."""
+    far = np.abs(np.asarray(g3, dtype=np.float64))[~near_mask(g3.shape, radii)]
+    return float(far.max()) if far.size else 0.0
+
+
+@njit(cache=True)
+def add_near_column(sigma, g3, j, a, radii):
+    """``sigma[i] += a · G(i − j)`` for the sites i of the patch around site ``j`` only (``(2R_0 + 1)(2R_1 +
+    1)(2R_2 + 1)`` sites, not N); ``g3`` the kernel padded to 3-d, ``sigma`` flat."""
+    L0, L1, L2 = g3.shape
+    j0 = j // (L1 * L2)
+    r = j - j0 * (L1 * L2)
+    j1 = r // L2
+    j2 = r - j1 * L2
+    R0, R1, R2 = radii[0], radii[1], radii[2]
+    av = sigma.dtype.type(a)
+    for d0 in range(-R0, R0 + 1):
+        i0 = (j0 + d0) % L0
+        o0 = d0 % L0
+        for d1 in range(-R1, R1 + 1):
+            i1 = (j1 + d1) % L1
+            o1 = d1 % L1
+            base = (i0 * L1 + i1) * L2
+            for d2 in range(-R2, R2 + 1):
+                sigma[base + (j2 + d2) % L2] += av * g3[o0, o1, d2 % L2]
+
+
+@njit(cache=True)
+def far_sum(i, g3, fsites, famps, nf, radii):
+    """``Σ_{k<nf} G^far(i − fsites[k]) famps[k]``: the far field of the pending list F at site ``i`` (float64)."""
+    L0, L1, L2 = g3.shape
+    i0 = i // (L1 * L2)
+    r = i - i0 * (L1 * L2)
+    i1 = r // L2
+    i2 = r - i1 * L2
+    s = 0.0
+    for k in range(nf):
+        f = fsites[k]
+        f0 = f // (L1 * L2)
+        q = f - f0 * (L1 * L2)
+        f1 = q // L2
+        f2 = q - f1 * L2
+        d0 = (i0 - f0) % L0
+        d1 = (i1 - f1) % L1
+        d2 = (i2 - f2) % L2
+        if min(d0, L0 - d0) <= radii[0] and min(d1, L1 - d1) <= radii[1] and min(d2, L2 - d2) <= radii[2]:
+            continue  # in the patch: already in σ
+        s += g3[d0, d1, d2] * famps[k]
+    return s
+
+
+class FarField:
+    """The pending far field of a lattice operator ``op`` (a :class:`~epframework.engine.Propagator`) for patch
+    radius ``radius``: the list F (sites, amounts, in the order added), ``B_far = g_R Σ |a|`` (the bound on the far
+    sum at every site), and the flush that adds all of F to the stress by one FFT with ``G^far``'s spectrum."""
+
+    def __init__(self, op, radius: int):
+        self.op = op
+        self.shape3 = pad3(op.shape)
+        self.g3 = np.ascontiguousarray(op.greal.reshape(self.shape3), dtype=np.float64)
+        self.radii = patch_radii(self.shape3, radius)
+        self.g_far = far_bound(self.g3, self.radii)
+        gfar = far_kernel(self.g3, self.radii).reshape(op.shape)
+        self._spectrum = sfft.rfftn(gfar)  # G^far_q (real kernel: the half spectrum)
+        self.sites = np.zeros(0, np.int64)
+        self.amounts = np.zeros(0, np.float64)
+        self.total = 0.0  # Σ |a| over F
+
+    @property
+    def bound(self) -> float:
+        """``B_far = g_R Σ_F |a|``: no site's far sum exceeds it in magnitude."""
+        return self.g_far * self.total
+
+    def add(self, sigma: np.ndarray, sites, amounts) -> None:
+        """Add sources: their near columns to ``sigma`` now, their far columns to F."""
+        sites = np.asarray(sites, np.int64).ravel()
+        amounts = np.asarray(amounts, np.float64).ravel()
+        for j, a in zip(sites, amounts, strict=True):
+            add_near_column(sigma, self.g3, int(j), float(a), self.radii)
+        self.sites = np.concatenate([self.sites, sites])
+        self.amounts = np.concatenate([self.amounts, amounts])
+        self.total += float(np.abs(amounts).sum())
+
+    def at(self, i: int) -> float:
+        """The far sum of F at site ``i``."""
+        return float(far_sum(int(i), self.g3, self.sites, self.amounts, self.sites.size, self.radii))
+
+    def flush(self, sigma: np.ndarray) -> None:
+        """``sigma += G^far ∗ (F's strains)`` by one FFT; F is emptied."""
+        if self.sites.size:
+            field = np.zeros(self.op.n, np.float64)
+            np.add.at(field, self.sites, self.amounts)
+            far = sfft.irfftn(sfft.rfftn(field.reshape(self.op.shape)) * self._spectrum, s=self.op.shape)
+            sigma += far.reshape(-1).astype(sigma.dtype, copy=False)
+        self.sites = np.zeros(0, np.int64)
+        self.amounts = np.zeros(0, np.float64)
+        self.total = 0.0
+
+
+_SLACK = 1e-6  # relative margin of the far bound in the search (as the local scheme's bounds)
+
+
+@njit(cache=True)
+def _push(keys, boxes, n, key, ell, b0, b1, b2):
+    """Push a box on the binary min-heap ``(keys, boxes)`` of ``n`` entries; returns the new count."""
+    i = n
+    keys[i] = key
+    boxes[i, 0], boxes[i, 1], boxes[i, 2], boxes[i, 3] = ell, b0, b1, b2
+    while i > 0:
+        p = (i - 1) // 2
+        if keys[p] <= keys[i]:
+            break
+        keys[p], keys[i] = keys[i], keys[p]
+        for c in range(4):
+            boxes[p, c], boxes[i, c] = boxes[i, c], boxes[p, c]
+        i = p
+    return n + 1
+
+
+@njit(cache=True)
+def _pop(keys, boxes, n):
+    """Remove the heap's top (the caller read it); returns the new count."""
+    n -= 1
+    keys[0] = keys[n]
+    for c in range(4):
+        boxes[0, c] = boxes[n, c]
+    i = 0
+    while True:
+        a = 2 * i + 1
+        if a >= n:
+            break
+        b = a + 1
+        m = b if b < n and keys[b] < keys[a] else a
+        if keys[i] <= keys[m]:
+            break
+        keys[m], keys[i] = keys[i], keys[m]
+        for c in range(4):
+            boxes[m, c], boxes[i, c] = boxes[i, c], boxes[m, c]
+        i = m
+    return n
+
+
+@njit(cache=True)
+def weakest_best_first(sigma, thr, lvl, tree, g3, fsites, famps, nf, radii, bfar, tol):
+    """``(k, x_k, sites evaluated)``: the site of least exact gap ``x_i = Σth_i − (σ_i + far_i)`` (``far_i`` the far
+    sum of F at i; the first index among equal gaps, as numpy's argmin) without a pass over the lattice.
+
+    ``lvl``, ``tree``: the local scheme's box pyramid and its box minima of ``Σth − σ`` (:mod:`.local`), built from
+    these ``sigma`` and ``thr``; ``bfar``: a bound on ``|far_i|`` at every site (``g_R Σ_F |a|``); ``tol``: an absolute
+    margin for the round-off of the two ways of summing (a few ulps of the largest |σ|, |Σth|). Best first: boxes
+    come off a heap by their lower bound ``min gap − bfar``; a level-1 box's sites are evaluated exactly; the search
+    stops when the least bound left exceeds the best exact gap found, since every site in a box has ``x_i ≥ min
+    gap − |far_i|``. A heap holds each box at most once (one parent each)."""
+    _, L1, L2 = g3.shape
+    top = lvl.shape[0] - 1
+    cap = 0
+    for ell in range(1, top + 1):
+        cap += lvl[ell, 0] * lvl[ell, 1] * lvl[ell, 2]
+    keys = np.empty(cap, np.float64)
+    boxes = np.empty((cap, 4), np.int64)
+    margin = bfar * (1.0 + _SLACK) + tol
+    n = 0
+    for c0 in range(lvl[top, 0]):
+        for c1 in range(lvl[top, 1]):
+            for c2 in range(lvl[top, 2]):
+                v = tree[lvl[top, 6] + (c0 * lvl[top, 1] + c1) * lvl[top, 2] + c2]
+                n = _push(keys, boxes, n, v - margin, top, c0, c1, c2)
+    best = np.inf
+    kbest = -1
+    evaluated = 0
+    while n > 0:
+        key = keys[0]
+        ell, b0, b1, b2 = boxes[0, 0], boxes[0, 1], boxes[0, 2], boxes[0, 3]
+        if key > best:
+            break
+        n = _pop(keys, boxes, n)
+        if ell == 1:
+            s0, s1, s2 = lvl[1, 3], lvl[1, 4], lvl[1, 5]
+            for i0 in range(b0 << s0, (b0 + 1) << s0):
+                for i1 in range(b1 << s1, (b1 + 1) << s1):
+                    for i2 in range(b2 << s2, (b2 + 1) << s2):
+                        i = (i0 * L1 + i1) * L2 + i2
+                        evaluated += 1
+                        x = float(threshold_at(thr, i)) - (float(sigma[i]) + far_sum(i, g3, fsites, famps, nf, radii))
+                        if x < best or (x == best and i < kbest) or kbest < 0:
+                            best = x
+                            kbest = i
+            continue
+        f0, f1, f2 = lvl[ell, 3] - lvl[ell - 1, 3], lvl[ell, 4] - lvl[ell - 1, 4], lvl[ell, 5] - lvl[ell - 1, 5]
+        e = ell - 1
+        for c0 in range(b0 << f0, (b0 << f0) + f0 + 1):
+            for c1 in range(b1 << f1, (b1 << f1) + f1 + 1):
+                for c2 in range(b2 << f2, (b2 << f2) + f2 + 1):
+                    v = tree[lvl[e, 6] + (c0 * lvl[e, 1] + c1) * lvl[e, 2] + c2]
+                    n = _push(keys, boxes, n, v - margin, e, c0, c1, c2)
+    return kbest, best, evaluated

@@ -1,0 +1,128 @@
+"""The kernel's near/far split (``epframework/engine/farfield.py``): the bound on the pending far field, near columns
+plus one FFT flush against full columns, and the decay of the bound with the patch radius."""
+from __future__ import annotations
+
+import numpy as np
+from engine_helpers import eshelby_gq
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from epframework.engine import Propagator
+from epframework.engine import farfield as ff
+from epframework.engine.propagator import add_column, reflect
+
+SHAPES = [(16, 8), (12, 10), (24, 6), (8, 8, 4), (6, 5, 4), (4, 8, 12), (7, 9), (32, 32), (1, 16), (2, 2)]
+
+
+def kernel(rng, shape, kind):
+    """Eshelby of random κ down to 0, a symmetrized random kernel, or a heavy-tailed random one (quenched-like)."""
+    if kind == "eshelby":
+        return Propagator(eshelby_gq(shape, float(rng.choice([0.0, 1e-6, rng.uniform(0, 1)]))))
+    u = rng.uniform(0, 1, shape) if kind == "symmetrized" else rng.pareto(1.5, shape)
+    return Propagator(-(u + reflect(u)) / 2)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**31), shape=st.sampled_from(SHAPES),
+       kind=st.sampled_from(["eshelby", "symmetrized", "quenched"]), radius=st.integers(0, 20),
+       nf=st.integers(1, 40))
+def test_the_far_sum_at_every_site_is_within_its_bound_and_near_plus_flush_is_full_columns(seed, shape, kind, radius,
+                                                                                          nf):
+    """For a random list F (sites may repeat, strains of either sign over six decades): at every site, the far
+    sum evaluated directly (far_sum) equals full columns minus near columns, and its magnitude is at most
+    ``g_R Σ |a|``; after the flush the stress equals the full columns' to round-off."""
+    rng = np.random.default_rng(seed)
+    op = kernel(rng, shape, kind)
+    n = op.n
+    sites = rng.integers(0, n, nf)
+    amps = rng.normal(size=nf) * 10 ** rng.uniform(-3, 3, nf)
+    sigma0 = rng.uniform(0, 1, n)
+    full = sigma0.copy()
+    for j, a in zip(sites, amps, strict=True):
+        add_column(full, op.greal3, int(j), float(a))
+    far = ff.FarField(op, radius)
+    near = sigma0.copy()
+    far.add(near, sites, amps)
+    scale = float(np.abs(amps).sum() * np.abs(far.g3).max() + 1.0)
+    direct = np.array([far.at(i) for i in range(n)])
+    assert np.allclose(near + direct, full, rtol=0, atol=1e-12 * scale)
+    assert np.all(np.abs(direct) <= far.bound * (1 + 1e-12) + 1e-300)
+    if np.all(far.radii >= (np.array(far.shape3) - 1) // 2) and all(L % 2 for L in far.shape3):
+        assert far.g_far == 0.0  # the patch covers an odd lattice: nothing is far
+    far.flush(near)
+    assert np.allclose(near, full, rtol=0, atol=1e-11 * scale)
+    assert far.bound == 0.0 and far.sites.size == 0
+
+
+def test_the_eshelby_far_bound_decays_as_one_over_r_to_the_dimension():
+    """``g_R`` of the Eshelby kernel (κ = 1) at R = 8, 16, 32 in 2D (L = 256) and R = 4, 8 in 3D (L = 32): each
+    doubling of R divides it by about 2^d (the kernel's 1/r^d tail), within a factor 1.5."""
+    for shape, radii in (((256, 256), (8, 16, 32)), ((32, 32, 32), (4, 8))):
+        op = Propagator(eshelby_gq(shape, 1.0))
+        g3 = np.ascontiguousarray(op.greal.reshape(ff.pad3(op.shape)))
+        g = [ff.far_bound(g3, ff.patch_radii(g3.shape, r)) for r in radii]
+        d = len(shape)
+        for a, b in zip(g, g[1:], strict=False):
+            assert 2 ** d / 1.5 < a / b < 2 ** d * 1.5, (shape, g)
+
+
+def test_patch_radii_never_wrap_and_refuse_a_negative_radius():
+    assert list(ff.patch_radii((16, 7, 1), 100)) == [7, 3, 0]
+    m = ff.near_mask((16, 7, 1), ff.patch_radii((16, 7, 1), 100))
+    assert m.sum() == 15 * 7 * 1
+    try:
+        ff.patch_radii((4, 4, 1), -1)
+    except ValueError as e:
+        assert "≥ 0" in str(e)
+    else:
+        raise AssertionError("a negative radius was taken")
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**31), shape=st.sampled_from(SHAPES),
+       kind=st.sampled_from(["eshelby", "symmetrized", "quenched"]), radius=st.integers(0, 12), nf=st.integers(0, 30),
+       uniform=st.booleans(), ties=st.booleans(), big=st.booleans())
+def test_the_best_first_weakest_site_is_numpys_argmin_of_the_exact_gaps(seed, shape, kind, radius, nf, uniform, ties,
+                                                                         big):
+    """With F pending, the site of least ``Σth_i − (σ_i + far_i)`` found best first over the local scheme's tree
+    (stale σ, the far bound) is numpy's argmin of the exact gaps (first index on ties), its gap the same number;
+    stresses of order 1 or 10⁶, uniform or per-site thresholds, ties."""
+    from epframework.engine import local as lo
+
+    rng = np.random.default_rng(seed)
+    op = kernel(rng, shape, kind)
+    n = op.n
+    far = ff.FarField(op, radius)
+    scale = 1e6 if big else 1.0
+    sigma = (rng.integers(0, 4, n) * 0.25 if ties else rng.uniform(0, 1, n)) * scale
+    thr = np.full(n, scale) if uniform else rng.uniform(0.8, 1.2, n) * scale
+    far.add(sigma, rng.integers(0, n, nf), rng.normal(size=nf) * 10 ** rng.uniform(-4, 0, nf) * scale)
+    w = lo.make_work(op)
+    targ = thr.dtype.type(thr[0]) if uniform and seed % 2 else thr  # the loop passes a uniform threshold as its value
+    lo.build_tree(sigma, targ, w)
+    tol = 1e-12 * (np.abs(sigma).max() + np.abs(thr).max() + far.bound)
+    k, xk, evaluated = ff.weakest_best_first(sigma, targ, w.lvl, w.tree, far.g3, far.sites, far.amounts,
+                                              far.sites.size, far.radii, far.bound, tol)
+    x = np.array([float(thr[i]) - (float(sigma[i]) + far.at(i)) for i in range(n)])
+    assert k == int(np.argmin(x)) and xk == x[k]
+    assert 1 <= evaluated <= n
+
+
+def test_the_best_first_search_evaluates_few_sites_when_the_far_bound_is_small():
+    """2D L = 64, σ uniform in (0, 1) under a uniform threshold, F of strains 10⁻³: the search evaluates a small
+    part of the lattice (the boxes whose minimum is within the bound of the weakest site), not all of it."""
+    from epframework.engine import local as lo
+
+    rng = np.random.default_rng(5)
+    op = Propagator(eshelby_gq((64, 64), 1.0))
+    far = ff.FarField(op, 8)
+    sigma = rng.uniform(0, 1, op.n)
+    thr = np.ones(op.n)
+    far.add(sigma, rng.integers(0, op.n, 20), np.full(20, 1e-3))
+    w = lo.make_work(op)
+    lo.build_tree(sigma, thr, w)
+    k, _, evaluated = ff.weakest_best_first(sigma, thr, w.lvl, w.tree, far.g3, far.sites, far.amounts, 20, far.radii,
+                                            far.bound, 1e-12)
+    x = thr - sigma - np.array([far.at(i) for i in range(op.n)])
+    assert k == int(np.argmin(x))
+    assert evaluated <= op.n // 16, evaluated
