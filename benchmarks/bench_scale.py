@@ -4,6 +4,7 @@
     python benchmarks/bench_scale.py --sizes 2:128,2:256
     python benchmarks/bench_scale.py --ep-run        # only the end-to-end part (L = 16, 32, 64)
     python benchmarks/bench_scale.py --ep-run --baseline ../base   # and an older checkout's, interleaved
+    python benchmarks/bench_scale.py --ep-run-observables --baseline ../base  # ep run per avalanche, L >= 256
     python benchmarks/bench_scale.py --sizes 2:1024 --state runs/fss_picard2d_prepared_1024/shape1024x1024_seed1.h5
                                                      # from a campaign's steady state instead of a transient
 
@@ -257,10 +258,68 @@ def ep_run(tmp: Path, repeats: int = 3, baseline: Path | None = None):
     return rows
 
 
+OBS_SCENE = """lattice: {{shape: [{L}, {L}]}}
+kernel: {{name: eshelby, kappa: 1.0}}
+rule: {{name: picard}}
+driver: {{name: quasistatic, avalanches: {n}, transient_strain: 0.0}}
+observables: [{obs}]
+numerics: {{scheme: local}}
+output: {{path: {out}}}
+seed: 1
+"""
+OBSERVABLES = {"all": "{name: xmin}, {name: distance_histogram}, {name: avalanches}, {name: stress}",
+               "no_px": "{name: xmin}, {name: avalanches}, {name: stress}"}
+
+
+def ep_run_observables(tmp: Path, sizes=((256, 4000), (512, 1500), (1024, 600)), repeats: int = 2,
+                       baseline: Path | None = None):
+    """`ep run` per avalanche at large L with the default scene's observables (P(x) after every avalanche, as
+    configs/picard2d.yaml) and without P(x), under the local scheme from a cold start (no transient: avalanches
+    are small at first, so the time is mostly the per-avalanche O(N) passes: the driver's, the tree's, the
+    observables'): ``(t(n) − t(1)) / (n − 1)`` from the subprocess's CPU time (user + system: on a shared machine
+    its wall time moved by ±25 % between identical runs), and from its wall time, each the least of ``repeats``
+    (interleaved with the baseline checkout's, if given)."""
+    trees = {"": None} | ({"base_": baseline} if baseline else {})
+    cmds = {k: ep_command(t) for k, t in trees.items()}
+    rows = []
+    for L, n in sizes:
+        row = {"L": L, "avalanches": n, "repeats": repeats}
+        times: dict[str, list[float]] = {}
+        wall: dict[str, list[float]] = {}
+        for _ in range(repeats):
+            for k in trees:
+                for obs, text in OBSERVABLES.items():
+                    for m in (1, n):
+                        sc = tmp / f"obs_{L}_{k}{obs}_{m}.yaml"
+                        sc.write_text(OBS_SCENE.format(L=L, n=m, obs=text, out=tmp / f"obs_{L}_{k}{obs}_{m}.h5"))
+                        cmd, env = cmds[k]
+                        c0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+                        t0 = time.perf_counter()
+                        r = subprocess.run([*cmd, "run", str(sc), "--force", "--quiet"], capture_output=True,
+                                           text=True, env=env, cwd=tmp)
+                        wall.setdefault(f"{k}{obs}_{m}", []).append(time.perf_counter() - t0)
+                        c1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+                        times.setdefault(f"{k}{obs}_{m}", []).append(c1.ru_utime + c1.ru_stime - c0.ru_utime - c0.ru_stime)
+                        if r.returncode != 0:
+                            row[f"{k}{obs}_error"] = r.stderr.strip()[-300:]
+        for k in trees:
+            for obs in OBSERVABLES:
+                row[f"{k}{obs}_ms_per_aval"] = 1e3 * (min(times[f"{k}{obs}_{n}"]) - min(times[f"{k}{obs}_1"])) / (n - 1)
+                row[f"{k}{obs}_wall_ms_per_aval"] = 1e3 * (min(wall[f"{k}{obs}_{n}"]) - min(wall[f"{k}{obs}_1"])) / (n - 1)
+            row[f"{k}px_ms_per_aval"] = row[f"{k}all_ms_per_aval"] - row[f"{k}no_px_ms_per_aval"]
+        if baseline:
+            row["all_base_over_this"] = row["base_all_ms_per_aval"] / row["all_ms_per_aval"]
+        print(json.dumps(row), flush=True)
+        rows.append(row)
+    return rows
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--sizes", default="", help="only these, e.g. 2:256,3:32")
     ap.add_argument("--ep-run", action="store_true", help="only the end-to-end `ep run` timings")
+    ap.add_argument("--ep-run-observables", action="store_true", help="only `ep run` per avalanche at L = 256, "
+                    "512, 1024 with and without P(x) (the default scene's observables)")
     ap.add_argument("--repeats", type=int, default=3, help="--ep-run: runs of each, the least is kept")
     ap.add_argument("--baseline", default="", help="--ep-run: also time the checkout at this path (e.g. a git "
                     "worktree of an older commit), interleaved with this one")
@@ -285,7 +344,15 @@ def main():
         return
     out = json.loads(OUT.read_text()) if OUT.exists() else {}
     rows = {(r["dim"], r["L"]): r for r in out.get("rows", [])}
-    if a.ep_run:
+    if a.ep_run_observables:
+        import tempfile
+
+        with tempfile.TemporaryDirectory() as t:
+            out["ep_run_observables"] = ep_run_observables(Path(t), repeats=a.repeats,
+                                                           baseline=Path(a.baseline) if a.baseline else None)
+            out["ep_run_observables_commit"] = subprocess.run(["git", "rev-parse", "--short", "HEAD"],
+                                                              capture_output=True, text=True).stdout.strip()
+    elif a.ep_run:
         import tempfile
 
         with tempfile.TemporaryDirectory() as t:

@@ -310,6 +310,26 @@ def local_scale_section(b):
                          + (f" {r['exact_base_over_this']:.2f} | {r['euler_base_over_this']:.2f} |" if base else ""))
         if b.get("ep_run_notes"):
             lines += ["", b["ep_run_notes"]]
+    if b.get("ep_run_observables"):
+        runs = b["ep_run_observables"]
+        base = "base_all_ms_per_aval" in runs[0]
+        lines += ["", "`ep run` per avalanche at large L (`python benchmarks/bench_scale.py --ep-run-observables"
+                  + (" --baseline DIR`" if base else "`") + f", code of {b.get('ep_run_observables_commit', '?')}"
+                  + (" against the code of the baseline, interleaved" if base else "")
+                  + "): the scene of the ep run rows under the local scheme from a cold start (no transient), with "
+                  "the default scene's observables (xmin, P(x) after every avalanche, avalanches, stress) and without "
+                  "P(x); (t(M) − t(1)) / (M − 1) of the subprocess's CPU time (user + system), the least of "
+                  f"{runs[0].get('repeats', 1)} runs. P(x) = the difference of the two.", "",
+                  "| L | M | all ms/aval | without P(x) | P(x) ms/aval |"
+                  + (" base: all | base: P(x) | all: base / this |" if base else ""),
+                  "|---|---|---|---|---|" + ("---|---|---|" if base else "")]
+        for r in runs:
+            lines.append(f"| {r['L']} | {r['avalanches']} | {r['all_ms_per_aval']:.2f} | {r['no_px_ms_per_aval']:.2f} | "
+                         f"{r['px_ms_per_aval']:.2f} |"
+                         + (f" {r['base_all_ms_per_aval']:.2f} | {r['base_px_ms_per_aval']:.2f} | "
+                            f"{r['all_base_over_this']:.2f} |" if base else ""))
+        if b.get("ep_run_observables_notes"):
+            lines += ["", b["ep_run_observables_notes"]]
     return lines
 
 
