@@ -64,3 +64,35 @@ def test_histogram_pass_on_the_default_bins_matches_the_former_numpy_form_away_f
     ok = (li >= 0) & (li < 140)
     assert np.array_equal(log, np.bincount(li[ok].astype(np.int64), minlength=140))
     assert lin.sum() == np.count_nonzero(x < 2.5)
+
+
+def test_geometric_centres_are_finite_and_inside_their_bins_at_the_extremes_of_the_floats():
+    """Edges near 1e±300 (a product of two overflows or underflows): every centre finite and strictly inside its bin;
+    in the ordinary range the same numbers as sqrt(e_k e_k+1), so the files written before are unchanged."""
+    from ep_plugins.observables import geometric_centres
+
+    for lo, hi, n in ((-300, 300, 1800), (-320, -300, 40), (290, 308, 36), (-6, 1, 140)):
+        e = np.logspace(lo, hi, n + 1)
+        e = e[np.isfinite(e) & (e > 0)]
+        c = geometric_centres(e)
+        assert np.all(np.isfinite(c)) and np.all(c > e[:-1]) and np.all(c < e[1:])
+    e = np.logspace(-6, 1, 141)
+    assert np.array_equal(geometric_centres(e), np.sqrt(e[1:] * e[:-1]))
+
+
+def test_a_scene_with_bins_over_the_whole_float_range_runs_and_writes_its_histogram(tmp_path):
+    """P(x) on log bins from 1e-300 to 1e300 (and linear bins narrower than any distance) in float32 and float64:
+    the run completes (the bin centres once overflowed at the end of the run and lost it) and every sample lands in
+    a log bin."""
+    import epframework as ep
+
+    for dtype in ("float32", "float64"):
+        scene = {"lattice": {"shape": [16, 16]}, "kernel": {"name": "eshelby", "kappa": 1.0}, "rule": {"name": "picard"},
+                 "driver": {"name": "quasistatic", "avalanches": 30, "transient_strain": 0.2},
+                 "observables": [{"name": "distance_histogram", "log_min": 1e-300, "log_max": 1e300, "bins_per_decade": 3,
+                                  "lin_max": 1e-300, "lin_bins": 3}],
+                 "numerics": {"dtype": dtype}, "seed": 2}
+        r = ep.run(scene, output=tmp_path / f"{dtype}.h5")
+        g = r.observables["distance_histogram"]
+        assert r.complete and np.all(np.isfinite(g["log_bin"]))
+        assert int(np.sum(g["log_counts"])) == int(g["samples"][0]) == 30 * 256

@@ -26,6 +26,17 @@ from ._histogram_loops import histogram_pass, log_table
 _UINT = {4: np.uint32, 8: np.uint64}
 
 
+def geometric_centres(edges: np.ndarray) -> np.ndarray:
+    """``sqrt(e_k e_{k+1})`` of increasing positive edges; where the product overflows or underflows (edges near
+    1e±300) as ``sqrt(e_k) sqrt(e_{k+1})``, so that every centre is finite and inside its bin."""
+    e = np.asarray(edges, dtype=np.float64)
+    with np.errstate(over="ignore", under="ignore"):
+        c = np.sqrt(e[1:] * e[:-1])
+    bad = ~np.isfinite(c) | (c <= e[:-1])
+    c[bad] = np.sqrt(e[1:][bad]) * np.sqrt(e[:-1][bad])
+    return c
+
+
 def _series(group, name, mask=None):
     """A stored 1-d series (empty when absent), optionally masked."""
     if name not in group:
@@ -205,7 +216,7 @@ class DistanceHistogram(Observable):
         for k in ("log_edges", "log_counts", "lin_edges", "lin_counts", "samples"):
             self.rec.write(k, getattr(self, k))
         # bin centres: the coordinates of the counts (geometric on the log bins)
-        self.rec.write("log_bin", np.sqrt(self.log_edges[1:] * self.log_edges[:-1]))
+        self.rec.write("log_bin", geometric_centres(self.log_edges))
         self.rec.write("lin_bin", 0.5 * (self.lin_edges[1:] + self.lin_edges[:-1]))
 
     def state_dict(self):
@@ -282,7 +293,7 @@ class DistanceHistogram(Observable):
         out = {"log_bin": None, "lin_bin": None}
         for kind in ("log", "lin"):
             edges, counts = group[f"{kind}_edges"][()], group[f"{kind}_counts"][()]
-            centre = np.sqrt(edges[1:] * edges[:-1]) if kind == "log" else 0.5 * (edges[1:] + edges[:-1])
+            centre = geometric_centres(edges) if kind == "log" else 0.5 * (edges[1:] + edges[:-1])
             coords = {f"{kind}_bin": (f"{kind}_bin", centre, {"units": "mu", "long_name": "x",
                                                               "description": f"x = Σth − Σ at the centre of the {kind} bins"})}
             out[f"{kind}_counts"] = xr.DataArray(counts, dims=(f"{kind}_bin",), coords=coords,
