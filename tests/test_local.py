@@ -106,6 +106,44 @@ def test_box_bound_is_at_least_every_sites_bound_and_the_list_holds_every_site_t
     assert not any(active[list(listed)]) if listed else True
 
 
+@settings(max_examples=50, deadline=None)
+@given(seed=st.integers(0, 2**31), shape=st.sampled_from(SHAPES),
+       kind=st.sampled_from(["eshelby", "symmetrized", "quenched"]), b=st.floats(0.0, 3.0), radius=st.integers(0, 6),
+       nf=st.integers(1, 30))
+def test_the_list_holds_every_site_that_can_pass_with_a_far_field_pending(seed, shape, kind, b, radius, nf):
+    """With a pending far list F (engine/farfield.py: sources whose near columns are in σ and whose far columns are
+    not), the listing's bound B_far = g_R Σ|a| keeps the claim: every site that some strain path within the budget
+    can put above its threshold, with the exact far field added, is listed; and ``far_at`` is that far field."""
+    from epframework.engine import farfield as ff
+
+    rng = np.random.default_rng(seed)
+    op, w, ks, active, sigma, thr = case(rng, shape, kind)
+    nk = len(ks)
+    s3 = pad3(op.shape)
+    w.radii[:] = ff.patch_radii(s3, radius)
+    sites = rng.integers(0, op.n, nf)
+    amps = rng.normal(size=nf) * 10 ** rng.uniform(-3, 0, nf)
+    w.fsites[:nf], w.famps[:nf] = sites, amps
+    far = w.far[0]
+    far["nf"], far["gfar"] = nf, ff.far_bound(w.g64, w.radii)
+    far["bfar"] = far["gfar"] * np.abs(amps).sum()
+    gfar = ff.far_kernel(w.g64, w.radii)
+    far_exact = np.zeros(s3)
+    for j, a in zip(sites, amps, strict=True):
+        far_exact += a * np.roll(gfar, np.unravel_index(j, s3), axis=(0, 1, 2))
+    far_exact = far_exact.ravel()
+    assert np.allclose([lo.far_at(i, w) for i in range(op.n)], far_exact, rtol=0, atol=1e-12 * (1 + np.abs(amps).sum()))
+    assert np.all(np.abs(far_exact) <= far["bfar"] * (1 + 1e-12) + 1e-300)
+    lo.build_tree(sigma, thr, w)
+    nc = lo.relist(sigma, thr, active, w, b)
+    moved = sigma + op.convolve_exact(np.bincount(ks, weights=w.P[:nk], minlength=op.n)) + far_exact
+    worst = moved + abs_conv(op, w, ks, b * active[ks].astype(float))
+    can_pass = set(np.flatnonzero((worst > thr) & (active == 0)).tolist())
+    listed = set(w.cand[:nc].tolist())
+    assert can_pass <= listed, can_pass - listed
+    assert len(listed) == nc and not any(active[list(listed)]) if listed else True
+
+
 @settings(max_examples=40, deadline=None)
 @given(seed=st.integers(0, 2**31), shape=st.sampled_from(SHAPES + [(1, 1), (2, 2, 2), (5, 1, 3), (33, 32)]),
        dtype=st.sampled_from([np.float32, np.float64]), scalar=st.booleans())
@@ -138,6 +176,63 @@ def test_levels_tile_every_axis_exactly():
         assert lvl.shape[0] == top + 1
         for row in lvl:
             assert all(int(row[a]) << int(row[3 + a]) == shape3[a] for a in range(3))
+
+
+@pytest.mark.parametrize("shape,radius,dtype", [((32, 32), 4, np.float64), ((24, 16), 2, np.float32),
+                                                 ((8, 8, 6), 1, np.float64)])
+def test_avalanches_with_the_far_field_deferred_keep_every_site_stable_and_the_stress_exact_after_a_flush(
+        shape, radius, dtype):
+    """The local avalanche with syncs that add near columns and defer far columns (engine/farfield.py), driven
+    quasistatically with the weakest site of the exact gaps (σ + the far sum; best first over the tree): after
+    every avalanche every site is stable counting the pending far field, and after each flush (every 7th
+    avalanche) σ equals Σ(0) + γ + G ∗ ε to round-off; with the deferral off the same loop adds full columns."""
+    from epframework.engine import farfield as ff
+    from epframework.state import Streams
+
+    op = Propagator(eshelby_gq(shape, 1.0), dtype=dtype)
+    av = lo.LocalAvalanche(op, 1.0, 1.0, Streams(3).compiled("rule"), 10**9, 10**6)
+    w = av.w
+    s3 = pad3(op.shape)
+    w.radii[:] = ff.patch_radii(s3, radius)
+    w.far[0]["gfar"] = ff.far_bound(w.g64, w.radii)
+    assert w.far[0]["gfar"] > 0.0
+    av.defer_far_field()
+    rng = np.random.default_rng(1)
+    sigma0 = (rng.normal(0.0, 0.1, op.n) - 0.3).astype(dtype)
+    sigma = sigma0.copy()
+    thr = np.ones(op.n, dtype)
+    eps = np.zeros(op.n, np.float64)
+    active = np.zeros(op.n, np.uint8)
+    gamma = 0.0
+    tol = 1e-9 if dtype == np.float64 else 2e-4
+    near = 0
+    for k in range(120):
+        lo.build_tree(sigma, thr, w)
+        nf, bfar = av.far_pending()
+        j, x, _ = ff.weakest_best_first(sigma, thr, w.lvl, w.tree, w.g64, w.fsites, w.famps, nf, w.radii, bfar, 1e-9)
+        amount = max(x, 0.0)
+        sigma += dtype(amount)
+        gamma += float(dtype(amount))
+        status, *_ = av.run(sigma, thr, active, eps, int(j))
+        assert status == lo.DONE and not active.any()
+        nf, bfar = av.far_pending()
+        far = np.array([lo.far_at(i, w) for i in range(op.n)]) if nf else np.zeros(op.n)
+        assert np.all(sigma.astype(np.float64) + far <= thr + tol), k
+        if k % 7 == 6:
+            av.flush_far(sigma)
+            exact = sigma0.astype(np.float64) + gamma + op.convolve_exact(eps)
+            assert np.max(np.abs(exact - sigma)) < tol * 10, k
+    near = av.counts["near_columns"]
+    assert near > 100 and av.counts["columns"] == 0  # every sync deferred its far columns
+    av.flush_far(sigma)
+    av.defer_far_field(False)
+    before = av.counts["columns"]
+    lo.build_tree(sigma, thr, w)
+    x = thr - sigma
+    j = int(np.argmin(x))
+    sigma += dtype(max(float(x[j]), 0.0))
+    av.run(sigma, thr, active, eps, j)
+    assert av.counts["near_columns"] == near and av.counts["columns"] > before
 
 
 # --------------------------------------------------------------------------- whole runs

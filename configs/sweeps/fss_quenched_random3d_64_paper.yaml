@@ -5,8 +5,11 @@
 #   ep sweep configs/sweeps/fss_quenched_random3d_64_paper.yaml     # resumable: rerun after an interruption
 #   python docs/figures/collect_paper_summary.py configs/sweeps/fss_quenched_random3d_64_paper.yaml \
 #       --records --extend fss_quenched_random3d_paper
+# Seeds 2 and 3 were run with driver.avalanches 10000 and lengthened to 20000 from their ends (ep sweep does that
+# when the count is raised: docs/cluster.md): seed 2's stress halves differed by 3.4 errors at 10^4 and agree at
+# 2*10^4. Seed 1 has 10^4 (its run file was lost with a machine before the count was raised; its record is kept).
 scene: ../quenched_random3d.yaml
-set: {driver.avalanches: 10000, driver.transient_strain: 10.0, numerics.scheme: exact}
+set: {driver.avalanches: 20000, driver.transient_strain: 10.0, numerics.scheme: exact}
 grid:
   lattice.shape: [[64, 64, 64]]
   seed: [1, 2, 3]

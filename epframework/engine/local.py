@@ -24,6 +24,11 @@ The loop is :mod:`epframework.engine.schemes.local_template`, specialized per re
 :mod:`epframework.engine.codegen`. Its work arrays travel as one :data:`LocalWork` bundle (named
 fields); the loop's scalars and counters are the fields of the one-record array ``st``
 (:data:`STATE_DTYPE`). Every work array is at rest between avalanches, so none is part of a checkpoint.
+
+The bundle also holds a pending far list F (:mod:`epframework.engine.farfield`; docs/architecture.md, "Deferring
+the far field across avalanches"): its bound enters every listing and its far sum every exact stress, and with
+``far.defer`` on a sync adds near columns and defers the rest. No scheme turns it on yet, and with F empty the loop
+is the one described above, to the bit.
 """
 from __future__ import annotations
 
@@ -34,6 +39,7 @@ from numba import njit
 
 from .avalanche import ExactScheme
 from .exact import _coords, _g_at, _stress_now
+from .farfield import add_near_column, far_bound, far_kernel, far_sum, patch_radii
 from .propagator import _row_add, _row_add4, cuts4, threshold_at
 from .scheme import resolve_fft_threshold, run_with_fft
 
@@ -55,15 +61,24 @@ LocalWork = namedtuple("LocalWork", [
     "touched", "tflag",       # sites active at some time in the avalanche
     "amt", "deps",            # amounts added at a sync (run dtype); deps: the FFT hand-off (run dtype)
     "st",                     # one record of STATE_DTYPE
+    "fsites", "famps",        # the pending far list F (sites, amounts; docs/architecture.md, deferring the far field)
+    "radii",                  # int64 (3): the near patch's half-widths per axis (engine/farfield.py)
+    "far",                    # one record of FAR_DTYPE (kept across avalanches, unlike st)
 ])
 
 STATE_DTYPE = np.dtype([
     ("m", np.int64), ("nk", np.int64), ("nc", np.int64), ("nt", np.int64), ("final", np.int64),
     ("events", np.int64), ("proposals", np.int64), ("activations", np.int64), ("deactivations", np.int64),
     ("relists", np.int64), ("budget_relists", np.int64), ("syncs", np.int64), ("fft_syncs", np.int64),
-    ("columns", np.int64), ("nodes", np.int64), ("leaf_tests", np.int64),
+    ("columns", np.int64), ("nodes", np.int64), ("leaf_tests", np.int64), ("near_columns", np.int64),
     ("t", np.float64), ("size", np.float64), ("used", np.float64),
 ], align=True)
+
+#: the pending far field, kept across avalanches: the count of F, whether syncs defer (0: full columns, as always
+#: so far: no scheme sets it yet), ``B_far = g_R Σ_F |a|`` and ``g_R``
+FAR_DTYPE = np.dtype([("nf", np.int64), ("defer", np.int64), ("bfar", np.float64), ("gfar", np.float64)], align=True)
+FAR_CAPACITY = 4096  # the most sources F holds
+PATCH_RADIUS = 32  # the near patch's half-width per axis (at most (L_a − 1) // 2)
 
 
 # --------------------------------------------------------------------------- setup (Python)
@@ -121,6 +136,9 @@ def make_work(op, dtype=None) -> LocalWork:
     lvl = levels(shape3)
     nb = int(lvl[-1, 6] + np.prod(lvl[-1, :3]))  # boxes of all levels ≥ 1
     rdt = op.dtype if dtype is None else dtype
+    radii = patch_radii(shape3, PATCH_RADIUS)
+    far = np.zeros(1, FAR_DTYPE)
+    far[0]["gfar"] = far_bound(g64, radii)
     return LocalWork(
         g64=g64, greal3=op.greal3, lvl=lvl, tree=np.zeros(nb, np.float64), tab=bound_tables(g64, lvl),
         stack=np.zeros((8 * (lvl.shape[0] + 1) + int(np.prod(lvl[-1, :3])), 4), np.int64),
@@ -128,7 +146,8 @@ def make_work(op, dtype=None) -> LocalWork:
         kpos=np.full(n, -1, np.int64), kc=np.zeros((n, 3), np.int64), P=np.zeros(n, np.float64),
         pbar=np.zeros(n, np.float64), cand=np.zeros(n, np.int64), cpos=np.full(n, -1, np.int64),
         touched=np.zeros(n, np.int64), tflag=np.zeros(n, np.uint8), amt=np.zeros(n, rdt), deps=np.zeros(n, rdt),
-        st=np.zeros(1, STATE_DTYPE))
+        st=np.zeros(1, STATE_DTYPE), fsites=np.zeros(FAR_CAPACITY, np.int64), famps=np.zeros(FAR_CAPACITY, np.float64),
+        radii=radii, far=far)
 
 
 # --------------------------------------------------------------------------- compiled pieces
@@ -292,18 +311,28 @@ def site_bound(g64, kc, pbar, i0, i1, i2, nk, skip):
 
 
 @njit(cache=True)
-def k_candidate(j, sigma, thr, w, nk):
-    """Whether the inactive K site ``j`` can pass its threshold before the horizon: its own pending strain
-    moves it by exactly ``G_jj P_j`` (frozen while inactive), the other sources by at most their bound."""
-    k = w.kpos[j]
-    x = float(threshold_at(thr, j)) - float(sigma[j]) - w.g64[0, 0, 0] * w.P[k]
-    return x < site_bound(w.g64, w.kc, w.pbar, w.kc[k, 0], w.kc[k, 1], w.kc[k, 2], nk, k)
+def far_at(i, w):
+    """The pending far field at site ``i`` (0 when F is empty)."""
+    nf = w.far[0].nf
+    if nf == 0:
+        return 0.0
+    return far_sum(i, w.g64, w.fsites, w.famps, nf, w.radii)
 
 
 @njit(cache=True)
-def traverse(sigma, thr, g64, lvl, tree, tab, stack, kc, pbar, kpos, cand, cpos, nk, gb, gp, ng):
-    """The descent of :func:`relist` (explicit arrays: the hot loop). Returns (candidates, boxes
-    visited, sites tested)."""
+def k_candidate(j, sigma, thr, w, nk):
+    """Whether the inactive K site ``j`` can pass its threshold before the horizon: its own pending strain
+    moves it by exactly ``G_jj P_j`` (frozen while inactive), the other sources by at most their bound, the
+    pending far field by at most ``B_far``."""
+    k = w.kpos[j]
+    x = float(threshold_at(thr, j)) - float(sigma[j]) - w.g64[0, 0, 0] * w.P[k]
+    return x < site_bound(w.g64, w.kc, w.pbar, w.kc[k, 0], w.kc[k, 1], w.kc[k, 2], nk, k) + w.far[0].bfar
+
+
+@njit(cache=True)
+def traverse(sigma, thr, g64, lvl, tree, tab, stack, kc, pbar, kpos, cand, cpos, nk, gb, gp, ng, bfar):
+    """The descent of :func:`relist` (explicit arrays: the hot loop); ``bfar`` bounds the pending far field at
+    every site (0 without one). Returns (candidates, boxes visited, sites tested)."""
     _, L1, L2 = g64.shape
     top = lvl.shape[0] - 1
     nst = 0
@@ -320,7 +349,7 @@ def traverse(sigma, thr, g64, lvl, tree, tab, stack, kc, pbar, kpos, cand, cpos,
         ell, b0, b1, b2 = stack[nst, 0], stack[nst, 1], stack[nst, 2], stack[nst, 3]
         nodes += 1
         if tree[lvl[ell, 6] + (b0 * lvl[ell, 1] + b1) * lvl[ell, 2] + b2] >= box_bound(lvl, tab, ell, b0, b1, b2, gb,
-                                                                                      gp, ng):
+                                                                                      gp, ng) + bfar:
             continue
         if ell == 1:  # test the box's sites outside K exactly
             s0, s1, s2 = lvl[1, 3], lvl[1, 4], lvl[1, 5]
@@ -332,7 +361,7 @@ def traverse(sigma, thr, g64, lvl, tree, tab, stack, kc, pbar, kpos, cand, cpos,
                             continue
                         tests += 1
                         x = float(threshold_at(thr, i)) - float(sigma[i])
-                        if x < site_bound(g64, kc, pbar, i0, i1, i2, nk, -1):
+                        if x < site_bound(g64, kc, pbar, i0, i1, i2, nk, -1) + bfar:
                             cand[nc] = i
                             cpos[i] = nc
                             nc += 1
@@ -359,7 +388,7 @@ def relist(sigma, thr, active, w, b):
         w.pbar[k] = abs(w.P[k]) + (b if active[w.klist[k]] else 0.0)
     gb, gp, ng = group_sources(w, nk)
     nc, nodes, tests = traverse(sigma, thr, w.g64, w.lvl, w.tree, w.tab, w.stack, w.kc, w.pbar, w.kpos, w.cand,
-                                w.cpos, nk, gb, gp, ng)
+                                w.cpos, nk, gb, gp, ng, w.far[0].bfar)
     for k in range(nk):
         j = w.klist[k]
         if active[j] == 0 and k_candidate(j, sigma, thr, w, nk):
@@ -383,7 +412,10 @@ def keep_unstable(sigma, thr, w):
     for c in range(st.nc):
         i = w.cand[c]
         w.cpos[i] = -1
-        if _stress_now(i, sigma, w.g64, w.kc, w.P, st.nk, w.alist, w.kpos, de, 0) > threshold_at(thr, i):
+        v = _stress_now(i, sigma, w.g64, w.kc, w.P, st.nk, w.alist, w.kpos, de, 0)
+        if w.far[0].nf:
+            v += far_at(i, w)
+        if v > threshold_at(thr, i):
             w.cand[nc] = i
             w.cpos[i] = nc
             nc += 1
@@ -448,8 +480,20 @@ def flush(sigma, thr, eps, active, w, fft_threshold, tree):
             tot += a
             n += 1
     st.size += tot
+    far = w.far[0]
     fft = n > fft_threshold
-    if fft:
+    if far.defer and far.nf + n <= w.fsites.size:  # near columns now, far columns to F (engine/farfield.py)
+        for k in range(n):
+            add_near_column(sigma, w.greal3, sites[k], w.amt[k], w.radii)
+            w.fsites[far.nf] = sites[k]
+            w.famps[far.nf] = w.amt[k]
+            far.nf += 1
+            far.bfar += far.gfar * abs(float(w.amt[k]))
+        if tree:
+            build_tree(sigma, thr, w)
+        st.near_columns += n
+        fft = False
+    elif fft:
         for k in range(n):
             w.deps[sites[k]] = w.amt[k]
         st.fft_syncs += 1
@@ -483,7 +527,7 @@ class LocalAvalanche:
     frozen strains loosen the bound) before a sync inside an avalanche. Counters of the run so far are in :attr:`counts`."""
 
     COUNTS = ("events", "proposals", "activations", "deactivations", "relists", "budget_relists", "syncs",
-              "fft_syncs", "columns", "nodes", "leaf_tests")
+              "fft_syncs", "columns", "nodes", "leaf_tests", "near_columns")
 
     def __init__(self, op, tau_on: float, tau_off: float, rng: np.ndarray, fft_threshold: int, max_events: int,
                  loop=None, p_renew=(), budget: float = 0.5, kmax: int = 8):
@@ -532,6 +576,39 @@ class LocalAvalanche:
         for name in self.COUNTS:
             self.counts[name] += int(st[name])
         return status, float(st["size"]), int(st["events"]), float(st["t"]), nt
+
+    # ------------------------------------------------------------------ the pending far field (not used by runs yet)
+    def defer_far_field(self, on: bool = True) -> None:
+        """Have syncs add near columns to σ and put the far columns in F (docs/architecture.md, "Deferring the far
+        field across avalanches"). While F is not empty σ is *not* the stress: the stress of site i is ``σ_i +
+        far_at(i)`` until :meth:`flush_far`; nothing outside this class knows that yet, so no scheme turns it on."""
+        far = self.w.far[0]
+        if not on and far["nf"]:
+            raise RuntimeError("flush the pending far field (flush_far) before turning the deferral off")
+        far["defer"] = int(bool(on))
+
+    def far_pending(self) -> tuple[int, float]:
+        """``(|F|, B_far)``: the sources pending and the bound on their far field at any site."""
+        far = self.w.far[0]
+        return int(far["nf"]), float(far["bfar"])
+
+    def flush_far(self, sigma: np.ndarray) -> None:
+        """``σ += G^far ∗ F`` by one FFT (float64, scipy; the far kernel's spectrum made once), F emptied."""
+        import scipy.fft as sfft
+
+        w = self.w
+        far = w.far[0]
+        nf = int(far["nf"])
+        if nf:
+            shape = self.op.shape
+            if getattr(self, "_far_q", None) is None:
+                self._far_q = sfft.rfftn(far_kernel(w.g64, w.radii).reshape(shape))
+            field = np.zeros(self.op.n, np.float64)
+            np.add.at(field, w.fsites[:nf], w.famps[:nf])
+            sigma += sfft.irfftn(sfft.rfftn(field.reshape(shape)) * self._far_q, s=shape).reshape(-1).astype(
+                sigma.dtype, copy=False)
+        far["nf"] = 0
+        far["bfar"] = 0.0
 
 
 class LocalScheme(ExactScheme):

@@ -18,6 +18,7 @@ from epframework.engine.local import (
     NEED_FFT,
     TOO_MANY_EVENTS,
     build_tree,
+    far_at,
     flush,
     k_candidate,
     keep_unstable,
@@ -118,6 +119,8 @@ def _propose(sigma, thr, w, lam, vec, c, t, horizon, tau_on, rng, max_events):
         if m > 0:  # the active sites' strain since the interval's start (none active: nothing moves)
             advance(lam, vec, c, None, tp - t, snew, de)
         val = _stress_now(i, sigma, w.g64, w.kc, w.P, st.nk, w.alist, w.kpos, de, m)
+        if w.far[0].nf:  # the pending far field (engine/farfield.py)
+            val += far_at(i, w)
         if val > threshold_at(thr, i):
             return tp, i, val
         if st.proposals > 64 * max_events:
@@ -158,6 +161,8 @@ def avalanche(sigma, thr, thr_arr, active, eps, w, tau_on, tau_off, budget, kmax
         st.m = 1
         st.nt = 1
         w.sa[0] = float(sigma[w.alist[0]])
+        if w.far[0].nf:
+            w.sa[0] += far_at(w.alist[0], w)
         _enter_k(w, w.alist[0])
     build_tree(sigma, thr, w)  # σ changed everywhere: the load, or the FFT of a sync
     relist(sigma, thr, active, w, budget)
