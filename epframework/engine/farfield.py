@@ -103,6 +103,19 @@ def far_sum(i, g3, fsites, famps, nf, radii):
     return s
 
 
+def far_spectrum(g3: np.ndarray, radii: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    """``G^far_q``: the half spectrum (real FFT) of the far kernel, for a lattice of ``shape``."""
+    return sfft.rfftn(far_kernel(g3, radii).reshape(shape))
+
+
+def add_far(sigma: np.ndarray, spectrum: np.ndarray, shape: tuple[int, ...], sites, amounts) -> None:
+    """``sigma += G^far ∗ Σ_k amounts[k] δ_{sites[k]}`` by one FFT (float64, then the stress's dtype)."""
+    field = np.zeros(int(np.prod(shape)), np.float64)
+    np.add.at(field, np.asarray(sites, np.int64), np.asarray(amounts, np.float64))
+    far = sfft.irfftn(sfft.rfftn(field.reshape(shape)) * spectrum, s=shape)
+    sigma += far.reshape(-1).astype(sigma.dtype, copy=False)
+
+
 class FarField:
     """The pending far field of a lattice operator ``op`` (a :class:`~epframework.engine.Propagator`) for patch
     radius ``radius``: the list F (sites, amounts, in the order added), ``B_far = g_R Σ |a|`` (the bound on the far
@@ -114,8 +127,7 @@ class FarField:
         self.g3 = np.ascontiguousarray(op.greal.reshape(self.shape3), dtype=np.float64)
         self.radii = patch_radii(self.shape3, radius)
         self.g_far = far_bound(self.g3, self.radii)
-        gfar = far_kernel(self.g3, self.radii).reshape(op.shape)
-        self._spectrum = sfft.rfftn(gfar)  # G^far_q (real kernel: the half spectrum)
+        self._spectrum = far_spectrum(self.g3, self.radii, op.shape)
         self.sites = np.zeros(0, np.int64)
         self.amounts = np.zeros(0, np.float64)
         self.total = 0.0  # Σ |a| over F
@@ -142,10 +154,7 @@ class FarField:
     def flush(self, sigma: np.ndarray) -> None:
         """``sigma += G^far ∗ (F's strains)`` by one FFT; F is emptied."""
         if self.sites.size:
-            field = np.zeros(self.op.n, np.float64)
-            np.add.at(field, self.sites, self.amounts)
-            far = sfft.irfftn(sfft.rfftn(field.reshape(self.op.shape)) * self._spectrum, s=self.op.shape)
-            sigma += far.reshape(-1).astype(sigma.dtype, copy=False)
+            add_far(sigma, self._spectrum, self.op.shape, self.sites, self.amounts)
         self.sites = np.zeros(0, np.int64)
         self.amounts = np.zeros(0, np.float64)
         self.total = 0.0

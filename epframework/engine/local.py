@@ -39,7 +39,7 @@ from numba import njit
 
 from .avalanche import ExactScheme
 from .exact import _coords, _g_at, _stress_now
-from .farfield import add_near_column, far_bound, far_kernel, far_sum, patch_radii
+from .farfield import add_far, add_near_column, far_bound, far_spectrum, far_sum, patch_radii
 from .propagator import _row_add, _row_add4, cuts4, threshold_at
 from .scheme import resolve_fft_threshold, run_with_fft
 
@@ -594,19 +594,13 @@ class LocalAvalanche:
 
     def flush_far(self, sigma: np.ndarray) -> None:
         """``σ += G^far ∗ F`` by one FFT (float64, scipy; the far kernel's spectrum made once), F emptied."""
-        import scipy.fft as sfft
-
         w = self.w
         far = w.far[0]
         nf = int(far["nf"])
         if nf:
-            shape = self.op.shape
             if getattr(self, "_far_q", None) is None:
-                self._far_q = sfft.rfftn(far_kernel(w.g64, w.radii).reshape(shape))
-            field = np.zeros(self.op.n, np.float64)
-            np.add.at(field, w.fsites[:nf], w.famps[:nf])
-            sigma += sfft.irfftn(sfft.rfftn(field.reshape(shape)) * self._far_q, s=shape).reshape(-1).astype(
-                sigma.dtype, copy=False)
+                self._far_q = far_spectrum(w.g64, w.radii, self.op.shape)
+            add_far(sigma, self._far_q, self.op.shape, w.fsites[:nf], w.famps[:nf])
         far["nf"] = 0
         far["bfar"] = 0.0
 
