@@ -10,6 +10,8 @@ of variants that are not in the engine, so that the numbers quoted for them can 
     python benchmarks/probe_local.py overhead --L 16       # µs per avalanche of load + relax called from Python
     python benchmarks/probe_local.py refcounts --L 16      # numba's reference-count calls in the compiled loops' IR
     python benchmarks/probe_local.py fft --sizes 16,32,64,1024   # one FFT convolution, pyfftw against scipy.fft
+    python benchmarks/probe_local.py farfield --L 1024     # g_R, a near column against a full one, a flush of F
+    python benchmarks/probe_local.py weakest --L 1024      # the driver's argmin: fresh array, kept buffer, fused loop
 
 CPU times (``time.process_time``), best of several repeats; nothing is written, the results are printed.
 """
@@ -342,9 +344,86 @@ def fft(sizes: list[int]) -> None:
               + (f", scipy / pyfftw {out['scipy'] / out['pyfftw']:.2f}" if len(out) == 2 else ""))
 
 
+def farfield(L: int) -> None:
+    """The far field's pieces on 2D Eshelby (κ = 1) at L: g_R and one near column at R = 16, 32, 64, one full column
+    (the engine's ``add_column``), and a flush of 60 deferred sources with their near columns (best of 5)."""
+    from epframework.engine import farfield as ff
+    from epframework.engine.propagator import add_column, pad3
+
+    op = Driven(scene((L, L))).sim.op
+    s3 = pad3(op.shape)
+    g64 = np.ascontiguousarray(op.greal.reshape(s3))
+    sigma = np.zeros(op.n)
+    sites = (np.arange(2000) * 7919) % op.n
+    for R in (16, 32, 64):
+        radii = ff.patch_radii(s3, R)
+        ff.add_near_column(sigma, op.greal3, 1, 1e-3, radii)
+        t = min(_timed(lambda r=radii: [ff.add_near_column(sigma, op.greal3, int(j), 1e-3, r) for j in sites])
+                for _ in range(5)) / sites.size
+        print(f"L = {L}, R = {R}: g_R = {ff.far_bound(g64, radii):.3g}, near column {1e6 * t:.1f} µs")
+    add_column(sigma, op.greal3, 1, 1e-3)
+    t = min(_timed(lambda: [add_column(sigma, op.greal3, int(j), 1e-3) for j in sites[:20]]) for _ in range(5)) / 20
+    print(f"full column {1e6 * t:.0f} µs")
+    far = ff.FarField(op, 32)
+    src = np.arange(60) * 1000 % op.n
+
+    def flush():
+        far.add(sigma, src, np.full(60, 1e-3))
+        far.flush(sigma)
+
+    flush()
+    print(f"60 near columns and their flush (one FFT, scipy, float64): {1e3 * min(_timed(flush) for _ in range(5)):.1f} ms")
+
+
+@njit(cache=False)
+def _fused_argmin(thr, sigma):
+    """The argmin of thr − σ in one scalar loop (the form tried for the driver and not kept)."""
+    k = 0
+    best = thr[0] - sigma[0]
+    for i in range(1, sigma.size):
+        x = thr[i] - sigma[i]
+        if x < best:
+            best = x
+            k = i
+    return k, best
+
+
+def weakest(L: int) -> None:
+    """The driver's weakest site at L (2D, random stresses): distances into a fresh array then numpy's argmin (the
+    driver before), into a kept buffer (LatticeRule.weakest now), and the fused scalar loop; best of 5."""
+    from epframework.engine.propagator import distances_uniform
+
+    rng = np.random.default_rng(0)
+    n = L * L
+    sigma, thr, buf = rng.normal(0.5, 0.2, n), np.ones(n), np.empty(n)
+    reps = max(5, 30_000_000 // n)
+
+    def fresh():
+        x = np.empty_like(thr)
+        distances_uniform(thr, sigma, x)
+        return int(x.argmin())
+
+    def kept():
+        distances_uniform(thr, sigma, buf)
+        return int(buf.argmin())
+
+    out = {}
+    for name, f in (("fresh array", fresh), ("kept buffer", kept), ("fused loop", lambda: _fused_argmin(thr, sigma))):
+        f()
+        out[name] = min(_timed(lambda f=f: [f() for _ in range(reps)]) for _ in range(5)) / reps
+    print(f"L = {L}: " + ", ".join(f"{k} {1e6 * v:.0f} µs" for k, v in out.items()))
+
+
+def _timed(f) -> float:
+    t0 = time.perf_counter()
+    f()
+    return time.perf_counter() - t0
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("what", choices=["columns", "tree", "kmax", "overhead", "refcounts", "fft"])
+    ap.add_argument("what", choices=["columns", "tree", "kmax", "overhead", "refcounts", "fft", "farfield",
+                                           "weakest"])
     ap.add_argument("state", nargs="?", help="kmax (needed), tree (optional): a run file with a checkpoint (a steady "
                     "state)")
     ap.add_argument("--L", type=int, default=1024)
@@ -364,6 +443,10 @@ def main() -> None:
         refcounts(a.L)
     elif a.what == "fft":
         fft([int(v) for v in a.sizes.split(",")])
+    elif a.what == "farfield":
+        farfield(a.L)
+    elif a.what == "weakest":
+        weakest(a.L)
     else:
         overhead(a.L)
 

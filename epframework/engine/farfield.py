@@ -22,6 +22,7 @@ import numpy as np
 import scipy.fft as sfft
 from numba import njit
 
+from .exact import _coords
 from .propagator import pad3, threshold_at
 
 
@@ -62,10 +63,7 @@ def add_near_column(sigma, g3, j, a, radii):
     """``sigma[i] += a · G(i − j)`` for the sites i of the patch around site ``j`` only (``(2R_0 + 1)(2R_1 +
     1)(2R_2 + 1)`` sites, not N); ``g3`` the kernel padded to 3-d, ``sigma`` flat."""
     L0, L1, L2 = g3.shape
-    j0 = j // (L1 * L2)
-    r = j - j0 * (L1 * L2)
-    j1 = r // L2
-    j2 = r - j1 * L2
+    j0, j1, j2 = _coords(j, L1, L2)
     R0, R1, R2 = radii[0], radii[1], radii[2]
     av = sigma.dtype.type(a)
     for d0 in range(-R0, R0 + 1):
@@ -83,17 +81,10 @@ def add_near_column(sigma, g3, j, a, radii):
 def far_sum(i, g3, fsites, famps, nf, radii):
     """``Σ_{k<nf} G^far(i − fsites[k]) famps[k]``: the far field of the pending list F at site ``i`` (float64)."""
     L0, L1, L2 = g3.shape
-    i0 = i // (L1 * L2)
-    r = i - i0 * (L1 * L2)
-    i1 = r // L2
-    i2 = r - i1 * L2
+    i0, i1, i2 = _coords(i, L1, L2)
     s = 0.0
     for k in range(nf):
-        f = fsites[k]
-        f0 = f // (L1 * L2)
-        q = f - f0 * (L1 * L2)
-        f1 = q // L2
-        f2 = q - f1 * L2
+        f0, f1, f2 = _coords(fsites[k], L1, L2)
         d0 = (i0 - f0) % L0
         d1 = (i1 - f1) % L1
         d2 = (i2 - f2) % L2
@@ -163,6 +154,14 @@ class FarField:
 _SLACK = 1e-6  # relative margin of the far bound in the search (as the local scheme's bounds)
 
 
+@njit(inline="always", cache=True)
+def _swap(keys, boxes, a, b):
+    """Exchange heap entries ``a`` and ``b``."""
+    keys[a], keys[b] = keys[b], keys[a]
+    for c in range(4):
+        boxes[a, c], boxes[b, c] = boxes[b, c], boxes[a, c]
+
+
 @njit(cache=True)
 def _push(keys, boxes, n, key, ell, b0, b1, b2):
     """Push a box on the binary min-heap ``(keys, boxes)`` of ``n`` entries; returns the new count."""
@@ -173,9 +172,7 @@ def _push(keys, boxes, n, key, ell, b0, b1, b2):
         p = (i - 1) // 2
         if keys[p] <= keys[i]:
             break
-        keys[p], keys[i] = keys[i], keys[p]
-        for c in range(4):
-            boxes[p, c], boxes[i, c] = boxes[i, c], boxes[p, c]
+        _swap(keys, boxes, p, i)
         i = p
     return n + 1
 
@@ -196,9 +193,7 @@ def _pop(keys, boxes, n):
         m = b if b < n and keys[b] < keys[a] else a
         if keys[i] <= keys[m]:
             break
-        keys[m], keys[i] = keys[i], keys[m]
-        for c in range(4):
-            boxes[m, c], boxes[i, c] = boxes[i, c], boxes[m, c]
+        _swap(keys, boxes, m, i)
         i = m
     return n
 

@@ -216,9 +216,9 @@ class LatticeRule(ActivationRule):
 
     def weakest(self, state):
         """``(k, x_k)``, the site closest to its threshold: the distances written into a buffer the rule keeps (no
-        array made per call: a fresh n-sized one page-faults at L = 1024) in the compiled pass of
-        :meth:`distances`, which notes whether all thresholds are equal, then numpy's argmin (SIMD; a compiled
-        argmin in the same pass was measured 1.3–2× slower than the two). A subclass that redefines
+        array made per call; about 4 % of the pass at L = 1024) in the compiled pass of :meth:`distances`, which
+        notes whether all thresholds are equal, then numpy's argmin (SIMD; a compiled argmin fused into one scalar
+        loop was 1.3× slower than the two at L = 1024: ``python benchmarks/probe_local.py weakest``). A subclass that redefines
         :meth:`distances` gets the argmin of its distances."""
         if type(self).distances is not LatticeRule.distances:
             return super().weakest(state)

@@ -137,8 +137,7 @@ def make_work(op, dtype=None) -> LocalWork:
     nb = int(lvl[-1, 6] + np.prod(lvl[-1, :3]))  # boxes of all levels ≥ 1
     rdt = op.dtype if dtype is None else dtype
     radii = patch_radii(shape3, PATCH_RADIUS)
-    far = np.zeros(1, FAR_DTYPE)
-    far[0]["gfar"] = far_bound(g64, radii)
+    far = np.zeros(1, FAR_DTYPE)  # g_R is computed when the deferral is switched on (an O(N) pass not every run needs)
     return LocalWork(
         g64=g64, greal3=op.greal3, lvl=lvl, tree=np.zeros(nb, np.float64), tab=bound_tables(g64, lvl),
         stack=np.zeros((8 * (lvl.shape[0] + 1) + int(np.prod(lvl[-1, :3])), 4), np.int64),
@@ -312,11 +311,8 @@ def site_bound(g64, kc, pbar, i0, i1, i2, nk, skip):
 
 @njit(cache=True)
 def far_at(i, w):
-    """The pending far field at site ``i`` (0 when F is empty)."""
-    nf = w.far[0].nf
-    if nf == 0:
-        return 0.0
-    return far_sum(i, w.g64, w.fsites, w.famps, nf, w.radii)
+    """The pending far field at site ``i`` (0 when F is empty; the loop's callers skip the call then)."""
+    return far_sum(i, w.g64, w.fsites, w.famps, w.far[0].nf, w.radii)
 
 
 @njit(cache=True)
@@ -582,9 +578,13 @@ class LocalAvalanche:
         """Have syncs add near columns to σ and put the far columns in F (docs/architecture.md, "Deferring the far
         field across avalanches"). While F is not empty σ is *not* the stress: the stress of site i is ``σ_i +
         far_at(i)`` until :meth:`flush_far`; nothing outside this class knows that yet, so no scheme turns it on."""
-        far = self.w.far[0]
+        w = self.w
+        far = w.far[0]
         if not on and far["nf"]:
             raise RuntimeError("flush the pending far field (flush_far) before turning the deferral off")
+        if on:
+            far["gfar"] = far_bound(w.g64, w.radii)  # for the patch w.radii holds now
+            self._far_q = None
         far["defer"] = int(bool(on))
 
     def far_pending(self) -> tuple[int, float]:
