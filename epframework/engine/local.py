@@ -584,7 +584,7 @@ class LocalAvalanche:
             raise RuntimeError("flush the pending far field (flush_far) before turning the deferral off")
         if on:
             far["gfar"] = far_bound(w.g64, w.radii)  # for the patch w.radii holds now
-            self._far_q = None
+            self._far_q: np.ndarray | None = None
         far["defer"] = int(bool(on))
 
     def far_pending(self) -> tuple[int, float]:
@@ -598,9 +598,10 @@ class LocalAvalanche:
         far = w.far[0]
         nf = int(far["nf"])
         if nf:
-            if getattr(self, "_far_q", None) is None:
-                self._far_q = far_spectrum(w.g64, w.radii, self.op.shape)
-            add_far(sigma, self._far_q, self.op.shape, w.fsites[:nf], w.famps[:nf])
+            spectrum = getattr(self, "_far_q", None)
+            if spectrum is None:
+                spectrum = self._far_q = far_spectrum(w.g64, w.radii, self.op.shape)
+            add_far(sigma, spectrum, self.op.shape, w.fsites[:nf], w.famps[:nf])
         far["nf"] = 0
         far["bfar"] = 0.0
 
