@@ -122,7 +122,7 @@ def breakdown(d, counts, fl):
             "columns_ms_per_aval": 1e3 * cols, "tree_passes": t_tree / fl, "column_passes": t_cols / fl}
 
 
-def bench_size(dim, L, transient, m, cap, only_local=False, state=None):
+def bench_size(dim, L, transient, m, cap, only_local=False, state=None, far=0, far_sources=1024):
     shape = (L,) * dim
     if state:
         snap, s0 = state_of(state)
@@ -134,6 +134,8 @@ def bench_size(dim, L, transient, m, cap, only_local=False, state=None):
         s0 = float(loc.c["strain"])
         del loc
     runs = {"local": Driven(scene(shape, scheme="local"))}
+    if far:  # the same local scheme with the far field deferred across avalanches (numerics.far_patch)
+        runs["local_far"] = Driven(scene(shape, scheme="local", far_patch=far, far_sources=far_sources))
     if not only_local:
         runs = {"exact": Driven(scene(shape, scheme="exact")), **runs}
     for d in runs.values():
@@ -161,7 +163,7 @@ def bench_size(dim, L, transient, m, cap, only_local=False, state=None):
            "state": Path(state).name if state else None}
     for name, r in res.items():
         d = runs[name]
-        cnt = {k: (v - r["c0"][k]) / m for k, v in d.sim.rule.scheme.av.counts.items()}
+        cnt = {k: (v - r["c0"].get(k, 0)) / m for k, v in d.sim.rule.scheme.av.counts.items()}
         ms = 1e3 * r["s"] / m
         row[name] = {"ms_per_aval": ms, "wall_ms_per_aval": 1e3 * r["wall"] / m, "ms_per_strain": 1e3 * r["s"] / max(sum(r["sizes"]), 1e-300),
                      "floor_passes_per_aval": ms * 1e-3 / fl, "events_per_aval": r["events"] / m,
@@ -173,6 +175,14 @@ def bench_size(dim, L, transient, m, cap, only_local=False, state=None):
     if "exact" in row:
         row["speedup"] = row["exact"]["ms_per_aval"] / row["local"]["ms_per_aval"]
         row["speedup_per_strain"] = row["exact"]["ms_per_strain"] / row["local"]["ms_per_strain"]
+    if far:
+        lf = row["local_far"]
+        lf["far_patch"], lf["far_sources"] = far, far_sources
+        row["far_over_local"] = lo["ms_per_aval"] / lf["ms_per_aval"]
+        row["far_over_local_per_strain"] = lo["ms_per_strain"] / lf["ms_per_strain"]
+        if "exact" in row:
+            row["far_speedup"] = row["exact"]["ms_per_aval"] / lf["ms_per_aval"]
+            row["far_speedup_per_strain"] = row["exact"]["ms_per_strain"] / lf["ms_per_strain"]
     row["peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     return row
 
@@ -327,6 +337,9 @@ def main():
     ap.add_argument("--state", default="", help="start from this run file's checkpoint (a steady state of the "
                     "one size given by --sizes, e.g. a finished campaign run) instead of a capped transient")
     ap.add_argument("--avalanches", type=int, default=0, help="avalanches per scheme (default: the size's own)")
+    ap.add_argument("--far", type=int, default=0, help="also the local scheme with numerics.far_patch = FAR (the far "
+                    "field deferred across avalanches), from the same state, interleaved")
+    ap.add_argument("--far-sources", type=int, default=1024, help="its numerics.far_sources")
     ap.add_argument("--child", default="", help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.child:  # one size in this process
@@ -336,14 +349,18 @@ def main():
         else:
             Driven(scene((8, 8), scheme="exact")).to_strain(0.3)  # load the compiled code first
             Driven(scene((8, 8), scheme="local")).to_strain(0.3)
+            if a.far:
+                Driven(scene((8, 8), scheme="local", far_patch=2)).to_strain(0.3)
             dim, L = int(v[0]), int(v[1])
             s = list(next(s for s in SIZES if s[:2] == (dim, L)))
             if a.avalanches:
                 s[3] = a.avalanches
-            print(json.dumps(bench_size(*s, state=a.state or None)))
+            print(json.dumps(bench_size(*s, state=a.state or None, far=a.far, far_sources=a.far_sources)))
         return
     out = json.loads(OUT.read_text()) if OUT.exists() else {}
     rows = {(r["dim"], r["L"]): r for r in out.get("rows", [])}
+    far_rows = {(r["dim"], r["L"], r["local_far"]["far_patch"], r["local_far"]["far_sources"]): r
+                for r in out.get("far_rows", [])}
     if a.ep_run_observables:
         import tempfile
 
@@ -381,7 +398,8 @@ def main():
             out["memory"] = list(mem.values())
         if a.state and len(want) != 1:
             raise SystemExit("--state needs exactly one size in --sizes")
-        extra = (["--state", a.state] if a.state else []) + (["--avalanches", str(a.avalanches)] if a.avalanches else [])
+        extra = (["--state", a.state] if a.state else []) + (["--avalanches", str(a.avalanches)] if a.avalanches else []) \
+            + (["--far", str(a.far), "--far-sources", str(a.far_sources)] if a.far else [])
         for dim, L, *_ in want:
             r = subprocess.run([sys.executable, __file__, "--child", f"size:{dim}:{L}", *extra], capture_output=True,
                                text=True)
@@ -389,18 +407,29 @@ def main():
                 print(r.stderr[-2000:], flush=True)
                 continue
             row = json.loads(r.stdout.strip().splitlines()[-1])
-            rows[(dim, L)] = row
+            if a.far:  # kept apart: the rows of the table are the local scheme's own measurements
+                row["commit"] = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                                               text=True).stdout.strip()
+                far_rows[(dim, L, a.far, a.far_sources)] = row
+            else:
+                rows[(dim, L)] = row
             e, lo = row["exact"], row["local"]
             print(f"{dim}D L={L}: exact {e['ms_per_aval']:.2f} ms/av ({e['floor_passes_per_aval']:.0f} passes, "
                   f"S={e['mean_size']:.1f}), local {lo['ms_per_aval']:.2f} ms/av ({lo['floor_passes_per_aval']:.0f} "
                   f"passes, S={lo['mean_size']:.1f}); x{row['speedup']:.1f} per avalanche, "
                   f"x{row['speedup_per_strain']:.1f} per strain; {row['peak_rss_mib']:.0f} MiB", flush=True)
+            if "local_far" in row:
+                lf = row["local_far"]
+                print(f"  local, far_patch {a.far}: {lf['ms_per_aval']:.2f} ms/av ({lf['floor_passes_per_aval']:.0f} "
+                      f"passes, S={lf['mean_size']:.1f}); x{row['far_over_local']:.2f} over local, "
+                      f"x{row.get('far_speedup', float('nan')):.1f} over exact per avalanche", flush=True)
             b = lo.get("breakdown")
             if b:
                 print(f"  local: trees {b['trees_ms_per_aval']:.2f} ms, columns {b['columns_ms_per_aval']:.2f} ms "
                       f"({b['column_passes']:.2f} passes each), rest {b['rest_ms_per_aval']:.2f} ms per avalanche",
                       flush=True)
         out["rows"] = sorted(rows.values(), key=lambda r: (r["dim"], r["L"]))
+        out["far_rows"] = [far_rows[k] for k in sorted(far_rows)]
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text(json.dumps(out, indent=1))
     print(f"wrote {OUT}")

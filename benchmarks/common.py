@@ -18,14 +18,14 @@ from epframework.config import validate_scene  # noqa: E402
 from epframework.simulation import Simulation  # noqa: E402
 
 
-def scene(shape, dt=0.05, dtype="float64", fft_threshold="auto", seed=1, kappa=1.0, scheme="euler"):
+def scene(shape, dt=0.05, dtype="float64", fft_threshold="auto", seed=1, kappa=1.0, scheme="euler", **numerics):
     return validate_scene({
         "lattice": {"shape": list(shape)},
         "kernel": {"name": "eshelby", "kappa": kappa},
         "rule": {"name": "picard"},
         "driver": {"name": "quasistatic", "avalanches": 1, "transient_strain": 0.0},
         "observables": [],
-        "numerics": {"dt": dt, "dtype": dtype, "fft_threshold": fft_threshold, "scheme": scheme},
+        "numerics": {"dt": dt, "dtype": dtype, "fft_threshold": fft_threshold, "scheme": scheme, **numerics},
         "output": {"path": "unused.h5"},
         "seed": seed,
     })

@@ -289,6 +289,26 @@ def local_scale_section(b):
                          f"{x['tree_passes']:.1f} | {x['column_passes']:.1f} |")
     if b.get("limits"):
         lines += ["", b["limits"]]
+    if b.get("far_rows"):
+        lines += ["", "The far field deferred across avalanches (`numerics.far_patch`, experimental; "
+                  "`python benchmarks/bench_scale.py --sizes 2:L --state RUN.h5 --far R --far-sources F`): the same "
+                  "state copied into the exact scheme, the local scheme and the local scheme with `far_patch: R` and "
+                  "`far_sources: F`, M avalanches each, interleaved; CPU ms per avalanche; boxes visited and sites "
+                  "tested by the listings per avalanche; local / far = how much faster the deferral is (below 1: "
+                  "slower).", "",
+                  "| system | L | state | M | R | F | exact ms | local ms | far ms | local / far | boxes local | "
+                  "boxes far | tests local | tests far | near columns | settles | code |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        for r in b["far_rows"]:
+            lo, lf = r["local"], r["local_far"]
+            c, f = lo["counts_per_aval"], lf["counts_per_aval"]
+            lines.append(f"| {r['dim']}D | {r['L']} | {r.get('state') or 'transient'} | {r['avalanches']} | "
+                         f"{lf['far_patch']} | {lf['far_sources']} | {r['exact']['ms_per_aval']:.3g} | "
+                         f"{lo['ms_per_aval']:.3g} | {lf['ms_per_aval']:.3g} | {r['far_over_local']:.2f} | "
+                         f"{c['nodes']:.0f} | {f['nodes']:.0f} | {c['leaf_tests']:.0f} | {f['leaf_tests']:.0f} | "
+                         f"{f['near_columns']:.1f} | {f.get('far_flushes', 0.0):.2f} | {r.get('commit', '?')} |")
+        if b.get("far_notes"):
+            lines += ["", b["far_notes"]]
     if b.get("ep_run"):
         runs = b["ep_run"]
         base = "base_exact_s" in runs[0]

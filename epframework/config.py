@@ -152,6 +152,30 @@ class NumericsConfig(CoreConfig):
         "(docs/architecture.md, The exact scheme)",
     )
 
+    far_patch: NonNegativeInt = Field(
+        0,
+        description="local scheme: add a yielded site's strain to the stress only on the patch of offsets "
+        "|r_a| <= far_patch around it and keep the rest of its kernel column pending across avalanches, bounded "
+        "box by box and added to every stress the scheme compares with a threshold, until one FFT adds all of it "
+        "(docs/architecture.md, Deferring the far field); the same dynamics in law. 0: off (every column in "
+        "full, the local scheme as it was). Experimental: measured slower than 0 (at L = 512, 37 ms per avalanche "
+        "against 7, docs/performance.md): the far field of recent avalanches reaches many sites near threshold, "
+        "which every listing then tests; observables that read every stress (distance_histogram) settle it when "
+        "they sample",
+    )
+    far_sources: PositiveInt = Field(
+        1024,
+        description="local scheme with far_patch: the pending far field is added by one FFT once it holds this "
+        "many sources (a cost trade-off only)",
+    )
+
+    @model_validator(mode="after")
+    def _far_patch_scheme(self) -> NumericsConfig:
+        if self.far_patch and self.scheme != "local":
+            raise ValueError(f"far_patch: {self.far_patch} is an option of numerics.scheme local, not "
+                             f"{self.scheme!r} (set scheme: local, or far_patch: 0)")
+        return self
+
     @field_validator("dt")
     @classmethod
     def _dt_floor(cls, dt: float) -> float:

@@ -204,6 +204,13 @@ class ActivationRule(Plugin, ABC):
         k = int(np.argmin(x))
         return k, float(x[k])
 
+    def settle(self, state: State) -> None:
+        """Bring every state array up to date. A rule whose engine keeps work pending between avalanches (the
+        local scheme's deferred far field: ``numerics.far_patch``) does it here; the rule's own methods
+        (:meth:`distances`, :meth:`weakest`, :meth:`mean_stress`, :meth:`resync`) account for what is pending,
+        and the simulation calls this before a driver or an observable that reads the state arrays itself
+        (``reads_stress``). Default: nothing is ever pending."""
+
     def mean_stress(self, state: State) -> float:
         """Mean stress ``<Σ_i>`` (read by the ``stress`` observable). Rules without a ``sigma`` array
         (walker systems) override it."""
@@ -244,6 +251,10 @@ class Driver(Plugin, ABC):
     #: a time-driven driver's mode, ``rate`` (finite strain rate) or ``stress`` (imposed stress), so that
     #: validation refuses a rule that cannot run it; empty: not declared (the rule's setup checks it)
     timed_mode: ClassVar[str] = ""
+    #: the driver reads or writes the state arrays other than through the rule's methods (``weakest``,
+    #: ``distances``) and a uniform addition to the stress: the simulation settles the rule before each load
+    #: (:meth:`ActivationRule.settle`). True unless a driver says otherwise.
+    reads_stress: ClassVar[bool] = True
 
     def setup(self, ctx: Context, rule: ActivationRule, op: Any) -> None:
         """Prepare the initial configuration (called once, after the rule's setup)."""
@@ -299,6 +310,11 @@ class Observable(Plugin):
 
     family = "observable"
     steady_only: ClassVar[bool] = True
+    #: the observable reads the state arrays itself (not only through the rule's ``distances``, ``weakest`` and
+    #: ``mean_stress``, the load and the event): the simulation settles the rule before calling it
+    #: (:meth:`ActivationRule.settle`; a scheme may keep the far field pending between avalanches). True unless
+    #: an observable says otherwise.
+    reads_stress: ClassVar[bool] = True
     #: the datasets of the group that the finite-size-scaling analysis pools over the seeds of a
     #: lattice size through :meth:`merge`; run records (``epframework.fss.run_record``) keep them
     pooled: ClassVar[tuple[str, ...]] = ()

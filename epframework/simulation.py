@@ -318,6 +318,7 @@ class Simulation:
                 # avalanche: a new run that fails at once leaves the old file untouched
                 self._checkpoint("start", publish=not writer.replacing)
             self._loop(writer, progress)
+            self.rule.settle(self.state)  # the final state exact, whatever the scheme kept pending
             self._resync(apply=False)
             for obs in self.observables:
                 obs.finish(self.state)
@@ -435,6 +436,10 @@ class Simulation:
         st, rule, op, driver = self.state, self.rule, self.op, self.driver
         obs_all = self.observables
         obs_always = [o for o in obs_all if not o.steady_only]
+        # who reads the state arrays itself: the rule is settled first (a scheme may keep work pending)
+        settle_load = bool(getattr(driver, "reads_stress", True))
+        settles = {id(obs_all): any(getattr(o, "reads_stress", True) for o in obs_all),
+                   id(obs_always): any(getattr(o, "reads_stress", True) for o in obs_always)}
         c = st.counters
         flush_every = self.scene.output.flush_every
         every_s, every_aval = self.every_s, self.every_aval
@@ -450,10 +455,14 @@ class Simulation:
                     load, self.pending_load = self.pending_load, None
                     targets = obs_all if load.steady else obs_always
                 else:
+                    if settle_load:
+                        rule.settle(st)
                     load = driver.load(st, rule)
                     if not math.isfinite(load.amount) or math.isinf(load.x_min):  # x_min NaN: not given
                         raise RunError(f"non-finite stress before loading (x_min = {load.x_min!r})")
                     targets = obs_all if load.steady else obs_always
+                    if settles[id(targets)]:
+                        rule.settle(st)
                     for o in targets:
                         o.after_load(st, load)
                 self.avalanche_started = time.monotonic()
@@ -473,6 +482,8 @@ class Simulation:
                     c["measured"] += 1
                 if every and c["avalanches"] % every == 0:
                     self._resync()  # scheduled by the counter: a resumed run recomputes at the same avalanches
+                if settles[id(targets)]:
+                    rule.settle(st)
                 for o in targets:
                     o.after_avalanche(st, load, event)
                 for rec in obs_recs:

@@ -112,28 +112,42 @@ def test_box_bound_is_at_least_every_sites_bound_and_the_list_holds_every_site_t
        nf=st.integers(1, 30))
 def test_the_list_holds_every_site_that_can_pass_with_a_far_field_pending(seed, shape, kind, b, radius, nf):
     """With a pending far list F (engine/farfield.py: sources whose near columns are in σ and whose far columns are
-    not), the listing's bound B_far = g_R Σ|a| keeps the claim: every site that some strain path within the budget
-    can put above its threshold, with the exact far field added, is listed; and ``far_at`` is that far field."""
+    not), the box-wise far bound (level lc and above, added in two batches) holds at every site and every box above,
+    and the listing keeps the claim: every site that some strain path within the budget can put above its
+    threshold, with the exact far field added, is listed; ``far_at`` is that far field, cached or not."""
     from epframework.engine import farfield as ff
 
     rng = np.random.default_rng(seed)
     op, w, ks, active, sigma, thr = case(rng, shape, kind)
     nk = len(ks)
     s3 = pad3(op.shape)
-    w.radii[:] = ff.patch_radii(s3, radius)
+    w, _ = lo.deferring_work(w, radius, 64)
     sites = rng.integers(0, op.n, nf)
     amps = rng.normal(size=nf) * 10 ** rng.uniform(-3, 0, nf)
     w.fsites[:nf], w.famps[:nf] = sites, amps
     far = w.far[0]
-    far["nf"], far["gfar"] = nf, ff.far_bound(w.g64, w.radii)
+    half = nf // 2
+    far["nf"] = half
+    lo.far_add_bounds(w, 0, half)
+    early = [lo.far_at(i, w) for i in range(0, op.n, 3)]  # cached over the first half, continued below
+    far["nf"] = nf
+    lo.far_add_bounds(w, half, nf)
     far["bfar"] = far["gfar"] * np.abs(amps).sum()
     gfar = ff.far_kernel(w.g64, w.radii)
     far_exact = np.zeros(s3)
     for j, a in zip(sites, amps, strict=True):
         far_exact += a * np.roll(gfar, np.unravel_index(j, s3), axis=(0, 1, 2))
     far_exact = far_exact.ravel()
-    assert np.allclose([lo.far_at(i, w) for i in range(op.n)], far_exact, rtol=0, atol=1e-12 * (1 + np.abs(amps).sum()))
+    cached = np.array([lo.far_at(i, w) for i in range(op.n)])
+    assert np.array_equal(cached, [ff.far_sum(i, w.g64, w.fsites, w.famps, nf, w.radii) for i in range(op.n)])
+    assert len(early) and np.allclose(cached, far_exact, rtol=0, atol=1e-12 * (1 + np.abs(amps).sum()))
     assert np.all(np.abs(far_exact) <= far["bfar"] * (1 + 1e-12) + 1e-300)
+    coords = np.indices(s3).reshape(3, -1)
+    lvl, lc = w.lvl, int(far["lc"])
+    for ell in range(lc, lvl.shape[0]):  # every box's far bound holds its sites' far sums
+        n, sh = lvl[ell, :3], lvl[ell, 3:6]
+        box = ((coords[0] >> sh[0]) * n[1] + (coords[1] >> sh[1])) * n[2] + (coords[2] >> sh[2])
+        assert np.all(np.abs(far_exact) <= w.ftree[lvl[ell, 7] + box] * (1 + 1e-9) + 1e-300), ell
     lo.build_tree(sigma, thr, w)
     nc = lo.relist(sigma, thr, active, w, b)
     moved = sigma + op.convolve_exact(np.bincount(ks, weights=w.P[:nk], minlength=op.n)) + far_exact
@@ -184,19 +198,17 @@ def test_avalanches_with_the_far_field_deferred_keep_every_site_stable_and_the_s
         shape, radius, dtype):
     """The local avalanche with syncs that add near columns and defer far columns (engine/farfield.py), driven
     quasistatically with the weakest site of the exact gaps (σ + the far sum; best first over the tree): after
-    every avalanche every site is stable counting the pending far field, and after each flush (every 7th
-    avalanche) σ equals Σ(0) + γ + G ∗ ε to round-off; with the deferral off the same loop adds full columns."""
+    every avalanche every site is stable counting the pending far field, the tree kept by local updates around the
+    near columns is the one a full build gives, and after each flush (every 7th avalanche) σ equals Σ(0) + γ + G ∗ ε
+    to round-off; with the deferral off the same loop adds full columns."""
     from epframework.engine import farfield as ff
     from epframework.state import Streams
 
     op = Propagator(eshelby_gq(shape, 1.0), dtype=dtype)
     av = lo.LocalAvalanche(op, 1.0, 1.0, Streams(3).compiled("rule"), 10**9, 10**6)
+    av.defer_far_field(radius=radius)
     w = av.w
-    s3 = pad3(op.shape)
-    w.radii[:] = ff.patch_radii(s3, radius)
-    w.far[0]["gfar"] = ff.far_bound(w.g64, w.radii)
     assert w.far[0]["gfar"] > 0.0
-    av.defer_far_field()
     rng = np.random.default_rng(1)
     sigma0 = (rng.normal(0.0, 0.1, op.n) - 0.3).astype(dtype)
     sigma = sigma0.copy()
@@ -205,16 +217,23 @@ def test_avalanches_with_the_far_field_deferred_keep_every_site_stable_and_the_s
     active = np.zeros(op.n, np.uint8)
     gamma = 0.0
     tol = 1e-9 if dtype == np.float64 else 2e-4
-    near = 0
+    near = updated = 0
     for k in range(120):
-        lo.build_tree(sigma, thr, w)
-        nf, bfar = av.far_pending()
-        j, x, _ = ff.weakest_best_first(sigma, thr, w.lvl, w.tree, w.g64, w.fsites, w.famps, nf, w.radii, bfar, 1e-9)
+        j, x = av.weakest(sigma, thr, 1e-9)
+        nf, _ = av.far_pending()
+        gaps = thr - (sigma.astype(np.float64) + np.array([ff.far_sum(i, w.g64, w.fsites, w.famps, nf, w.radii)
+                                                          for i in range(op.n)]))
+        assert j == int(np.argmin(gaps)) and x == gaps[j], k
         amount = max(x, 0.0)
         sigma += dtype(amount)
         gamma += float(dtype(amount))
         status, *_ = av.run(sigma, thr, active, eps, int(j))
         assert status == lo.DONE and not active.any()
+        if w.far[0]["tree_ok"]:  # kept by local updates around the near columns: the tree a full build gives
+            kept = w.tree.copy()
+            lo.build_tree(sigma, thr, w)
+            assert np.array_equal(kept, w.tree), k
+            updated += 1
         nf, bfar = av.far_pending()
         far = np.array([lo.far_at(i, w) for i in range(op.n)]) if nf else np.zeros(op.n)
         assert np.all(sigma.astype(np.float64) + far <= thr + tol), k
@@ -224,6 +243,7 @@ def test_avalanches_with_the_far_field_deferred_keep_every_site_stable_and_the_s
             assert np.max(np.abs(exact - sigma)) < tol * 10, k
     near = av.counts["near_columns"]
     assert near > 100 and av.counts["columns"] == 0  # every sync deferred its far columns
+    assert updated > 60
     av.flush_far(sigma)
     av.defer_far_field(False)
     before = av.counts["columns"]

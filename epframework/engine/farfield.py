@@ -80,10 +80,16 @@ def add_near_column(sigma, g3, j, a, radii):
 @njit(cache=True)
 def far_sum(i, g3, fsites, famps, nf, radii):
     """``Σ_{k<nf} G^far(i − fsites[k]) famps[k]``: the far field of the pending list F at site ``i`` (float64)."""
+    return far_sum_from(i, g3, fsites, famps, 0, nf, radii, 0.0)
+
+
+@njit(cache=True)
+def far_sum_from(i, g3, fsites, famps, k0, k1, radii, s):
+    """``s`` continued by the terms ``k0 ≤ k < k1`` of :func:`far_sum`, added one by one in F's order: continuing
+    the sum over the first ``k0`` sources gives the sum over the first ``k1``, to the bit (the same additions)."""
     L0, L1, L2 = g3.shape
     i0, i1, i2 = _coords(i, L1, L2)
-    s = 0.0
-    for k in range(nf):
+    for k in range(k0, k1):
         f0, f1, f2 = _coords(fsites[k], L1, L2)
         d0 = (i0 - f0) % L0
         d1 = (i1 - f1) % L1

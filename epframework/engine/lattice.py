@@ -206,9 +206,21 @@ class LatticeRule(ActivationRule):
             return self.timed.run(self, state, op, load)
         return self.scheme.run(self, state, op, load)
 
+    def settle(self, state):
+        """Have the scheme bring the stress up to date (its pending far field, ``numerics.far_patch``)."""
+        scheme = getattr(self, "scheme", None)  # None: a rule not set up (tests call its methods on bare arrays)
+        if scheme is not None:
+            scheme.settle(self, state)
+
+    def mean_stress(self, state):
+        """``<Σ_i>``, counting what the scheme keeps pending (exactly, without settling it)."""
+        scheme = getattr(self, "scheme", None)
+        return super().mean_stress(state) + (scheme.pending_mean(self, state) if scheme is not None else 0.0)
+
     def distances(self, state):
         """``x_i = thr_i − Σ_i``; the same pass notes whether all thresholds are equal (see
-        :meth:`thresholds_uniform`)."""
+        :meth:`thresholds_uniform`). The scheme settles first."""
+        self.settle(state)
         thr = state["threshold"]
         x = np.empty_like(thr)
         self._uniform_at = (state.counters["avalanches"], thr, distances_uniform(thr, state["sigma"], x))
@@ -220,6 +232,10 @@ class LatticeRule(ActivationRule):
         notes whether all thresholds are equal, then numpy's argmin (SIMD; a compiled argmin fused into one scalar
         loop was 1.3× slower than the two at L = 1024: ``python benchmarks/probe_local.py weakest``). A subclass that redefines
         :meth:`distances` gets the argmin of its distances."""
+        scheme = getattr(self, "scheme", None)  # the scheme's own search while it keeps the far field pending
+        found = scheme.weakest(self, state) if scheme is not None else None
+        if found is not None:
+            return found
         if type(self).distances is not LatticeRule.distances:
             return super().weakest(state)
         thr = state["threshold"]
@@ -261,7 +277,9 @@ class LatticeRule(ActivationRule):
         self.timed.prepare(self, ctx, mode, driver)
 
     def resync(self, state, op, apply=True):
-        """``Σ = Σ(0) + γ + G ∗ ε`` in float64 (γ: the loaded strain); returns max |Σ_exact − Σ|."""
+        """``Σ = Σ(0) + γ + G ∗ ε`` in float64 (γ: the loaded strain); returns max |Σ_exact − Σ|. The scheme
+        settles first."""
+        self.settle(state)
         exact = state["sigma0"].astype(np.float64) + float(state.counters["strain"]) + op.convolve_exact(state["eps"])
         sigma = state["sigma"]
         drift = float(np.max(np.abs(exact - sigma)))

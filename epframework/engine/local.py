@@ -39,9 +39,20 @@ from numba import njit
 
 from .avalanche import ExactScheme
 from .exact import _coords, _g_at, _stress_now
-from .farfield import add_far, add_near_column, far_bound, far_spectrum, far_sum, patch_radii
-from .propagator import _row_add, _row_add4, cuts4, threshold_at
-from .scheme import resolve_fft_threshold, run_with_fft
+from .farfield import (
+    _pop,
+    _push,
+    add_far,
+    add_near_column,
+    far_bound,
+    far_kernel,
+    far_spectrum,
+    far_sum,
+    far_sum_from,
+    patch_radii,
+)
+from .propagator import _row_add, _row_add4, cuts4, is_uniform, threshold_at
+from .scheme import compared_threshold, resolve_fft_threshold, run_with_fft
 
 DONE, NEED_FFT, TOO_MANY_EVENTS = 0, 1, 2
 _SLACK = 1e-6  # relative margin of the bound (covers the round-off of its float64 sums)
@@ -64,6 +75,9 @@ LocalWork = namedtuple("LocalWork", [
     "fsites", "famps",        # the pending far list F (sites, amounts; docs/architecture.md, deferring the far field)
     "radii",                  # int64 (3): the near patch's half-widths per axis (engine/farfield.py)
     "far",                    # one record of FAR_DTYPE (kept across avalanches, unlike st)
+    "fcache", "fcount",       # per site the far sum over F's first fcount[i] sources (n; empty while not deferring)
+    "ftree",                  # float64: per box of levels ≥ far.lc a bound on |far sum| over its sites (lvl[:, 7])
+    "ftab",                   # float64: T^far at level far.lc (the table T_ℓ of |G^far|)
 ])
 
 STATE_DTYPE = np.dtype([
@@ -74,10 +88,12 @@ STATE_DTYPE = np.dtype([
     ("t", np.float64), ("size", np.float64), ("used", np.float64),
 ], align=True)
 
-#: the pending far field, kept across avalanches: the count of F, whether syncs defer (0: full columns, as always
-#: so far: no scheme sets it yet), ``B_far = g_R Σ_F |a|`` and ``g_R``
-FAR_DTYPE = np.dtype([("nf", np.int64), ("defer", np.int64), ("bfar", np.float64), ("gfar", np.float64)], align=True)
-FAR_CAPACITY = 4096  # the most sources F holds
+#: the pending far field, kept across avalanches: the count of F, whether syncs defer (0: full columns),
+#: ``B_far = g_R Σ_F |a|`` (the uniform bound), ``g_R``, the level ``lc`` of the far bound's boxes, and whether
+#: the tree of gaps holds the current σ (for the driver's weakest site between avalanches)
+FAR_DTYPE = np.dtype([("nf", np.int64), ("defer", np.int64), ("bfar", np.float64), ("gfar", np.float64),
+                      ("lc", np.int64), ("tree_ok", np.int64)], align=True)
+FAR_CAPACITY = 4096  # the most sources F holds (unless the deferral is switched on with another capacity)
 PATCH_RADIUS = 32  # the near patch's half-width per axis (at most (L_a − 1) // 2)
 
 
@@ -146,7 +162,8 @@ def make_work(op, dtype=None) -> LocalWork:
         pbar=np.zeros(n, np.float64), cand=np.zeros(n, np.int64), cpos=np.full(n, -1, np.int64),
         touched=np.zeros(n, np.int64), tflag=np.zeros(n, np.uint8), amt=np.zeros(n, rdt), deps=np.zeros(n, rdt),
         st=np.zeros(1, STATE_DTYPE), fsites=np.zeros(FAR_CAPACITY, np.int64), famps=np.zeros(FAR_CAPACITY, np.float64),
-        radii=radii, far=far)
+        radii=radii, far=far, fcache=np.zeros(0, np.float64), fcount=np.zeros(0, np.int64),
+        ftree=np.zeros(0, np.float64), ftab=np.zeros(0, np.float64))
 
 
 # --------------------------------------------------------------------------- compiled pieces
@@ -247,6 +264,47 @@ def _upper_levels(w):
 
 
 @njit(cache=True)
+def update_tree_patch(sigma, thr, w, j):
+    """The tree's boxes that hold a site of the patch around site ``j`` (after its near column changed σ there),
+    recomputed from σ (level 1) and from their children (levels above): the same numbers as :func:`build_tree`
+    gives, since every other box holds none of the sites whose σ changed. Per level, along each axis, the boxes
+    from the one holding ``j_a − R_a`` to the one holding ``j_a + R_a`` (periodic; all of them if that is more)."""
+    lvl, tree = w.lvl, w.tree
+    _, L1, L2 = w.g64.shape
+    j0, j1, j2 = _coords(j, L1, L2)
+    R0, R1, R2 = w.radii[0], w.radii[1], w.radii[2]
+    for ell in range(1, lvl.shape[0]):
+        n0, n1, n2, s0, s1, s2, off = lvl[ell, 0], lvl[ell, 1], lvl[ell, 2], lvl[ell, 3], lvl[ell, 4], lvl[ell, 5], \
+            lvl[ell, 6]
+        lo0, lo1, lo2 = (j0 - R0) >> s0, (j1 - R1) >> s1, (j2 - R2) >> s2  # arithmetic shifts: floor
+        c0 = min(((j0 + R0) >> s0) - lo0 + 1, n0)
+        c1 = min(((j1 + R1) >> s1) - lo1 + 1, n1)
+        c2 = min(((j2 + R2) >> s2) - lo2 + 1, n2)
+        f0, f1, f2 = s0 - lvl[ell - 1, 3], s1 - lvl[ell - 1, 4], s2 - lvl[ell - 1, 5]
+        m1, m2, oc = lvl[ell - 1, 1], lvl[ell - 1, 2], lvl[ell - 1, 6]
+        for q0 in range(c0):
+            b0 = (lo0 + q0) % n0
+            for q1 in range(c1):
+                b1 = (lo1 + q1) % n1
+                for q2 in range(c2):
+                    b2 = (lo2 + q2) % n2
+                    v = np.inf
+                    if ell == 1:
+                        for i0 in range(b0 << s0, (b0 + 1) << s0):
+                            for i1 in range(b1 << s1, (b1 + 1) << s1):
+                                for i2 in range(b2 << s2, (b2 + 1) << s2):
+                                    x = _gap(thr, sigma, (i0 * L1 + i1) * L2 + i2)
+                                    v = x if x < v else v
+                    else:
+                        for a0 in range(b0 << f0, (b0 << f0) + f0 + 1):
+                            for a1 in range(b1 << f1, (b1 << f1) + f1 + 1):
+                                for a2 in range(b2 << f2, (b2 << f2) + f2 + 1):
+                                    x = tree[oc + (a0 * m1 + a1) * m2 + a2]
+                                    v = x if x < v else v
+                    tree[off + (b0 * n1 + b1) * n2 + b2] = v
+
+
+@njit(cache=True)
 def build_tree(sigma, thr, w):
     """Every box's minimum gap ``Σth_i − σ_i`` over its sites (all sites, K's included: a minimum over
     more sites is a lower bound of the minimum over the sites outside K, which is all the test needs)."""
@@ -311,26 +369,104 @@ def site_bound(g64, kc, pbar, i0, i1, i2, nk, skip):
 
 @njit(cache=True)
 def far_at(i, w):
-    """The pending far field at site ``i`` (0 when F is empty; the loop's callers skip the call then)."""
-    return far_sum(i, w.g64, w.fsites, w.famps, w.far[0].nf, w.radii)
+    """The pending far field at site ``i``: ``Σ_{k<|F|} G^far(i − f_k) a_k``, summed in F's order (0 when F is
+    empty; the loop's callers skip the call then). Kept per site: ``fcache[i]`` is the sum over F's first
+    ``fcount[i]`` sources, continued from there when F has grown, which is the same float64 sum to the bit
+    (:func:`~epframework.engine.farfield.far_sum_from`), so a resumed run (an empty cache) gets the same values."""
+    nf = w.far[0].nf
+    if w.fcount.size == 0:  # no cache (the deferral was never switched on)
+        return far_sum(i, w.g64, w.fsites, w.famps, nf, w.radii)
+    c = w.fcount[i]
+    if c == nf:
+        return w.fcache[i]
+    s = far_sum_from(i, w.g64, w.fsites, w.famps, c, nf, w.radii, w.fcache[i] if c > 0 else 0.0)
+    w.fcache[i] = s
+    w.fcount[i] = nf
+    return s
+
+
+@njit(inline="always", cache=True)
+def far_box(lvl, ftree, lc, ell, b0, b1, b2):
+    """The bound on ``|far sum|`` over the sites of the box ``(b0, b1, b2)`` of level ``ell``, with the slack: the
+    entry of its own box at levels ≥ ``lc``, of the level-``lc`` box that holds it below."""
+    if ell < lc:
+        b0 >>= lvl[lc, 3] - lvl[ell, 3]
+        b1 >>= lvl[lc, 4] - lvl[ell, 4]
+        b2 >>= lvl[lc, 5] - lvl[ell, 5]
+        ell = lc
+    return ftree[lvl[ell, 7] + (b0 * lvl[ell, 1] + b1) * lvl[ell, 2] + b2] * (1.0 + _SLACK)
+
+
+@njit(cache=True)
+def far_add_bounds(w, k0, k1):
+    """Add F's sources ``k0 ≤ k < k1`` to the far bound: at level ``lc``, ``ftree[ν] += Σ_k |a_k| T^far[ν −
+    box(f_k)]`` (the sources grouped by box first: one pass over the level per distinct box), then every box
+    above ``lc`` is the largest of its children. ``T^far`` is :func:`bound_tables` of ``|G^far|``: the largest
+    ``|G^far(r)|`` over the offsets between a site of one box and a site of the other, so the entry of a box bounds
+    the far sum at each of its sites (the triangle inequality over F)."""
+    lvl, ftree, tab = w.lvl, w.ftree, w.ftab
+    lc = w.far[0].lc
+    n0, n1, n2, s0, s1, s2, o = lvl[lc, 0], lvl[lc, 1], lvl[lc, 2], lvl[lc, 3], lvl[lc, 4], lvl[lc, 5], lvl[lc, 7]
+    _, L1, L2 = w.g64.shape
+    nb = k1 - k0
+    gb = np.empty((max(nb, 1), 3), np.int64)
+    ga = np.zeros(max(nb, 1), np.float64)
+    ng = 0
+    for k in range(k0, k1):
+        c0, c1, c2 = _coords(w.fsites[k], L1, L2)
+        c0, c1, c2 = c0 >> s0, c1 >> s1, c2 >> s2
+        g = 0
+        while g < ng and not (gb[g, 0] == c0 and gb[g, 1] == c1 and gb[g, 2] == c2):
+            g += 1
+        if g == ng:
+            gb[g, 0], gb[g, 1], gb[g, 2] = c0, c1, c2
+            ng += 1
+        ga[g] += abs(w.famps[k])
+    for g in range(ng):
+        a = ga[g]
+        for b0 in range(n0):
+            d0 = _wrap(b0 - gb[g, 0], n0)
+            for b1 in range(n1):
+                d1 = _wrap(b1 - gb[g, 1], n1)
+                rb = o + (b0 * n1 + b1) * n2
+                rt = (d0 * n1 + d1) * n2
+                c2 = gb[g, 2]
+                for b2 in range(n2):
+                    ftree[rb + b2] += a * tab[rt + _wrap(b2 - c2, n2)]
+    for ell in range(lc + 1, lvl.shape[0]):  # the levels above: the largest of the children
+        m1, m2, oc = lvl[ell - 1, 1], lvl[ell - 1, 2], lvl[ell - 1, 7]
+        f0, f1, f2 = lvl[ell, 3] - lvl[ell - 1, 3], lvl[ell, 4] - lvl[ell - 1, 4], lvl[ell, 5] - lvl[ell - 1, 5]
+        for b0 in range(lvl[ell, 0]):
+            for b1 in range(lvl[ell, 1]):
+                for b2 in range(lvl[ell, 2]):
+                    v = 0.0
+                    for c0 in range(b0 << f0, (b0 << f0) + f0 + 1):
+                        for c1 in range(b1 << f1, (b1 << f1) + f1 + 1):
+                            for c2 in range(b2 << f2, (b2 << f2) + f2 + 1):
+                                v = max(v, ftree[oc + (c0 * m1 + c1) * m2 + c2])
+                    ftree[lvl[ell, 7] + (b0 * lvl[ell, 1] + b1) * lvl[ell, 2] + b2] = v
 
 
 @njit(cache=True)
 def k_candidate(j, sigma, thr, w, nk):
     """Whether the inactive K site ``j`` can pass its threshold before the horizon: its own pending strain
-    moves it by exactly ``G_jj P_j`` (frozen while inactive), the other sources by at most their bound, the
-    pending far field by at most ``B_far``."""
+    moves it by exactly ``G_jj P_j`` (frozen while inactive), the other sources by at most their bound; the
+    pending far field is added exactly."""
     k = w.kpos[j]
     x = float(threshold_at(thr, j)) - float(sigma[j]) - w.g64[0, 0, 0] * w.P[k]
-    return x < site_bound(w.g64, w.kc, w.pbar, w.kc[k, 0], w.kc[k, 1], w.kc[k, 2], nk, k) + w.far[0].bfar
+    if w.far[0].nf:  # the pending far field, exactly (kept per site)
+        x -= far_at(j, w)
+    return x < site_bound(w.g64, w.kc, w.pbar, w.kc[k, 0], w.kc[k, 1], w.kc[k, 2], nk, k)
 
 
 @njit(cache=True)
-def traverse(sigma, thr, g64, lvl, tree, tab, stack, kc, pbar, kpos, cand, cpos, nk, gb, gp, ng, bfar):
-    """The descent of :func:`relist` (explicit arrays: the hot loop); ``bfar`` bounds the pending far field at
-    every site (0 without one). Returns (candidates, boxes visited, sites tested)."""
+def traverse(sigma, thr, g64, lvl, tree, tab, stack, kc, pbar, kpos, cand, cpos, nk, gb, gp, ng, w):
+    """The descent of :func:`relist` (explicit arrays: the hot loop). With a pending far list F a box's bound
+    also holds the far bound of the box (:func:`far_box`), and a site that fails its test with it is tested again
+    with its exact far sum (:func:`far_at`, kept per site). Returns (candidates, boxes visited, sites tested)."""
     _, L1, L2 = g64.shape
     top = lvl.shape[0] - 1
+    nf, lc = w.far[0].nf, w.far[0].lc
     nst = 0
     for c0 in range(lvl[top, 0]):
         for c1 in range(lvl[top, 1]):
@@ -344,8 +480,9 @@ def traverse(sigma, thr, g64, lvl, tree, tab, stack, kc, pbar, kpos, cand, cpos,
         nst -= 1
         ell, b0, b1, b2 = stack[nst, 0], stack[nst, 1], stack[nst, 2], stack[nst, 3]
         nodes += 1
+        fb = far_box(lvl, w.ftree, lc, ell, b0, b1, b2) if nf else 0.0
         if tree[lvl[ell, 6] + (b0 * lvl[ell, 1] + b1) * lvl[ell, 2] + b2] >= box_bound(lvl, tab, ell, b0, b1, b2, gb,
-                                                                                      gp, ng) + bfar:
+                                                                                      gp, ng) + fb:
             continue
         if ell == 1:  # test the box's sites outside K exactly
             s0, s1, s2 = lvl[1, 3], lvl[1, 4], lvl[1, 5]
@@ -357,7 +494,8 @@ def traverse(sigma, thr, g64, lvl, tree, tab, stack, kc, pbar, kpos, cand, cpos,
                             continue
                         tests += 1
                         x = float(threshold_at(thr, i)) - float(sigma[i])
-                        if x < site_bound(g64, kc, pbar, i0, i1, i2, nk, -1) + bfar:
+                        sb = site_bound(g64, kc, pbar, i0, i1, i2, nk, -1)
+                        if x < sb + fb and (nf == 0 or x - far_at(i, w) < sb):
                             cand[nc] = i
                             cpos[i] = nc
                             nc += 1
@@ -384,7 +522,7 @@ def relist(sigma, thr, active, w, b):
         w.pbar[k] = abs(w.P[k]) + (b if active[w.klist[k]] else 0.0)
     gb, gp, ng = group_sources(w, nk)
     nc, nodes, tests = traverse(sigma, thr, w.g64, w.lvl, w.tree, w.tab, w.stack, w.kc, w.pbar, w.kpos, w.cand,
-                                w.cpos, nk, gb, gp, ng, w.far[0].bfar)
+                                w.cpos, nk, gb, gp, ng, w)
     for k in range(nk):
         j = w.klist[k]
         if active[j] == 0 and k_candidate(j, sigma, thr, w, nk):
@@ -479,14 +617,18 @@ def flush(sigma, thr, eps, active, w, fft_threshold, tree):
     far = w.far[0]
     fft = n > fft_threshold
     if far.defer and far.nf + n <= w.fsites.size:  # near columns now, far columns to F (engine/farfield.py)
+        k0 = far.nf
         for k in range(n):
             add_near_column(sigma, w.greal3, sites[k], w.amt[k], w.radii)
             w.fsites[far.nf] = sites[k]
             w.famps[far.nf] = w.amt[k]
             far.nf += 1
             far.bfar += far.gfar * abs(float(w.amt[k]))
-        if tree:
-            build_tree(sigma, thr, w)
+        far_add_bounds(w, k0, far.nf)
+        for k in range(n):  # the tree where the near columns changed σ (also at the end: the driver's search reads it)
+            update_tree_patch(sigma, thr, w, sites[k])
+        if not tree:
+            far.tree_ok = 1
         st.near_columns += n
         fft = False
     elif fft:
@@ -512,6 +654,99 @@ def flush(sigma, thr, eps, active, w, fft_threshold, tree):
         q += 1
     st.nk = q
     return fft
+
+
+@njit(cache=True)
+def weakest_far(sigma, thr, w, tol):
+    """``(k, x_k, sites evaluated)``: the site of least exact gap ``x_i = Σth_i − (σ_i + far_i)`` (the first index
+    among equal gaps, as numpy's argmin of the gaps), best first over the tree of gaps (built from these ``sigma``
+    and ``thr``) without a pass over the lattice: boxes come off a heap by the lower bound ``min gap − far bound of
+    the box − tol`` (:func:`far_box`; ``tol``: an absolute margin for the round-off of the two ways of summing), a
+    level-1 box's sites are evaluated exactly (:func:`far_at`), and the search stops when the least bound left
+    exceeds the best gap found. As :func:`~epframework.engine.farfield.weakest_best_first`, with the box-wise far
+    bound instead of the uniform one."""
+    lvl, tree = w.lvl, w.tree
+    _, L1, L2 = w.g64.shape
+    nf, lc = w.far[0].nf, w.far[0].lc
+    top = lvl.shape[0] - 1
+    cap = 0
+    for ell in range(1, top + 1):
+        cap += lvl[ell, 0] * lvl[ell, 1] * lvl[ell, 2]
+    keys = np.empty(cap, np.float64)
+    boxes = np.empty((cap, 4), np.int64)
+    n = 0
+    for c0 in range(lvl[top, 0]):
+        for c1 in range(lvl[top, 1]):
+            for c2 in range(lvl[top, 2]):
+                v = tree[lvl[top, 6] + (c0 * lvl[top, 1] + c1) * lvl[top, 2] + c2] - tol
+                if nf:
+                    v -= far_box(lvl, w.ftree, lc, top, c0, c1, c2)
+                n = _push(keys, boxes, n, v, top, c0, c1, c2)
+    best = np.inf
+    kbest = -1
+    evaluated = 0
+    while n > 0:
+        key = keys[0]
+        ell, b0, b1, b2 = boxes[0, 0], boxes[0, 1], boxes[0, 2], boxes[0, 3]
+        if key > best:
+            break
+        n = _pop(keys, boxes, n)
+        if ell == 1:
+            s0, s1, s2 = lvl[1, 3], lvl[1, 4], lvl[1, 5]
+            for i0 in range(b0 << s0, (b0 + 1) << s0):
+                for i1 in range(b1 << s1, (b1 + 1) << s1):
+                    for i2 in range(b2 << s2, (b2 + 1) << s2):
+                        i = (i0 * L1 + i1) * L2 + i2
+                        evaluated += 1
+                        x = float(threshold_at(thr, i)) - (float(sigma[i]) + (far_at(i, w) if nf else 0.0))
+                        if x < best or (x == best and i < kbest) or kbest < 0:
+                            best = x
+                            kbest = i
+            continue
+        f0, f1, f2 = lvl[ell, 3] - lvl[ell - 1, 3], lvl[ell, 4] - lvl[ell - 1, 4], lvl[ell, 5] - lvl[ell - 1, 5]
+        e = ell - 1
+        for c0 in range(b0 << f0, (b0 << f0) + f0 + 1):
+            for c1 in range(b1 << f1, (b1 << f1) + f1 + 1):
+                for c2 in range(b2 << f2, (b2 << f2) + f2 + 1):
+                    v = tree[lvl[e, 6] + (c0 * lvl[e, 1] + c1) * lvl[e, 2] + c2] - tol
+                    if nf:
+                        v -= far_box(lvl, w.ftree, lc, e, c0, c1, c2)
+                    n = _push(keys, boxes, n, v, e, c0, c1, c2)
+    return kbest, best, evaluated
+
+
+def far_level(lvl: np.ndarray, radii: np.ndarray) -> int:
+    """The level of the far bound's boxes: sides of about half the patch (``2^ℓ ≤ max(R_a)/2``, at least level 1,
+    at most the top): boxes next to a source's get no far bound at all (their offsets lie in the patch), and a
+    source costs one pass over ``N / 2^{dℓ}`` boxes when it joins F."""
+    r = int(max(radii.max(), 1))
+    return int(min(max(1, r.bit_length() - 2), lvl.shape[0] - 1))
+
+
+def deferring_work(w: LocalWork, radius: int, capacity: int) -> tuple[LocalWork, float]:
+    """The bundle ``w`` made ready to defer far columns: the patch of half-width ``radius``, ``g_R``, F of
+    ``capacity`` sources, the per-site cache of far sums, the far bound's boxes (level :func:`far_level` and above,
+    their offsets in ``lvl[:, 7]``) and table; F empty. Returns it and ``Σ_r G^far(r)`` (the pending far field's
+    sum over the lattice per unit of deferred strain: the mean stress's correction)."""
+    w.radii[:] = patch_radii(w.g64.shape, radius)
+    far = w.far[0]
+    far["gfar"] = far_bound(w.g64, w.radii)
+    lc = far_level(w.lvl, w.radii)
+    far["lc"] = lc
+    off = 0
+    for ell in range(w.lvl.shape[0]):
+        w.lvl[ell, 7] = off if ell >= lc else -1
+        off += int(np.prod(w.lvl[ell, :3])) if ell >= lc else 0
+    gfar3 = far_kernel(w.g64, w.radii)
+    tabs = bound_tables(gfar3, w.lvl)
+    start = int(w.lvl[lc, 6])
+    n = w.kpos.size
+    w = w._replace(fsites=np.zeros(int(capacity), np.int64), famps=np.zeros(int(capacity), np.float64),
+                   fcache=np.zeros(n, np.float64), fcount=np.zeros(n, np.int64), ftree=np.zeros(off, np.float64),
+                   ftab=np.ascontiguousarray(tabs[start: start + int(np.prod(w.lvl[lc, :3]))]))
+    w.far[0]["nf"] = 0
+    w.far[0]["bfar"] = 0.0
+    return w, float(gfar3.sum())
 
 
 # --------------------------------------------------------------------------- Python side
@@ -565,6 +800,7 @@ class LocalAvalanche:
                         self.p_renew, self.rng, self.fft_threshold, self.max_events, entry)
 
         # the sites a sync leaves in deps are K's inactive ones, all touched by the avalanche
+        w.far[0]["tree_ok"] = 0
         status = run_with_fft(call, self.op, sigma, w.deps, lambda: w.touched[: w.st[0]["nt"]])
         st = w.st[0]
         nt = int(st["nt"])
@@ -573,22 +809,29 @@ class LocalAvalanche:
             self.counts[name] += int(st[name])
         return status, float(st["size"]), int(st["events"]), float(st["t"]), nt
 
-    # ------------------------------------------------------------------ the pending far field (not used by runs yet)
-    def defer_far_field(self, on: bool = True) -> None:
-        """Have syncs add near columns to σ and put the far columns in F (docs/architecture.md, "Deferring the far
-        field across avalanches"). While F is not empty σ is *not* the stress: the stress of site i is ``σ_i +
-        far_at(i)`` until :meth:`flush_far`; nothing outside this class knows that yet, so no scheme turns it on."""
+    # ------------------------------------------------------------------ the pending far field
+    def defer_far_field(self, on: bool = True, radius: int = PATCH_RADIUS, capacity: int = FAR_CAPACITY) -> None:
+        """Have syncs add near columns (patch half-width ``radius``) to σ and put the far columns in F, of at most
+        ``capacity`` sources (docs/architecture.md, "Deferring the far field across avalanches"). While F is not
+        empty σ is *not* the stress: the stress of site i is ``σ_i + far_at(i)`` until :meth:`flush_far`."""
         w = self.w
         far = w.far[0]
-        if not on and far["nf"]:
-            raise RuntimeError("flush the pending far field (flush_far) before turning the deferral off")
-        if on:
-            far["gfar"] = far_bound(w.g64, w.radii)  # for the patch w.radii holds now
-            self._far_q: np.ndarray | None = None
-        far["defer"] = int(bool(on))
+        if not on:
+            if far["nf"]:
+                raise RuntimeError("flush the pending far field (flush_far) before turning the deferral off")
+            far["defer"] = 0
+            return
+        self.w, self.far_mean = deferring_work(w, radius, capacity)
+        w = self.w
+        far = w.far[0]
+        self._far_q: np.ndarray | None = None
+        far["nf"] = 0
+        far["bfar"] = 0.0
+        far["tree_ok"] = 0
+        far["defer"] = 1
 
     def far_pending(self) -> tuple[int, float]:
-        """``(|F|, B_far)``: the sources pending and the bound on their far field at any site."""
+        """``(|F|, B_far)``: the sources pending and the uniform bound on their far field at any site."""
         far = self.w.far[0]
         return int(far["nf"]), float(far["bfar"])
 
@@ -602,28 +845,117 @@ class LocalAvalanche:
             if spectrum is None:
                 spectrum = self._far_q = far_spectrum(w.g64, w.radii, self.op.shape)
             add_far(sigma, spectrum, self.op.shape, w.fsites[:nf], w.famps[:nf])
+            self.counts["far_flushes"] = self.counts.get("far_flushes", 0) + 1
+            w.fcount[:] = 0
+            w.ftree[:] = 0.0
+            far["tree_ok"] = 0
         far["nf"] = 0
         far["bfar"] = 0.0
 
+    def weakest(self, sigma: np.ndarray, thr, tol: float) -> tuple[int, float]:
+        """The site of least exact gap ``Σth_i − (σ_i + far_i)`` and that gap (:func:`weakest_far`); the tree of gaps
+        is built first if σ changed since it was (a load, a flush, a resumed run)."""
+        w = self.w
+        if not w.far[0]["tree_ok"]:
+            build_tree(sigma, thr, w)
+            w.far[0]["tree_ok"] = 1
+        k, x, _ = weakest_far(sigma, thr, w, tol)
+        return int(k), float(x)
 
 class LocalScheme(ExactScheme):
     """The local exact scheme of the time-stepped family (``numerics.scheme: local``): the exact
     scheme's dynamics (the dt → 0 limit of :class:`~epframework.engine.EulerScheme`, the same laws) with
     a candidate list from a tree of boxes instead of a sweep of the lattice per event (how and why:
     docs/architecture.md, The local scheme). Quasistatic avalanches only (time-driven drivers run
-    ``exact``). Event: as :class:`ExactScheme`'s."""
+    ``exact``). Event: as :class:`ExactScheme`'s.
+
+    With ``numerics.far_patch`` R > 0 the far field is deferred across avalanches (docs/architecture.md,
+    "Deferring the far field across avalanches"): F and its box-wise bound are state arrays (``far_sites``,
+    ``far_strains``, ``far_bounds``, ``far_pending`` = [|F|, B_far]), so a checkpoint holds them and a resumed run
+    is bit-identical; the rule asks the scheme for the weakest site (:meth:`weakest`), the mean stress's
+    correction (:meth:`pending_mean`) and, before anything reads every stress, to settle (:meth:`settle`: one
+    FFT); F is also settled once it holds ``numerics.far_sources`` sources."""
 
     name = "local"
     template = "epframework.engine.schemes.local_template"
+    deferring = False
+    far_limit = 0
 
     def setup(self, rule, ctx):
-        """Build the avalanche's work bundle for the rule's law and add the ``active`` state array."""
+        """Build the avalanche's work bundle for the rule's law and add the ``active`` state array (and, with
+        ``numerics.far_patch``, the pending far field's)."""
         tau_on, tau_off = self.rates(rule.plugin_name(), rule.pieces)
         self.fft_threshold = resolve_fft_threshold(ctx, rule.op)
         self.max_steps = ctx.numerics.max_steps
         st = ctx.state  # the strain budget scales with the stress, as the exact scheme's
         scale = max([1.0] + [float(np.max(np.abs(a), where=np.isfinite(a), initial=0.0))
                              for a in (st["threshold"], st["sigma"])])
+        self.scale = scale
         self.av = LocalAvalanche(rule.op, tau_on, tau_off, rule.rng, self.fft_threshold, self.max_steps,
                                  loop=rule.loop, p_renew=rule.params["renew"], budget=0.5 * scale)
         ctx.state.add("active", np.zeros(ctx.n_sites, dtype=np.uint8))
+        radius = int(getattr(ctx.numerics, "far_patch", 0) or 0)
+        if radius:
+            self.far_limit = min(int(ctx.numerics.far_sources), int(ctx.n_sites))
+            self.av.defer_far_field(radius=min(radius, max(ctx.shape)), capacity=self.far_limit + FAR_CAPACITY)
+            self.deferring = True
+            w = self.av.w
+            st.add("far_sites", w.fsites, "1", "sites of the pending far field's sources (numerics.far_patch)")
+            st.add("far_strains", w.famps, "1", "plastic strains of the pending far field's sources")
+            st.add("far_bounds", w.ftree, "mu", "per box a bound on the pending far field's stress at its sites")
+            st.add("far_pending", np.zeros(2, np.float64), "1", "[sources pending, uniform bound g_R Σ|strain|]")
+
+    # ------------------------------------------------------------------ the pending far field
+    def _far_in(self, state) -> None:
+        """The loop's record of F from the state (which a resumed run restored)."""
+        far = self.av.w.far[0]
+        p = state["far_pending"]
+        far["nf"], far["bfar"] = int(p[0]), float(p[1])
+
+    def _far_out(self, state) -> None:
+        far = self.av.w.far[0]
+        p = state["far_pending"]
+        p[0], p[1] = float(far["nf"]), float(far["bfar"])
+
+    def _threshold(self, rule, state):
+        """What the loop compares with (:func:`compared_threshold`), its uniformity noted for this avalanche."""
+        thr = state["threshold"]
+        rule._uniform_at = (state.counters["avalanches"], thr, bool(is_uniform(thr)))
+        return compared_threshold(rule, state)
+
+    def settle(self, rule, state):
+        """Add the pending far field to σ by one FFT (nothing when F is empty)."""
+        if self.deferring:
+            self._far_in(state)
+            if self.av.w.far[0]["nf"]:
+                self.av.flush_far(state["sigma"])
+                self._far_out(state)
+
+    def weakest(self, rule, state):
+        """The weakest site counting the pending far field, best first over the tree of gaps (no pass over the
+        distances); None without the deferral."""
+        if not self.deferring:
+            return None
+        self._far_in(state)
+        return self.av.weakest(state["sigma"], self._threshold(rule, state), 1e-12 * self.scale)
+
+    def pending_mean(self, rule, state):
+        """``Σ_r G^far(r) × Σ_F a / N``: the pending far field's mean (exact, in float64)."""
+        if not self.deferring:
+            return 0.0
+        self._far_in(state)
+        nf = int(self.av.w.far[0]["nf"])
+        if not nf:
+            return 0.0
+        return self.av.far_mean * float(np.add.reduce(self.av.w.famps[:nf])) / self.av.op.n
+
+    def run(self, rule, state, op, load):
+        """As :meth:`ExactScheme.run`; with the deferral, F settled once it holds ``far_sources`` sources."""
+        if not self.deferring:
+            return super().run(rule, state, op, load)
+        self._far_in(state)
+        event = super().run(rule, state, op, load)
+        if self.av.w.far[0]["nf"] >= self.far_limit:
+            self.av.flush_far(state["sigma"])
+        self._far_out(state)
+        return event

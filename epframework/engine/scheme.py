@@ -64,6 +64,20 @@ class Scheme:
         """Counters of the scheme for ``/numerics`` (e.g. kernel columns, FFT steps)."""
         return {}
 
+    # a scheme that keeps work pending between avalanches (the local scheme's deferred far field) answers these;
+    # the rule asks them before it reads the stress (LatticeRule.settle, weakest, mean_stress)
+    def settle(self, rule: LatticeRule, state: Any) -> None:
+        """Bring ``state["sigma"]`` up to date; default: nothing is ever pending."""
+
+    def weakest(self, rule: LatticeRule, state: Any) -> tuple[int, float] | None:
+        """``(k, x_k)`` of the site closest to its threshold, counting what is pending; None: nothing is pending
+        (the rule's own pass over the distances)."""
+        return None
+
+    def pending_mean(self, rule: LatticeRule, state: Any) -> float:
+        """What the pending work adds to the mean stress (0.0: nothing pending)."""
+        return 0.0
+
 
 def resolve_fft_threshold(ctx: Any, op: Propagator) -> int:
     """The active-site count above which a step propagates by FFT: the run's resolved value if the

@@ -70,6 +70,7 @@ class Quasistatic(Driver):
     Config = QuasistaticConfig
     needs = ("sigma",)
     prep = None
+    reads_stress = False  # the weakest site through the rule, a uniform addition to σ (the preparation settles)
 
     @classmethod
     def required_counters(cls, config):
@@ -192,6 +193,7 @@ class Quasistatic(Driver):
             c["prepare_phase"] = 1
             c["prepare_segments"] = 0
         if c["prepare_phase"] == 1:
+            rule.settle(state)
             if not state["active"].any() and not bool(np.any(state["sigma"] > state["threshold"])):
                 c["prepare_phase"] = 2
                 c["prepare_strain"] = float(c["strain"])

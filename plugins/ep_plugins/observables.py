@@ -70,6 +70,7 @@ class XMin(Observable):
     block-averaged sem, count, and 10 block means to judge stationarity."""
 
     Config = XMinConfig
+    reads_stress = False  # the load's x_min
     view_names = {"x_min": "xmin"}
     summary_labels = {"mean": ("⟨x_min⟩", "mu")}
 
@@ -154,6 +155,7 @@ class DistanceHistogram(Observable):
     """
 
     Config = DistanceHistogramConfig
+    reads_stress = False  # through the rule's distances (which settle), every `every`-th avalanche
     pooled = ("log_edges", "log_counts", "lin_edges", "lin_counts", "samples", "log_bin", "lin_bin")
 
     def start(self, ctx, rec):
@@ -341,6 +343,7 @@ class Avalanches(Observable):
     it is then recorded as ``plastic_strain`` and used for the identity."""
 
     Config = AvalanchesConfig
+    reads_stress = False  # the event
     pooled = ("size",)
     summary_labels = {"kappa_size_over_n": ("κ⟨S⟩/N (= ⟨x_min⟩ in the steady state)", "mu")}
 
@@ -426,6 +429,7 @@ class Stress(Observable):
     and ``steady`` (1 for measured avalanches). Summary statistics use the steady part only."""
 
     Config = StressConfig
+    reads_stress = False  # the rule's mean_stress
     steady_only = False
     summary_labels = {"mean": ("⟨Σ⟩", "mu")}
 
