@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 
 from epframework.engine import Propagator
 from epframework.engine import farfield as ff
+from epframework.engine import local as lo
 from epframework.engine.propagator import add_column, reflect
 
 SHAPES = [(16, 8), (12, 10), (24, 6), (8, 8, 4), (6, 5, 4), (4, 8, 12), (7, 9), (32, 32), (1, 16), (2, 2)]
@@ -78,6 +79,21 @@ def test_patch_radii_never_wrap_and_refuse_a_negative_radius():
         raise AssertionError("a negative radius was taken")
 
 
+def pending(op, radius, sigma, sites, amounts):
+    """A :class:`FarField` with these sources (their near columns added to ``sigma``) and the local scheme's work
+    bundle holding the same F and its box-wise bound."""
+    from epframework.engine import local as lo
+
+    far = ff.FarField(op, radius)
+    far.add(sigma, sites, amounts)
+    w, _ = lo.deferring_work(lo.make_work(op), radius, max(len(sites), 1))
+    nf = len(sites)
+    w.fsites[:nf], w.famps[:nf] = sites, amounts
+    w.far[0]["nf"] = nf
+    lo.far_add_bounds(w, 0, nf)
+    return far, w
+
+
 @settings(max_examples=60, deadline=None)
 @given(seed=st.integers(0, 2**31), shape=st.sampled_from(SHAPES),
        kind=st.sampled_from(["eshelby", "symmetrized", "quenched"]), radius=st.integers(0, 12), nf=st.integers(0, 30),
@@ -85,24 +101,19 @@ def test_patch_radii_never_wrap_and_refuse_a_negative_radius():
 def test_the_best_first_weakest_site_is_numpys_argmin_of_the_exact_gaps(seed, shape, kind, radius, nf, uniform, ties,
                                                                          big):
     """With F pending, the site of least ``Σth_i − (σ_i + far_i)`` found best first over the local scheme's tree
-    (stale σ, the far bound) is numpy's argmin of the exact gaps (first index on ties), its gap the same number;
-    stresses of order 1 or 10⁶, uniform or per-site thresholds, ties."""
-    from epframework.engine import local as lo
-
+    (stale σ, the box-wise far bound; ``local.weakest_far``) is numpy's argmin of the exact gaps (first index on
+    ties), its gap the same number; stresses of order 1 or 10⁶, uniform or per-site thresholds, ties."""
     rng = np.random.default_rng(seed)
     op = kernel(rng, shape, kind)
     n = op.n
-    far = ff.FarField(op, radius)
     scale = 1e6 if big else 1.0
     sigma = (rng.integers(0, 4, n) * 0.25 if ties else rng.uniform(0, 1, n)) * scale
     thr = np.full(n, scale) if uniform else rng.uniform(0.8, 1.2, n) * scale
-    far.add(sigma, rng.integers(0, n, nf), rng.normal(size=nf) * 10 ** rng.uniform(-4, 0, nf) * scale)
-    w = lo.make_work(op)
+    far, w = pending(op, radius, sigma, rng.integers(0, n, nf), rng.normal(size=nf) * 10 ** rng.uniform(-4, 0, nf) * scale)
     targ = thr.dtype.type(thr[0]) if uniform and seed % 2 else thr  # the loop passes a uniform threshold as its value
     lo.build_tree(sigma, targ, w)
     tol = 1e-12 * (np.abs(sigma).max() + np.abs(thr).max() + far.bound)
-    k, xk, evaluated = ff.weakest_best_first(sigma, targ, w.lvl, w.tree, far.g3, far.sites, far.amounts,
-                                              far.sites.size, far.radii, far.bound, tol)
+    k, xk, evaluated = lo.weakest_far(sigma, targ, w, tol)
     x = np.array([float(thr[i]) - (float(sigma[i]) + far.at(i)) for i in range(n)])
     assert k == int(np.argmin(x)) and xk == x[k]
     assert 1 <= evaluated <= n
@@ -111,18 +122,13 @@ def test_the_best_first_weakest_site_is_numpys_argmin_of_the_exact_gaps(seed, sh
 def test_the_best_first_search_evaluates_few_sites_when_the_far_bound_is_small():
     """2D L = 64, σ uniform in (0, 1) under a uniform threshold, F of strains 10⁻³: the search evaluates a small
     part of the lattice (the boxes whose minimum is within the bound of the weakest site), not all of it."""
-    from epframework.engine import local as lo
-
     rng = np.random.default_rng(5)
     op = Propagator(eshelby_gq((64, 64), 1.0))
-    far = ff.FarField(op, 8)
     sigma = rng.uniform(0, 1, op.n)
     thr = np.ones(op.n)
-    far.add(sigma, rng.integers(0, op.n, 20), np.full(20, 1e-3))
-    w = lo.make_work(op)
+    far, w = pending(op, 8, sigma, rng.integers(0, op.n, 20), np.full(20, 1e-3))
     lo.build_tree(sigma, thr, w)
-    k, _, evaluated = ff.weakest_best_first(sigma, thr, w.lvl, w.tree, far.g3, far.sites, far.amounts, 20, far.radii,
-                                            far.bound, 1e-12)
+    k, _, evaluated = lo.weakest_far(sigma, thr, w, 1e-12)
     x = thr - sigma - np.array([far.at(i) for i in range(op.n)])
     assert k == int(np.argmin(x))
     assert evaluated <= op.n // 16, evaluated

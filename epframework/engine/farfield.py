@@ -11,10 +11,11 @@ scheme treat that sum as one more term of its candidate-list bound:
 It is the triangle inequality over F with ``|G^far(r)| ≤ g_R`` for every offset r (G^far is G outside the patch
 and 0 inside). What is here: the patch (per axis ``|r_a| ≤ R_a``, minimal periodic image, ``R_a = min(R, (L_a −
 1) // 2)`` so that a patch never wraps onto itself), ``g_R``, the near column, the far sum at one site, and the
-flush (one FFT of F's strains with the far kernel), and the weakest site's search that the quasistatic driver will
-need while F is pending (best first over the local scheme's tree of gaps, :func:`weakest_best_first`). Tested (tests/test_farfield.py): the bound on random kernels
-(2D, 3D, κ → 0, symmetrized, quenched), near columns plus the flush equal full columns to round-off, ``g_R`` of
-the Eshelby kernel decays as 1/R^d, and the search returns numpy's argmin of the exact gaps. No scheme uses it yet.
+flush (one FFT of F's strains with the far kernel), and the binary heap of the weakest site's search
+(:func:`epframework.engine.local.weakest_far`, best first over the local scheme's tree of gaps). Tested
+(tests/test_farfield.py): the bound on random kernels (2D, 3D, κ → 0, symmetrized, quenched), near columns plus the
+flush equal full columns to round-off, ``g_R`` of the Eshelby kernel decays as 1/R^d, and the search returns numpy's
+argmin of the exact gaps. The local scheme uses it with ``numerics.far_patch`` (docs/architecture.md).
 """
 from __future__ import annotations
 
@@ -23,7 +24,7 @@ import scipy.fft as sfft
 from numba import njit
 
 from .exact import _coords
-from .propagator import pad3, threshold_at
+from .propagator import pad3
 
 
 def patch_radii(shape3: tuple[int, int, int], radius: int) -> np.ndarray:
@@ -157,9 +158,6 @@ class FarField:
         self.total = 0.0
 
 
-_SLACK = 1e-6  # relative margin of the far bound in the search (as the local scheme's bounds)
-
-
 @njit(inline="always", cache=True)
 def _swap(keys, boxes, a, b):
     """Exchange heap entries ``a`` and ``b``."""
@@ -202,59 +200,3 @@ def _pop(keys, boxes, n):
         _swap(keys, boxes, m, i)
         i = m
     return n
-
-
-@njit(cache=True)
-def weakest_best_first(sigma, thr, lvl, tree, g3, fsites, famps, nf, radii, bfar, tol):
-    """``(k, x_k, sites evaluated)``: the site of least exact gap ``x_i = Σth_i − (σ_i + far_i)`` (``far_i`` the far
-    sum of F at i; the first index among equal gaps, as numpy's argmin) without a pass over the lattice.
-
-    ``lvl``, ``tree``: the local scheme's box pyramid and its box minima of ``Σth − σ`` (:mod:`.local`), built from
-    these ``sigma`` and ``thr``; ``bfar``: a bound on ``|far_i|`` at every site (``g_R Σ_F |a|``); ``tol``: an absolute
-    margin for the round-off of the two ways of summing (a few ulps of the largest |σ|, |Σth|). Best first: boxes
-    come off a heap by their lower bound ``min gap − bfar``; a level-1 box's sites are evaluated exactly; the search
-    stops when the least bound left exceeds the best exact gap found, since every site in a box has ``x_i ≥ min
-    gap − |far_i|``. A heap holds each box at most once (one parent each)."""
-    _, L1, L2 = g3.shape
-    top = lvl.shape[0] - 1
-    cap = 0
-    for ell in range(1, top + 1):
-        cap += lvl[ell, 0] * lvl[ell, 1] * lvl[ell, 2]
-    keys = np.empty(cap, np.float64)
-    boxes = np.empty((cap, 4), np.int64)
-    margin = bfar * (1.0 + _SLACK) + tol
-    n = 0
-    for c0 in range(lvl[top, 0]):
-        for c1 in range(lvl[top, 1]):
-            for c2 in range(lvl[top, 2]):
-                v = tree[lvl[top, 6] + (c0 * lvl[top, 1] + c1) * lvl[top, 2] + c2]
-                n = _push(keys, boxes, n, v - margin, top, c0, c1, c2)
-    best = np.inf
-    kbest = -1
-    evaluated = 0
-    while n > 0:
-        key = keys[0]
-        ell, b0, b1, b2 = boxes[0, 0], boxes[0, 1], boxes[0, 2], boxes[0, 3]
-        if key > best:
-            break
-        n = _pop(keys, boxes, n)
-        if ell == 1:
-            s0, s1, s2 = lvl[1, 3], lvl[1, 4], lvl[1, 5]
-            for i0 in range(b0 << s0, (b0 + 1) << s0):
-                for i1 in range(b1 << s1, (b1 + 1) << s1):
-                    for i2 in range(b2 << s2, (b2 + 1) << s2):
-                        i = (i0 * L1 + i1) * L2 + i2
-                        evaluated += 1
-                        x = float(threshold_at(thr, i)) - (float(sigma[i]) + far_sum(i, g3, fsites, famps, nf, radii))
-                        if x < best or (x == best and i < kbest) or kbest < 0:
-                            best = x
-                            kbest = i
-            continue
-        f0, f1, f2 = lvl[ell, 3] - lvl[ell - 1, 3], lvl[ell, 4] - lvl[ell - 1, 4], lvl[ell, 5] - lvl[ell - 1, 5]
-        e = ell - 1
-        for c0 in range(b0 << f0, (b0 << f0) + f0 + 1):
-            for c1 in range(b1 << f1, (b1 << f1) + f1 + 1):
-                for c2 in range(b2 << f2, (b2 << f2) + f2 + 1):
-                    v = tree[lvl[e, 6] + (c0 * lvl[e, 1] + c1) * lvl[e, 2] + c2]
-                    n = _push(keys, boxes, n, v - margin, e, c0, c1, c2)
-    return kbest, best, evaluated

@@ -663,8 +663,8 @@ def weakest_far(sigma, thr, w, tol):
     and ``thr``) without a pass over the lattice: boxes come off a heap by the lower bound ``min gap − far bound of
     the box − tol`` (:func:`far_box`; ``tol``: an absolute margin for the round-off of the two ways of summing), a
     level-1 box's sites are evaluated exactly (:func:`far_at`), and the search stops when the least bound left
-    exceeds the best gap found. As :func:`~epframework.engine.farfield.weakest_best_first`, with the box-wise far
-    bound instead of the uniform one."""
+    exceeds the best gap found, since every site in a box has ``x_i ≥ min gap − |far_i|``; the heap holds each box at
+    most once (one parent each)."""
     lvl, tree = w.lvl, w.tree
     _, L1, L2 = w.g64.shape
     nf, lc = w.far[0].nf, w.far[0].lc
