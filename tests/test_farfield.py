@@ -132,3 +132,26 @@ def test_the_best_first_search_evaluates_few_sites_when_the_far_bound_is_small()
     x = thr - sigma - np.array([far.at(i) for i in range(op.n)])
     assert k == int(np.argmin(x))
     assert evaluated <= op.n // 16, evaluated
+
+
+@settings(max_examples=80, deadline=None)
+@given(seed=st.integers(0, 2**31), shape=st.sampled_from(SHAPES + [(9, 7), (5, 1, 3), (16, 16), (1, 1)]),
+       radius=st.integers(0, 20), dtype=st.sampled_from([np.float32, np.float64]))
+def test_a_near_column_adds_the_kernel_on_the_patch_only_to_the_bit(seed, shape, radius, dtype):
+    """``add_near_column`` (contiguous runs along the last axis, split where σ's row or the kernel's wraps) adds
+    ``a · G(i − j)`` in the run dtype at exactly the sites of the patch, each once, and nothing elsewhere: equal, to
+    the bit, to numpy's ``σ + a · G`` on the patch's sites (odd axes, one-site axes, patches as wide as the axis)."""
+    rng = np.random.default_rng(seed)
+    op = Propagator(eshelby_gq(shape, 1.0), dtype=dtype)
+    s3 = ff.pad3(op.shape)
+    g3 = np.ascontiguousarray(op.greal.reshape(s3), dtype=dtype)
+    radii = ff.patch_radii(s3, radius)
+    j = int(rng.integers(0, op.n))
+    a = dtype(rng.normal())
+    sigma = rng.normal(size=op.n).astype(dtype)
+    want = sigma.copy()
+    shifted = np.roll(g3, np.unravel_index(j, s3), axis=(0, 1, 2))  # G(i − j) at site i
+    mask = np.roll(ff.near_mask(s3, radii), np.unravel_index(j, s3), axis=(0, 1, 2)).ravel()
+    want[mask] = sigma[mask] + a * shifted.ravel()[mask]
+    ff.add_near_column(sigma, g3, j, a, radii)
+    assert np.array_equal(sigma, want)

@@ -59,23 +59,36 @@ def far_bound(g3: np.ndarray, radii: np.ndarray) -> float:
     return float(far.max()) if far.size else 0.0
 
 
+@njit(inline="always", cache=True)
+def _run_add(sigma, base, g, a, s0, g0, n):
+    """``sigma[base + s0 + t] += a · g[g0 + t]`` for t < n (unsigned indices: a contiguous run LLVM vectorizes)."""
+    for t in range(n):
+        sigma[np.uint64(base + s0 + t)] += a * g[np.uint64(g0 + t)]
+
+
 @njit(cache=True)
 def add_near_column(sigma, g3, j, a, radii):
     """``sigma[i] += a · G(i − j)`` for the sites i of the patch around site ``j`` only (``(2R_0 + 1)(2R_1 +
-    1)(2R_2 + 1)`` sites, not N); ``g3`` the kernel padded to 3-d, ``sigma`` flat."""
+    1)(2R_2 + 1)`` sites, not N); ``g3`` the kernel padded to 3-d, ``sigma`` flat. Along the last axis each row of
+    the patch is added as at most four contiguous runs (where σ's row or the kernel's row wraps), so that it
+    vectorizes; every site gets the one product ``a · G`` that a site-by-site loop would add."""
     L0, L1, L2 = g3.shape
     j0, j1, j2 = _coords(j, L1, L2)
     R0, R1, R2 = radii[0], radii[1], radii[2]
     av = sigma.dtype.type(a)
+    n1 = min(R2 + 1, L2 - j2)  # offsets d2 = 0 .. n1 − 1 reach sites j2 + d2 < L2
+    k = min(R2, j2)  # offsets d2 = −k .. −1 reach sites j2 + d2 ≥ 0
     for d0 in range(-R0, R0 + 1):
         i0 = (j0 + d0) % L0
         o0 = d0 % L0
         for d1 in range(-R1, R1 + 1):
             i1 = (j1 + d1) % L1
-            o1 = d1 % L1
+            g = g3[o0, (d1 % L1)]
             base = (i0 * L1 + i1) * L2
-            for d2 in range(-R2, R2 + 1):
-                sigma[base + (j2 + d2) % L2] += av * g3[o0, o1, d2 % L2]
+            _run_add(sigma, base, g, av, j2, 0, n1)  # d2 = 0 .. n1 − 1
+            _run_add(sigma, base, g, av, 0, n1, R2 + 1 - n1)  # d2 = n1 .. R2: past the row's end, from its start
+            _run_add(sigma, base, g, av, j2 - k, L2 - k, k)  # d2 = −k .. −1
+            _run_add(sigma, base, g, av, L2 - (R2 - k), L2 - R2, R2 - k)  # d2 = −R2 .. −k − 1: wrapped to the end
 
 
 @njit(cache=True)

@@ -625,8 +625,12 @@ def flush(sigma, thr, eps, active, w, fft_threshold, tree):
             far.nf += 1
             far.bfar += far.gfar * abs(float(w.amt[k]))
         far_add_bounds(w, k0, far.nf)
-        for k in range(n):  # the tree where the near columns changed σ (also at the end: the driver's search reads it)
-            update_tree_patch(sigma, thr, w, sites[k])
+        area = (2 * w.radii[0] + 1) * (2 * w.radii[1] + 1) * (2 * w.radii[2] + 1)
+        if 4 * n * area > sigma.size:  # the patches cover much of the lattice: one build is cheaper (the same tree)
+            build_tree(sigma, thr, w)
+        else:  # the tree where the near columns changed σ (also at the end: the driver's search reads it)
+            for k in range(n):
+                update_tree_patch(sigma, thr, w, sites[k])
         if not tree:
             far.tree_ok = 1
         st.near_columns += n
