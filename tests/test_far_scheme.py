@@ -11,7 +11,6 @@ import pytest
 from engine_helpers import step
 
 from epframework.config import validate_scene
-from epframework.engine import farfield as ff
 from epframework.errors import SceneError
 from epframework.simulation import Simulation
 
@@ -37,18 +36,18 @@ def built(d):
 
 
 def pending_far(sim):
-    """The far field of F at every site, summed from scratch (float64), and |F|."""
-    w = sim.rule.scheme.av.w
-    nf = int(w.far[0]["nf"])
-    return np.array([ff.far_sum(i, w.g64, w.fsites, w.famps, nf, w.radii) for i in range(sim.op.n)]), nf
+    """The far field of F not yet in σ at every site (summed from scratch, float64; 0 at the watched sites, whose σ
+    holds it), and |F|."""
+    av = sim.rule.scheme.av
+    return av.pending_far(), int(av.w.far[0]["nf"])
 
 
 @pytest.mark.parametrize("shape,dtype,radius", [((24, 24), "float64", 4), ((20, 16), "float32", 3),
                                                 ((8, 8, 8), "float64", 2)])
 def test_deferred_runs_keep_every_site_stable_and_the_stress_exact_once_settled(tmp_path, shape, dtype, radius):
     """After every avalanche, counting the pending far field: every site is at or below its threshold, the weakest
-    site the driver gets is numpy's argmin of the exact gaps (first index on ties), and the mean stress is the
-    mean of σ plus the far field; every 9th avalanche the rule settles and σ = Σ(0) + γ + G ∗ ε to round-off.
+    site the driver gets is numpy's argmin of the exact gaps (first index on ties; the boxes it reaches are watched:
+    their σ then holds the far field), and the mean stress is the mean of σ plus the far field not yet in it; every 9th avalanche the rule settles and σ = Σ(0) + γ + G ∗ ε to round-off.
     F grows across avalanches (up to hundreds of sources) and is also settled at ``far_sources``."""
     sim = built(far_scene(tmp_path / "r.h5", shape=shape, dtype=dtype, radius=radius, sources=300))
     rule, state = sim.rule, sim.state
@@ -61,9 +60,13 @@ def test_deferred_runs_keep_every_site_stable_and_the_stress_exact_once_settled(
         sigma = state["sigma"].astype(np.float64)
         gaps = state["threshold"].astype(np.float64) - (sigma + far)
         assert np.all(gaps >= -tol), k
-        j, x = rule.weakest(state)
+        j, x = rule.weakest(state)  # it watches the boxes it reaches: their σ then holds the far field
+        far, _ = pending_far(sim)
+        gaps = state["threshold"].astype(np.float64) - (state["sigma"].astype(np.float64) + far)
         assert j == int(np.argmin(gaps)) and x == gaps[j], k
-        assert math.isclose(rule.mean_stress(state), float(np.mean(sigma + far)), rel_tol=0, abs_tol=1e-12), k
+        sigma = state["sigma"].astype(np.float64)
+        mean_tol = 1e-12 if dtype == "float64" else 1e-8  # float32: the far field folded into σ is rounded there
+        assert math.isclose(rule.mean_stress(state), float(np.mean(sigma + far)), rel_tol=0, abs_tol=mean_tol), k
         if k % 9 == 8:
             rule.settle(state)
             assert pending_far(sim)[1] == 0

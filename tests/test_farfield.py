@@ -79,6 +79,13 @@ def test_patch_radii_never_wrap_and_refuse_a_negative_radius():
         raise AssertionError("a negative radius was taken")
 
 
+def watched_mask(w, n):
+    """Which sites' σ holds the pending far field (the watched level-1 boxes')."""
+    m = np.zeros(n, bool)
+    m[lo.watched_sites(w)] = True
+    return m
+
+
 def pending(op, radius, sigma, sites, amounts):
     """A :class:`FarField` with these sources (their near columns added to ``sigma``) and the local scheme's work
     bundle holding the same F and its box-wise bound."""
@@ -113,8 +120,9 @@ def test_the_best_first_weakest_site_is_numpys_argmin_of_the_exact_gaps(seed, sh
     targ = thr.dtype.type(thr[0]) if uniform and seed % 2 else thr  # the loop passes a uniform threshold as its value
     lo.build_tree(sigma, targ, w)
     tol = 1e-12 * (np.abs(sigma).max() + np.abs(thr).max() + far.bound)
-    k, xk, evaluated = lo.weakest_far(sigma, targ, w, tol)
-    x = np.array([float(thr[i]) - (float(sigma[i]) + far.at(i)) for i in range(n)])
+    k, xk, evaluated = lo.weakest_far(sigma, targ, w, tol)  # it watches the boxes it reaches: σ there holds far
+    held = watched_mask(w, n)
+    x = np.array([float(thr[i]) - (float(sigma[i]) + (0.0 if held[i] else far.at(i))) for i in range(n)])
     assert k == int(np.argmin(x)) and xk == x[k]
     assert 1 <= evaluated <= n
 
@@ -129,7 +137,8 @@ def test_the_best_first_search_evaluates_few_sites_when_the_far_bound_is_small()
     far, w = pending(op, 8, sigma, rng.integers(0, op.n, 20), np.full(20, 1e-3))
     lo.build_tree(sigma, thr, w)
     k, _, evaluated = lo.weakest_far(sigma, thr, w, 1e-12)
-    x = thr - sigma - np.array([far.at(i) for i in range(op.n)])
+    held = watched_mask(w, op.n)
+    x = thr - sigma - np.array([0.0 if held[i] else far.at(i) for i in range(op.n)])
     assert k == int(np.argmin(x))
     assert evaluated <= op.n // 16, evaluated
 

@@ -114,7 +114,8 @@ def test_the_list_holds_every_site_that_can_pass_with_a_far_field_pending(seed, 
     """With a pending far list F (engine/farfield.py: sources whose near columns are in σ and whose far columns are
     not), the box-wise far bound (level lc and above, added in two batches) holds at every site and every box above,
     and the listing keeps the claim: every site that some strain path within the budget can put above its
-    threshold, with the exact far field added, is listed; ``far_at`` is that far field, cached or not."""
+    threshold, with the exact far field added, is listed; the boxes it opened are watched (their σ made exact, to
+    round-off) and no other site's σ changed."""
     from epframework.engine import farfield as ff
 
     rng = np.random.default_rng(seed)
@@ -129,7 +130,6 @@ def test_the_list_holds_every_site_that_can_pass_with_a_far_field_pending(seed, 
     half = nf // 2
     far["nf"] = half
     lo.far_add_bounds(w, 0, half)
-    early = [lo.far_at(i, w) for i in range(0, op.n, 3)]  # cached over the first half, continued below
     far["nf"] = nf
     lo.far_add_bounds(w, half, nf)
     far["bfar"] = far["gfar"] * np.abs(amps).sum()
@@ -138,9 +138,8 @@ def test_the_list_holds_every_site_that_can_pass_with_a_far_field_pending(seed, 
     for j, a in zip(sites, amps, strict=True):
         far_exact += a * np.roll(gfar, np.unravel_index(j, s3), axis=(0, 1, 2))
     far_exact = far_exact.ravel()
-    cached = np.array([lo.far_at(i, w) for i in range(op.n)])
-    assert np.array_equal(cached, [ff.far_sum(i, w.g64, w.fsites, w.famps, nf, w.radii) for i in range(op.n)])
-    assert len(early) and np.allclose(cached, far_exact, rtol=0, atol=1e-12 * (1 + np.abs(amps).sum()))
+    summed = np.array([ff.far_sum(i, w.g64, w.fsites, w.famps, nf, w.radii) for i in range(op.n)])
+    assert np.allclose(summed, far_exact, rtol=0, atol=1e-12 * (1 + np.abs(amps).sum()))
     assert np.all(np.abs(far_exact) <= far["bfar"] * (1 + 1e-12) + 1e-300)
     coords = np.indices(s3).reshape(3, -1)
     lvl, lc = w.lvl, int(far["lc"])
@@ -148,9 +147,14 @@ def test_the_list_holds_every_site_that_can_pass_with_a_far_field_pending(seed, 
         n, sh = lvl[ell, :3], lvl[ell, 3:6]
         box = ((coords[0] >> sh[0]) * n[1] + (coords[1] >> sh[1])) * n[2] + (coords[2] >> sh[2])
         assert np.all(np.abs(far_exact) <= w.ftree[lvl[ell, 7] + box] * (1 + 1e-9) + 1e-300), ell
+    before = sigma.copy()
     lo.build_tree(sigma, thr, w)
     nc = lo.relist(sigma, thr, active, w, b)
-    moved = sigma + op.convolve_exact(np.bincount(ks, weights=w.P[:nk], minlength=op.n)) + far_exact
+    watched = np.zeros(op.n, bool)
+    watched[lo.watched_sites(w)] = True
+    assert np.allclose(sigma[watched], before[watched] + far_exact[watched], rtol=0, atol=1e-12 * (1 + np.abs(amps).sum()))
+    assert np.array_equal(sigma[~watched], before[~watched])
+    moved = before + op.convolve_exact(np.bincount(ks, weights=w.P[:nk], minlength=op.n)) + far_exact
     worst = moved + abs_conv(op, w, ks, b * active[ks].astype(float))
     can_pass = set(np.flatnonzero((worst > thr) & (active == 0)).tolist())
     listed = set(w.cand[:nc].tolist())
@@ -198,10 +202,9 @@ def test_avalanches_with_the_far_field_deferred_keep_every_site_stable_and_the_s
         shape, radius, dtype):
     """The local avalanche with syncs that add near columns and defer far columns (engine/farfield.py), driven
     quasistatically with the weakest site of the exact gaps (σ + the far sum; best first over the tree): after
-    every avalanche every site is stable counting the pending far field, the tree kept by local updates around the
-    near columns is the one a full build gives, and after each flush (every 7th avalanche) σ equals Σ(0) + γ + G ∗ ε
-    to round-off; with the deferral off the same loop adds full columns."""
-    from epframework.engine import farfield as ff
+    every avalanche every site is stable counting the pending far field (0 at the watched sites, whose σ holds it),
+    the weakest site is numpy's argmin of those gaps, and after each flush (every 7th avalanche) σ equals Σ(0) + γ +
+    G ∗ ε to round-off; with the deferral off the same loop adds full columns."""
     from epframework.state import Streams
 
     op = Propagator(eshelby_gq(shape, 1.0), dtype=dtype)
@@ -219,24 +222,17 @@ def test_avalanches_with_the_far_field_deferred_keep_every_site_stable_and_the_s
     tol = 1e-9 if dtype == np.float64 else 2e-4
     near = updated = 0
     for k in range(120):
-        j, x = av.weakest(sigma, thr, 1e-9)
-        nf, _ = av.far_pending()
-        gaps = thr - (sigma.astype(np.float64) + np.array([ff.far_sum(i, w.g64, w.fsites, w.famps, nf, w.radii)
-                                                          for i in range(op.n)]))
+        j, x = av.weakest(sigma, thr, 1e-9 if dtype == np.float64 else 1e-6)
+        gaps = thr - (sigma.astype(np.float64) + av.pending_far())
         assert j == int(np.argmin(gaps)) and x == gaps[j], k
         amount = max(x, 0.0)
         sigma += dtype(amount)
         gamma += float(dtype(amount))
         status, *_ = av.run(sigma, thr, active, eps, int(j))
         assert status == lo.DONE and not active.any()
-        if w.far[0]["tree_ok"]:  # kept by local updates around the near columns: the tree a full build gives
-            kept = w.tree.copy()
-            lo.build_tree(sigma, thr, w)
-            assert np.array_equal(kept, w.tree), k
+        if w.far[0]["tree_ok"]:  # built at the end (the far bound off the unwatched boxes), for the driver's search
             updated += 1
-        nf, bfar = av.far_pending()
-        far = np.array([lo.far_at(i, w) for i in range(op.n)]) if nf else np.zeros(op.n)
-        assert np.all(sigma.astype(np.float64) + far <= thr + tol), k
+        assert np.all(sigma.astype(np.float64) + av.pending_far() <= thr + tol), k
         if k % 7 == 6:
             av.flush_far(sigma)
             exact = sigma0.astype(np.float64) + gamma + op.convolve_exact(eps)

@@ -48,7 +48,6 @@ from .farfield import (
     far_kernel,
     far_spectrum,
     far_sum,
-    far_sum_from,
     patch_radii,
 )
 from .propagator import _row_add, _row_add4, cuts4, is_uniform, threshold_at
@@ -75,7 +74,8 @@ LocalWork = namedtuple("LocalWork", [
     "fsites", "famps",        # the pending far list F (sites, amounts; docs/architecture.md, deferring the far field)
     "radii",                  # int64 (3): the near patch's half-widths per axis (engine/farfield.py)
     "far",                    # one record of FAR_DTYPE (kept across avalanches, unlike st)
-    "fcache", "fcount",       # per site the far sum over F's first fcount[i] sources (n; empty while not deferring)
+    "wadd",                   # float64 (n): the far field folded into σ at a watched site (0 elsewhere)
+    "wflag", "wlist",         # per level-1 box: 1 if watched (its sites' σ hold F's far field); the watched boxes
     "ftree",                  # float64: per box of levels ≥ far.lc a bound on |far sum| over its sites (lvl[:, 7])
     "ftab",                   # float64: T^far at level far.lc (the table T_ℓ of |G^far|)
 ])
@@ -89,10 +89,11 @@ STATE_DTYPE = np.dtype([
 ], align=True)
 
 #: the pending far field, kept across avalanches: the count of F, whether syncs defer (0: full columns),
-#: ``B_far = g_R Σ_F |a|`` (the uniform bound), ``g_R``, the level ``lc`` of the far bound's boxes, and whether
-#: the tree of gaps holds the current σ (for the driver's weakest site between avalanches)
+#: ``B_far = g_R Σ_F |a|`` (the uniform bound), ``g_R``, the level ``lc`` of the far bound's boxes, whether
+#: the tree of gaps holds the current σ (for the driver's weakest site between avalanches), and the count of
+#: watched level-1 boxes
 FAR_DTYPE = np.dtype([("nf", np.int64), ("defer", np.int64), ("bfar", np.float64), ("gfar", np.float64),
-                      ("lc", np.int64), ("tree_ok", np.int64)], align=True)
+                      ("lc", np.int64), ("tree_ok", np.int64), ("nw", np.int64)], align=True)
 FAR_CAPACITY = 4096  # the most sources F holds (unless the deferral is switched on with another capacity)
 PATCH_RADIUS = 32  # the near patch's half-width per axis (at most (L_a − 1) // 2)
 
@@ -162,7 +163,7 @@ def make_work(op, dtype=None) -> LocalWork:
         pbar=np.zeros(n, np.float64), cand=np.zeros(n, np.int64), cpos=np.full(n, -1, np.int64),
         touched=np.zeros(n, np.int64), tflag=np.zeros(n, np.uint8), amt=np.zeros(n, rdt), deps=np.zeros(n, rdt),
         st=np.zeros(1, STATE_DTYPE), fsites=np.zeros(FAR_CAPACITY, np.int64), famps=np.zeros(FAR_CAPACITY, np.float64),
-        radii=radii, far=far, fcache=np.zeros(0, np.float64), fcount=np.zeros(0, np.int64),
+        radii=radii, far=far, wadd=np.zeros(0, np.float64), wflag=np.zeros(0, np.int64), wlist=np.zeros(0, np.int64),
         ftree=np.zeros(0, np.float64), ftab=np.zeros(0, np.float64))
 
 
@@ -264,51 +265,13 @@ def _upper_levels(w):
 
 
 @njit(cache=True)
-def update_tree_patch(sigma, thr, w, j):
-    """The tree's boxes that hold a site of the patch around site ``j`` (after its near column changed σ there),
-    recomputed from σ (level 1) and from their children (levels above): the same numbers as :func:`build_tree`
-    gives, since every other box holds none of the sites whose σ changed. Per level, along each axis, the boxes
-    from the one holding ``j_a − R_a`` to the one holding ``j_a + R_a`` (periodic; all of them if that is more)."""
-    lvl, tree = w.lvl, w.tree
-    _, L1, L2 = w.g64.shape
-    j0, j1, j2 = _coords(j, L1, L2)
-    R0, R1, R2 = w.radii[0], w.radii[1], w.radii[2]
-    for ell in range(1, lvl.shape[0]):
-        n0, n1, n2, s0, s1, s2, off = lvl[ell, 0], lvl[ell, 1], lvl[ell, 2], lvl[ell, 3], lvl[ell, 4], lvl[ell, 5], \
-            lvl[ell, 6]
-        lo0, lo1, lo2 = (j0 - R0) >> s0, (j1 - R1) >> s1, (j2 - R2) >> s2  # arithmetic shifts: floor
-        c0 = min(((j0 + R0) >> s0) - lo0 + 1, n0)
-        c1 = min(((j1 + R1) >> s1) - lo1 + 1, n1)
-        c2 = min(((j2 + R2) >> s2) - lo2 + 1, n2)
-        f0, f1, f2 = s0 - lvl[ell - 1, 3], s1 - lvl[ell - 1, 4], s2 - lvl[ell - 1, 5]
-        m1, m2, oc = lvl[ell - 1, 1], lvl[ell - 1, 2], lvl[ell - 1, 6]
-        for q0 in range(c0):
-            b0 = (lo0 + q0) % n0
-            for q1 in range(c1):
-                b1 = (lo1 + q1) % n1
-                for q2 in range(c2):
-                    b2 = (lo2 + q2) % n2
-                    v = np.inf
-                    if ell == 1:
-                        for i0 in range(b0 << s0, (b0 + 1) << s0):
-                            for i1 in range(b1 << s1, (b1 + 1) << s1):
-                                for i2 in range(b2 << s2, (b2 + 1) << s2):
-                                    x = _gap(thr, sigma, (i0 * L1 + i1) * L2 + i2)
-                                    v = x if x < v else v
-                    else:
-                        for a0 in range(b0 << f0, (b0 << f0) + f0 + 1):
-                            for a1 in range(b1 << f1, (b1 << f1) + f1 + 1):
-                                for a2 in range(b2 << f2, (b2 << f2) + f2 + 1):
-                                    x = tree[oc + (a0 * m1 + a1) * m2 + a2]
-                                    v = x if x < v else v
-                    tree[off + (b0 * n1 + b1) * n2 + b2] = v
-
-
-@njit(cache=True)
 def build_tree(sigma, thr, w):
     """Every box's minimum gap ``Σth_i − σ_i`` over its sites (all sites, K's included: a minimum over
-    more sites is a lower bound of the minimum over the sites outside K, which is all the test needs)."""
+    more sites is a lower bound of the minimum over the sites outside K, which is all the test needs); with F
+    pending, less the far bound where a level-1 box is not watched (:func:`far_leaves`)."""
     _leaf_boxes(sigma, thr, w)
+    if w.far[0].nf:  # the pending far field: its box bound off the unwatched boxes (docs/architecture.md)
+        far_leaves(w)
     _upper_levels(w)
 
 
@@ -368,33 +331,168 @@ def site_bound(g64, kc, pbar, i0, i1, i2, nk, skip):
 
 
 @njit(cache=True)
-def far_at(i, w):
-    """The pending far field at site ``i``: ``Σ_{k<|F|} G^far(i − f_k) a_k``, summed in F's order (0 when F is
-    empty; the loop's callers skip the call then). Kept per site: ``fcache[i]`` is the sum over F's first
-    ``fcount[i]`` sources, continued from there when F has grown, which is the same float64 sum to the bit
-    (:func:`~epframework.engine.farfield.far_sum_from`), so a resumed run (an empty cache) gets the same values."""
-    nf = w.far[0].nf
-    if w.fcount.size == 0:  # no cache (the deferral was never switched on)
-        return far_sum(i, w.g64, w.fsites, w.famps, nf, w.radii)
-    c = w.fcount[i]
-    if c == nf:
-        return w.fcache[i]
-    s = far_sum_from(i, w.g64, w.fsites, w.famps, c, nf, w.radii, w.fcache[i] if c > 0 else 0.0)
-    w.fcache[i] = s
-    w.fcount[i] = nf
-    return s
+def box_far_sums(lvl, g3, radii, fsites, famps, b0, b1, b2, k0, k1, acc):
+    """``acc[t] = Σ_{k0 ≤ k < k1} G^far(i_t − f_k) a_k`` for the sites ``i_t`` of the level-1 box ``(b0, b1, b2)`` (in
+    site order; up to 8), each summed in F's order as :func:`~epframework.engine.farfield.far_sum_from`: per source
+    one offset to the box's first site, then the box's few sites from it (no division or modulo per term), so the
+    kernel is read at neighbouring offsets. Arrays, not the bundle, as arguments: a call that takes the bundle
+    counts a reference to each of its arrays (about 2 µs a call)."""
+    L0, L1, L2 = g3.shape
+    R0, R1, R2 = radii[0], radii[1], radii[2]
+    s0, s1, s2 = lvl[1, 3], lvl[1, 4], lvl[1, 5]
+    e0, e1, e2 = 1 << s0, 1 << s1, 1 << s2
+    c0, c1, c2 = b0 << s0, b1 << s1, b2 << s2
+    nt = e0 * e1 * e2
+    for t in range(nt):
+        acc[t] = 0.0
+    for k in range(k0, k1):
+        f0, f1, f2 = _coords(fsites[k], L1, L2)
+        a = famps[k]
+        t = 0
+        for o0 in range(e0):
+            d0 = c0 + o0 - f0
+            d0 = d0 + L0 if d0 < 0 else d0
+            n0 = min(d0, L0 - d0) <= R0
+            for o1 in range(e1):
+                d1 = c1 + o1 - f1
+                d1 = d1 + L1 if d1 < 0 else d1
+                n1 = n0 and min(d1, L1 - d1) <= R1
+                for o2 in range(e2):
+                    d2 = c2 + o2 - f2
+                    d2 = d2 + L2 if d2 < 0 else d2
+                    if not (n1 and min(d2, L2 - d2) <= R2):
+                        acc[t] += g3[d0, d1, d2] * a
+                    t += 1
+    return nt
 
 
-@njit(inline="always", cache=True)
-def far_box(lvl, ftree, lc, ell, b0, b1, b2):
-    """The bound on ``|far sum|`` over the sites of the box ``(b0, b1, b2)`` of level ``ell``, with the slack: the
-    entry of its own box at levels ≥ ``lc``, of the level-``lc`` box that holds it below."""
-    if ell < lc:
-        b0 >>= lvl[lc, 3] - lvl[ell, 3]
-        b1 >>= lvl[lc, 4] - lvl[ell, 4]
-        b2 >>= lvl[lc, 5] - lvl[ell, 5]
-        ell = lc
-    return ftree[lvl[ell, 7] + (b0 * lvl[ell, 1] + b1) * lvl[ell, 2] + b2] * (1.0 + _SLACK)
+@njit(cache=True)
+def box_far_bound(lvl, wflag, ftree, lc, b0, b1, b2):
+    """The far bound (with the slack) of the level-1 box ``(b0, b1, b2)``: its level-``lc`` box's entry, 0 if the
+    box is watched (its σ holds the far field)."""
+    if wflag[(b0 * lvl[1, 1] + b1) * lvl[1, 2] + b2]:
+        return 0.0
+    c0, c1, c2 = b0 >> (lvl[lc, 3] - lvl[1, 3]), b1 >> (lvl[lc, 4] - lvl[1, 4]), b2 >> (lvl[lc, 5] - lvl[1, 5])
+    return ftree[lvl[lc, 7] + (c0 * lvl[lc, 1] + c1) * lvl[lc, 2] + c2] * (1.0 + _SLACK)
+
+
+@njit(cache=True)
+def watch(sigma, i, w):
+    """Make site ``i``'s stress exact: if F is not empty and the level-1 box of ``i`` is not watched yet, add F's far
+    field to σ at each site of the box (``far_sum``, in the run dtype; the amount added kept in ``wadd``) and watch
+    the box: from then on each source that joins F adds its far field there too (:func:`flush`), so σ is the stress
+    at those sites until F is settled. The tree keeps the box's old value, still a lower bound of its sites' gaps
+    (the box bound ``FB`` was subtracted from it); the next build gives the exact one."""
+    far = w.far[0]
+    nf = far.nf
+    if nf == 0:
+        return
+    lvl = w.lvl
+    _, L1, L2 = w.g64.shape
+    i0, i1, i2 = _coords(i, L1, L2)
+    s0, s1, s2 = lvl[1, 3], lvl[1, 4], lvl[1, 5]
+    b0, b1, b2 = i0 >> s0, i1 >> s1, i2 >> s2
+    b = (b0 * lvl[1, 1] + b1) * lvl[1, 2] + b2
+    if w.wflag[b] or box_far_bound(lvl, w.wflag, w.ftree, far.lc, b0, b1, b2) == 0.0:  # watched, or no far field
+        return
+    w.wflag[b] = 1
+    w.wlist[far.nw] = b
+    far.nw += 1
+    acc = np.empty(8, np.float64)
+    box_far_sums(lvl, w.g64, w.radii, w.fsites, w.famps, b0, b1, b2, 0, nf, acc)
+    t = 0
+    for j0 in range(b0 << s0, (b0 + 1) << s0):
+        for j1 in range(b1 << s1, (b1 + 1) << s1):
+            for j2 in range(b2 << s2, (b2 + 1) << s2):
+                k = (j0 * L1 + j1) * L2 + j2
+                a = sigma.dtype.type(acc[t])
+                sigma[k] += a
+                w.wadd[k] = float(a)
+                t += 1
+
+
+@njit(cache=True)
+def watched_add(sigma, w, k0, k1):
+    """F's sources ``k0 ≤ k < k1`` (just added) into σ at every watched site: their far field, run dtype, also
+    added to ``wadd``."""
+    lvl = w.lvl
+    _, L1, L2 = w.g64.shape
+    s0, s1, s2, n1, n2 = lvl[1, 3], lvl[1, 4], lvl[1, 5], lvl[1, 1], lvl[1, 2]
+    acc = np.empty(8, np.float64)
+    g3, radii, fs, fa, wlist, wadd = w.g64, w.radii, w.fsites, w.famps, w.wlist, w.wadd
+    for q in range(w.far[0].nw):
+        b = wlist[q]
+        b0, r = b // (n1 * n2), b % (n1 * n2)
+        b1, b2 = r // n2, r % n2
+        box_far_sums(lvl, g3, radii, fs, fa, b0, b1, b2, k0, k1, acc)
+        t = 0
+        for j0 in range(b0 << s0, (b0 + 1) << s0):
+            for j1 in range(b1 << s1, (b1 + 1) << s1):
+                for j2 in range(b2 << s2, (b2 + 1) << s2):
+                    k = (j0 * L1 + j1) * L2 + j2
+                    a = sigma.dtype.type(acc[t])
+                    sigma[k] += a
+                    wadd[k] += float(a)
+                    t += 1
+
+
+@njit(cache=True)
+def unwatch(sigma, thr, w):
+    """Stop watching the boxes that no longer need it: a box whose least gap is above twice its far bound would
+    not be opened for the far field's sake (its bound in the tree, the gap less the far bound, stays positive),
+    so its sites give back the far field they hold (σ −= wadd) and the box leaves the watched list; the others
+    stay, in order. Called at the end of an avalanche: the boxes the listings watched near its sources are
+    mostly of this kind, and every watched site costs a far sum for each source that joins F."""
+    lvl, ftree = w.lvl, w.ftree
+    far = w.far[0]
+    lc = far.lc
+    _, L1, L2 = w.g64.shape
+    s0, s1, s2, n1, n2 = lvl[1, 3], lvl[1, 4], lvl[1, 5], lvl[1, 1], lvl[1, 2]
+    f0, f1, f2 = lvl[lc, 3] - s0, lvl[lc, 4] - s1, lvl[lc, 5] - s2
+    m1, m2, oc = lvl[lc, 1], lvl[lc, 2], lvl[lc, 7]
+    q = 0
+    for p in range(far.nw):
+        b = w.wlist[p]
+        b0, r = b // (n1 * n2), b % (n1 * n2)
+        b1, b2 = r // n2, r % n2
+        fb = ftree[oc + ((b0 >> f0) * m1 + (b1 >> f1)) * m2 + (b2 >> f2)]
+        m = np.inf
+        for j0 in range(b0 << s0, (b0 + 1) << s0):
+            for j1 in range(b1 << s1, (b1 + 1) << s1):
+                for j2 in range(b2 << s2, (b2 + 1) << s2):
+                    k = (j0 * L1 + j1) * L2 + j2
+                    x = np.float64(threshold_at(thr, k)) - np.float64(sigma[k])
+                    m = x if x < m else m
+        if m > 2.0 * fb:
+            for j0 in range(b0 << s0, (b0 + 1) << s0):
+                for j1 in range(b1 << s1, (b1 + 1) << s1):
+                    for j2 in range(b2 << s2, (b2 + 1) << s2):
+                        k = (j0 * L1 + j1) * L2 + j2
+                        sigma[k] -= sigma.dtype.type(w.wadd[k])
+                        w.wadd[k] = 0.0
+            w.wflag[b] = 0
+        else:
+            w.wlist[q] = b
+            q += 1
+    far.nw = q
+
+
+@njit(cache=True)
+def far_leaves(w):
+    """Every level-1 box's minimum gap less the far bound of its level-``lc`` box, unless the box is watched (its σ
+    exact): a lower bound of the gaps its sites have counting F (:func:`build_tree` with F pending)."""
+    lvl, tree, ftree = w.lvl, w.tree, w.ftree
+    lc = w.far[0].lc
+    n0, n1, n2, off = lvl[1, 0], lvl[1, 1], lvl[1, 2], lvl[1, 6]
+    f0, f1, f2 = lvl[lc, 3] - lvl[1, 3], lvl[lc, 4] - lvl[1, 4], lvl[lc, 5] - lvl[1, 5]
+    m1, m2, oc = lvl[lc, 1], lvl[lc, 2], lvl[lc, 7]
+    for b0 in range(n0):
+        for b1 in range(n1):
+            rb = (b0 * n1 + b1) * n2
+            rc = oc + ((b0 >> f0) * m1 + (b1 >> f1)) * m2
+            for b2 in range(n2):
+                if w.wflag[rb + b2] == 0:
+                    tree[off + rb + b2] -= ftree[rc + (b2 >> f2)] * (1.0 + _SLACK)
 
 
 @njit(cache=True)
@@ -453,20 +551,25 @@ def k_candidate(j, sigma, thr, w, nk):
     moves it by exactly ``G_jj P_j`` (frozen while inactive), the other sources by at most their bound; the
     pending far field is added exactly."""
     k = w.kpos[j]
+    if w.far[0].nf:  # the pending far field into σ_j, unless its box is watched already
+        lvl = w.lvl
+        b = ((w.kc[k, 0] >> lvl[1, 3]) * lvl[1, 1] + (w.kc[k, 1] >> lvl[1, 4])) * lvl[1, 2] + (w.kc[k, 2] >> lvl[1, 5])
+        if w.wflag[b] == 0:
+            watch(sigma, j, w)
     x = float(threshold_at(thr, j)) - float(sigma[j]) - w.g64[0, 0, 0] * w.P[k]
-    if w.far[0].nf:  # the pending far field, exactly (kept per site)
-        x -= far_at(j, w)
     return x < site_bound(w.g64, w.kc, w.pbar, w.kc[k, 0], w.kc[k, 1], w.kc[k, 2], nk, k)
 
 
 @njit(cache=True)
 def traverse(sigma, thr, g64, lvl, tree, tab, stack, kc, pbar, kpos, cand, cpos, nk, gb, gp, ng, w):
-    """The descent of :func:`relist` (explicit arrays: the hot loop). With a pending far list F a box's bound
-    also holds the far bound of the box (:func:`far_box`), and a site that fails its test with it is tested again
-    with its exact far sum (:func:`far_at`, kept per site). Returns (candidates, boxes visited, sites tested)."""
+    """The descent of :func:`relist` (explicit arrays: the hot loop). With a pending far list F the tree's minima
+    already hold the far bound (:func:`far_leaves`); in an opened level-1 box that is not watched a site is tested
+    against its bound plus the box's far bound, and where that test fails the box is watched (:func:`watch`: its σ
+    made exact) and the site tested exactly. Returns (candidates, boxes visited, sites tested)."""
     _, L1, L2 = g64.shape
     top = lvl.shape[0] - 1
     nf, lc = w.far[0].nf, w.far[0].lc
+    wflag, ftree = w.wflag, w.ftree
     nst = 0
     for c0 in range(lvl[top, 0]):
         for c1 in range(lvl[top, 1]):
@@ -480,12 +583,13 @@ def traverse(sigma, thr, g64, lvl, tree, tab, stack, kc, pbar, kpos, cand, cpos,
         nst -= 1
         ell, b0, b1, b2 = stack[nst, 0], stack[nst, 1], stack[nst, 2], stack[nst, 3]
         nodes += 1
-        fb = far_box(lvl, w.ftree, lc, ell, b0, b1, b2) if nf else 0.0
         if tree[lvl[ell, 6] + (b0 * lvl[ell, 1] + b1) * lvl[ell, 2] + b2] >= box_bound(lvl, tab, ell, b0, b1, b2, gb,
-                                                                                      gp, ng) + fb:
+                                                                                      gp, ng):
             continue
         if ell == 1:  # test the box's sites outside K exactly
             s0, s1, s2 = lvl[1, 3], lvl[1, 4], lvl[1, 5]
+            fb = box_far_bound(lvl, wflag, ftree, lc, b0, b1, b2) if nf else 0.0  # 0 once watched
+            first = ((b0 << s0) * L1 + (b1 << s1)) * L2 + (b2 << s2)
             for i0 in range(b0 << s0, (b0 + 1) << s0):
                 for i1 in range(b1 << s1, (b1 + 1) << s1):
                     for i2 in range(b2 << s2, (b2 + 1) << s2):
@@ -495,7 +599,11 @@ def traverse(sigma, thr, g64, lvl, tree, tab, stack, kc, pbar, kpos, cand, cpos,
                         tests += 1
                         x = float(threshold_at(thr, i)) - float(sigma[i])
                         sb = site_bound(g64, kc, pbar, i0, i1, i2, nk, -1)
-                        if x < sb + fb and (nf == 0 or x - far_at(i, w) < sb):
+                        if fb > 0.0 and x < sb + fb:  # the far field may decide: make σ exact in the box
+                            watch(sigma, first, w)
+                            fb = 0.0
+                            x = float(threshold_at(thr, i)) - float(sigma[i])
+                        if x < sb:
                             cand[nc] = i
                             cpos[i] = nc
                             nc += 1
@@ -545,10 +653,8 @@ def keep_unstable(sigma, thr, w):
     de = np.zeros(0, np.float64)
     for c in range(st.nc):
         i = w.cand[c]
-        w.cpos[i] = -1
+        w.cpos[i] = -1  # a candidate's σ is exact: its box was watched when it was listed, or no far field reaches it
         v = _stress_now(i, sigma, w.g64, w.kc, w.P, st.nk, w.alist, w.kpos, de, 0)
-        if w.far[0].nf:
-            v += far_at(i, w)
         if v > threshold_at(thr, i):
             w.cand[nc] = i
             w.cpos[i] = nc
@@ -624,13 +730,11 @@ def flush(sigma, thr, eps, active, w, fft_threshold, tree):
             w.famps[far.nf] = w.amt[k]
             far.nf += 1
             far.bfar += far.gfar * abs(float(w.amt[k]))
+        watched_add(sigma, w, k0, far.nf)
         far_add_bounds(w, k0, far.nf)
-        area = (2 * w.radii[0] + 1) * (2 * w.radii[1] + 1) * (2 * w.radii[2] + 1)
-        if 4 * n * area > sigma.size:  # the patches cover much of the lattice: one build is cheaper (the same tree)
-            build_tree(sigma, thr, w)
-        else:  # the tree where the near columns changed σ (also at the end: the driver's search reads it)
-            for k in range(n):
-                update_tree_patch(sigma, thr, w, sites[k])
+        if not tree:  # the avalanche's end: keep watching only the boxes the far field may open
+            unwatch(sigma, thr, w)
+        build_tree(sigma, thr, w)  # also at the avalanche's end: the driver's search reads it
         if not tree:
             far.tree_ok = 1
         st.near_columns += n
@@ -662,16 +766,15 @@ def flush(sigma, thr, eps, active, w, fft_threshold, tree):
 
 @njit(cache=True)
 def weakest_far(sigma, thr, w, tol):
-    """``(k, x_k, sites evaluated)``: the site of least exact gap ``x_i = Σth_i − (σ_i + far_i)`` (the first index
-    among equal gaps, as numpy's argmin of the gaps), best first over the tree of gaps (built from these ``sigma``
-    and ``thr``) without a pass over the lattice: boxes come off a heap by the lower bound ``min gap − far bound of
-    the box − tol`` (:func:`far_box`; ``tol``: an absolute margin for the round-off of the two ways of summing), a
-    level-1 box's sites are evaluated exactly (:func:`far_at`), and the search stops when the least bound left
-    exceeds the best gap found, since every site in a box has ``x_i ≥ min gap − |far_i|``; the heap holds each box at
-    most once (one parent each)."""
+    """``(k, x_k, sites evaluated)``: the site of least gap ``Σth_i − Σ_i`` counting the pending far field (the first
+    index among equal gaps, as numpy's argmin of the gaps), best first over the tree of gaps (built from these
+    ``sigma`` and ``thr``, the far bound off the unwatched boxes: :func:`far_leaves`) without a pass over the
+    lattice: boxes come off a heap by their minimum less ``tol`` (an absolute margin for round-off), a level-1 box
+    is watched (:func:`watch`: its σ made exact) and its sites evaluated, and the search stops when the least key
+    left exceeds the best gap found; the heap holds each box at most once (one parent each)."""
     lvl, tree = w.lvl, w.tree
     _, L1, L2 = w.g64.shape
-    nf, lc = w.far[0].nf, w.far[0].lc
+    nf = w.far[0].nf
     top = lvl.shape[0] - 1
     cap = 0
     for ell in range(1, top + 1):
@@ -683,8 +786,6 @@ def weakest_far(sigma, thr, w, tol):
         for c1 in range(lvl[top, 1]):
             for c2 in range(lvl[top, 2]):
                 v = tree[lvl[top, 6] + (c0 * lvl[top, 1] + c1) * lvl[top, 2] + c2] - tol
-                if nf:
-                    v -= far_box(lvl, w.ftree, lc, top, c0, c1, c2)
                 n = _push(keys, boxes, n, v, top, c0, c1, c2)
     best = np.inf
     kbest = -1
@@ -697,12 +798,14 @@ def weakest_far(sigma, thr, w, tol):
         n = _pop(keys, boxes, n)
         if ell == 1:
             s0, s1, s2 = lvl[1, 3], lvl[1, 4], lvl[1, 5]
+            if nf:
+                watch(sigma, ((b0 << s0) * L1 + (b1 << s1)) * L2 + (b2 << s2), w)
             for i0 in range(b0 << s0, (b0 + 1) << s0):
                 for i1 in range(b1 << s1, (b1 + 1) << s1):
                     for i2 in range(b2 << s2, (b2 + 1) << s2):
                         i = (i0 * L1 + i1) * L2 + i2
                         evaluated += 1
-                        x = float(threshold_at(thr, i)) - (float(sigma[i]) + (far_at(i, w) if nf else 0.0))
+                        x = np.float64(threshold_at(thr, i)) - np.float64(sigma[i])  # float64 (float() keeps float32)
                         if x < best or (x == best and i < kbest) or kbest < 0:
                             best = x
                             kbest = i
@@ -713,8 +816,6 @@ def weakest_far(sigma, thr, w, tol):
             for c1 in range(b1 << f1, (b1 << f1) + f1 + 1):
                 for c2 in range(b2 << f2, (b2 << f2) + f2 + 1):
                     v = tree[lvl[e, 6] + (c0 * lvl[e, 1] + c1) * lvl[e, 2] + c2] - tol
-                    if nf:
-                        v -= far_box(lvl, w.ftree, lc, e, c0, c1, c2)
                     n = _push(keys, boxes, n, v, e, c0, c1, c2)
     return kbest, best, evaluated
 
@@ -725,6 +826,19 @@ def far_level(lvl: np.ndarray, radii: np.ndarray) -> int:
     source costs one pass over ``N / 2^{dℓ}`` boxes when it joins F."""
     r = int(max(radii.max(), 1))
     return int(min(max(1, r.bit_length() - 2), lvl.shape[0] - 1))
+
+
+def watched_sites(w: LocalWork) -> np.ndarray:
+    """The sites of the watched level-1 boxes of the bundle ``w`` (their σ holds F's far field), box by box in the
+    order they were watched."""
+    nw = int(w.far[0]["nw"])
+    if not nw:
+        return np.zeros(0, np.int64)
+    side = 1 << w.lvl[1, 3:6]
+    b = np.unravel_index(w.wlist[:nw], tuple(int(x) for x in w.lvl[1, :3]))
+    off = np.indices(tuple(int(x) for x in side)).reshape(3, -1)
+    c = [(b[a][:, None] * side[a] + off[a][None, :]).ravel() for a in range(3)]
+    return np.ravel_multi_index(c, w.g64.shape)
 
 
 def deferring_work(w: LocalWork, radius: int, capacity: int) -> tuple[LocalWork, float]:
@@ -746,10 +860,12 @@ def deferring_work(w: LocalWork, radius: int, capacity: int) -> tuple[LocalWork,
     start = int(w.lvl[lc, 6])
     n = w.kpos.size
     w = w._replace(fsites=np.zeros(int(capacity), np.int64), famps=np.zeros(int(capacity), np.float64),
-                   fcache=np.zeros(n, np.float64), fcount=np.zeros(n, np.int64), ftree=np.zeros(off, np.float64),
+                   wadd=np.zeros(n, np.float64), wflag=np.zeros(int(np.prod(w.lvl[1, :3])), np.int64),
+                   wlist=np.zeros(int(np.prod(w.lvl[1, :3])), np.int64), ftree=np.zeros(off, np.float64),
                    ftab=np.ascontiguousarray(tabs[start: start + int(np.prod(w.lvl[lc, :3]))]))
     w.far[0]["nf"] = 0
     w.far[0]["bfar"] = 0.0
+    w.far[0]["nw"] = 0
     return w, float(gfar3.sum())
 
 
@@ -817,7 +933,8 @@ class LocalAvalanche:
     def defer_far_field(self, on: bool = True, radius: int = PATCH_RADIUS, capacity: int = FAR_CAPACITY) -> None:
         """Have syncs add near columns (patch half-width ``radius``) to σ and put the far columns in F, of at most
         ``capacity`` sources (docs/architecture.md, "Deferring the far field across avalanches"). While F is not
-        empty σ is *not* the stress: the stress of site i is ``σ_i + far_at(i)`` until :meth:`flush_far`."""
+        empty σ is *not* the stress: the stress of site i is ``σ_i`` plus its far sum (0 at watched sites) until
+        :meth:`flush_far`."""
         w = self.w
         far = w.far[0]
         if not on:
@@ -848,17 +965,34 @@ class LocalAvalanche:
             spectrum = getattr(self, "_far_q", None)
             if spectrum is None:
                 spectrum = self._far_q = far_spectrum(w.g64, w.radii, self.op.shape)
+            sites = self.watched_sites()
+            sigma[sites] -= w.wadd[sites].astype(sigma.dtype)  # the far field the watched sites hold already
             add_far(sigma, spectrum, self.op.shape, w.fsites[:nf], w.famps[:nf])
             self.counts["far_flushes"] = self.counts.get("far_flushes", 0) + 1
-            w.fcount[:] = 0
+            w.wadd[sites] = 0.0
+            w.wflag[w.wlist[: int(far["nw"])]] = 0
+            far["nw"] = 0
             w.ftree[:] = 0.0
             far["tree_ok"] = 0
         far["nf"] = 0
         far["bfar"] = 0.0
 
+    def watched_sites(self) -> np.ndarray:
+        """The sites whose σ holds F's far field (:func:`watched_sites`)."""
+        return watched_sites(self.w)
+
+    def pending_far(self, sigma: np.ndarray | None = None) -> np.ndarray:
+        """The far field of F not yet in σ, at every site (0 at the watched ones; float64; O(N |F|): for tests)."""
+        w = self.w
+        nf = int(w.far[0]["nf"])
+        out = np.array([far_sum(i, w.g64, w.fsites, w.famps, nf, w.radii) for i in range(self.op.n)]) if nf else \
+            np.zeros(self.op.n)
+        out[self.watched_sites()] = 0.0
+        return out
+
     def weakest(self, sigma: np.ndarray, thr, tol: float) -> tuple[int, float]:
-        """The site of least exact gap ``Σth_i − (σ_i + far_i)`` and that gap (:func:`weakest_far`); the tree of gaps
-        is built first if σ changed since it was (a load, a flush, a resumed run)."""
+        """The site of least gap counting the pending far field, and that gap (:func:`weakest_far`, which watches the
+        boxes it reaches); the tree of gaps is built first if σ changed since it was (a load, a flush, a resume)."""
         w = self.w
         if not w.far[0]["tree_ok"]:
             build_tree(sigma, thr, w)
@@ -874,9 +1008,9 @@ class LocalScheme(ExactScheme):
     ``exact``). Event: as :class:`ExactScheme`'s.
 
     With ``numerics.far_patch`` R > 0 the far field is deferred across avalanches (docs/architecture.md,
-    "Deferring the far field across avalanches"): F and its box-wise bound are state arrays (``far_sites``,
-    ``far_strains``, ``far_bounds``, ``far_pending`` = [|F|, B_far]), so a checkpoint holds them and a resumed run
-    is bit-identical; the rule asks the scheme for the weakest site (:meth:`weakest`), the mean stress's
+    "Deferring the far field across avalanches"): F, its box-wise bound and the watched boxes are state arrays
+    (``far_sites``, ``far_strains``, ``far_bounds``, ``far_watch``, ``far_watched``, ``far_added``, ``far_pending`` =
+    [|F|, B_far, watched boxes]), so a checkpoint holds them and a resumed run is bit-identical; the rule asks the scheme for the weakest site (:meth:`weakest`), the mean stress's
     correction (:meth:`pending_mean`) and, before anything reads every stress, to settle (:meth:`settle`: one
     FFT); F is also settled once it holds ``numerics.far_sources`` sources."""
 
@@ -907,19 +1041,24 @@ class LocalScheme(ExactScheme):
             st.add("far_sites", w.fsites, "1", "sites of the pending far field's sources (numerics.far_patch)")
             st.add("far_strains", w.famps, "1", "plastic strains of the pending far field's sources")
             st.add("far_bounds", w.ftree, "mu", "per box a bound on the pending far field's stress at its sites")
-            st.add("far_pending", np.zeros(2, np.float64), "1", "[sources pending, uniform bound g_R Σ|strain|]")
+            st.add("far_watch", w.wflag, "1", "1 for a level-1 box whose sites' stress holds the pending far field")
+            st.add("far_watched", w.wlist, "1", "the watched level-1 boxes, in the order they were watched")
+            st.add("far_added", w.wadd, "mu", "the pending far field added to the stress of a watched site")
+            st.add("far_pending", np.zeros(3, np.float64), "1",
+                   "[sources pending, uniform bound g_R Σ|strain|, watched boxes]")
 
     # ------------------------------------------------------------------ the pending far field
     def _far_in(self, state) -> None:
-        """The loop's record of F from the state (which a resumed run restored)."""
+        """The loop's record of F from the state (which a resumed run restored; every method that changes the record
+        writes it back, :meth:`_far_out`)."""
         far = self.av.w.far[0]
         p = state["far_pending"]
-        far["nf"], far["bfar"] = int(p[0]), float(p[1])
+        far["nf"], far["bfar"], far["nw"] = int(p[0]), float(p[1]), int(p[2])
 
     def _far_out(self, state) -> None:
         far = self.av.w.far[0]
         p = state["far_pending"]
-        p[0], p[1] = float(far["nf"]), float(far["bfar"])
+        p[0], p[1], p[2] = float(far["nf"]), float(far["bfar"]), float(far["nw"])
 
     def _threshold(self, rule, state):
         """What the loop compares with (:func:`compared_threshold`), its uniformity noted for this avalanche."""
@@ -941,17 +1080,24 @@ class LocalScheme(ExactScheme):
         if not self.deferring:
             return None
         self._far_in(state)
-        return self.av.weakest(state["sigma"], self._threshold(rule, state), 1e-12 * self.scale)
+        # the tree's gaps are differences in the run dtype (exact near threshold, rounded far from it in float32)
+        tol = max(1e-12, 4.0 * float(np.finfo(state["sigma"].dtype).eps)) * self.scale
+        found = self.av.weakest(state["sigma"], self._threshold(rule, state), tol)
+        self._far_out(state)  # the search watched boxes: their count is state
+        return found
 
     def pending_mean(self, rule, state):
-        """``Σ_r G^far(r) × Σ_F a / N``: the pending far field's mean (exact, in float64)."""
+        """``(Σ_r G^far(r) × Σ_F a − what the watched sites hold already) / N``: the pending far field's mean (exact
+        but for the round-off of the amounts added to the watched sites)."""
         if not self.deferring:
             return 0.0
         self._far_in(state)
-        nf = int(self.av.w.far[0]["nf"])
+        av = self.av
+        nf = int(av.w.far[0]["nf"])
         if not nf:
             return 0.0
-        return self.av.far_mean * float(np.add.reduce(self.av.w.famps[:nf])) / self.av.op.n
+        held = float(np.add.reduce(av.w.wadd[av.watched_sites()]))
+        return (av.far_mean * float(np.add.reduce(av.w.famps[:nf])) - held) / av.op.n
 
     def run(self, rule, state, op, load):
         """As :meth:`ExactScheme.run`; with the deferral, F settled once it holds ``far_sources`` sources."""

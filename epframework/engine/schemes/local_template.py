@@ -18,11 +18,11 @@ from epframework.engine.local import (
     NEED_FFT,
     TOO_MANY_EVENTS,
     build_tree,
-    far_at,
     flush,
     k_candidate,
     keep_unstable,
     relist,
+    watch,
 )
 from epframework.engine.propagator import threshold_at
 from epframework.engine.rng import uniform
@@ -118,9 +118,8 @@ def _propose(sigma, thr, w, lam, vec, c, t, horizon, tau_on, rng, max_events):
         i = w.cand[int(uniform(rng) * st.nc)]
         if m > 0:  # the active sites' strain since the interval's start (none active: nothing moves)
             advance(lam, vec, c, None, tp - t, snew, de)
+        # σ_i holds the pending far field: a candidate's box was watched when it was listed (engine/local.py)
         val = _stress_now(i, sigma, w.g64, w.kc, w.P, st.nk, w.alist, w.kpos, de, m)
-        if w.far[0].nf:  # the pending far field (engine/farfield.py)
-            val += far_at(i, w)
         if val > threshold_at(thr, i):
             return tp, i, val
         if st.proposals > 64 * max_events:
@@ -160,9 +159,8 @@ def avalanche(sigma, thr, thr_arr, active, eps, w, tau_on, tau_off, budget, kmax
     if entry == 0:
         st.m = 1
         st.nt = 1
+        watch(sigma, w.alist[0], w)
         w.sa[0] = float(sigma[w.alist[0]])
-        if w.far[0].nf:
-            w.sa[0] += far_at(w.alist[0], w)
         _enter_k(w, w.alist[0])
     build_tree(sigma, thr, w)  # σ changed everywhere: the load, or the FFT of a sync
     relist(sigma, thr, active, w, budget)
