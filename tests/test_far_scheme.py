@@ -109,6 +109,7 @@ def test_a_checkpoint_holds_the_pending_far_field_and_resume_is_bit_identical(tm
     assert_identical(p, datasets(ref))
 
 
+@pytest.mark.slow
 def test_statistics_equal_the_exact_schemes_with_the_far_field_deferred(tmp_path):
     """L = 32, 4000 avalanches: <x_min>, the flow stress and the mean avalanche size of the local scheme with
     far_patch 4 agree with the exact scheme's within 3.5 combined block error bars (independent streams)."""
