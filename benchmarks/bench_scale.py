@@ -137,7 +137,9 @@ def bench_size(dim, L, transient, m, cap, only_local=False, state=None, far=0, f
     if far:  # the same local scheme with the far field deferred across avalanches (numerics.far_patch)
         runs["local_far"] = Driven(scene(shape, scheme="local", far_patch=far, far_sources=far_sources))
     if not only_local:
-        runs = {"exact": Driven(scene(shape, scheme="exact")), **runs}
+        # max_work raised: from a state nearer the steady flow at L = 1024 an avalanche of ~5000 events passes the
+        # default 1e10 kernel evaluations of the exact scheme (O(N) per event), which would stop the baseline
+        runs = {"exact": Driven(scene(shape, scheme="exact", max_work=1e13)), **runs}
     for d in runs.values():
         for k in COPY:
             d.state[k][...] = snap[k].reshape(d.state[k].shape)
