@@ -23,12 +23,14 @@ each deactivation), with three changes of bookkeeping (the argument is in docs/a
 The loop is :mod:`epframework.engine.schemes.local_template`, specialized per renewal by
 :mod:`epframework.engine.codegen`. Its work arrays travel as one :data:`LocalWork` bundle (named
 fields); the loop's scalars and counters are the fields of the one-record array ``st``
-(:data:`STATE_DTYPE`). Every work array is at rest between avalanches, so none is part of a checkpoint.
+(:data:`STATE_DTYPE`). Every work array is at rest between avalanches, so none is part of a checkpoint, but for
+the pending far field's.
 
 The bundle also holds a pending far list F (:mod:`epframework.engine.farfield`; docs/architecture.md, "Deferring
-the far field across avalanches"): its bound enters every listing and its far sum every exact stress, and with
-``far.defer`` on a sync adds near columns and defers the rest. No scheme turns it on yet, and with F empty the loop
-is the one described above, to the bit.
+the far field across avalanches"), switched on by ``numerics.far_patch``: with ``far.defer`` on a sync adds near
+columns and defers the rest to F, whose box-wise bound the tree's leaves hold; the level-1 boxes where the far field
+may decide a test are *watched* (their σ made exact, :func:`watch`), and F, its bound and the watched boxes outlive
+the avalanche (state arrays of :class:`LocalScheme`). With F empty the loop is the one described above, to the bit.
 """
 from __future__ import annotations
 
@@ -946,6 +948,7 @@ class LocalAvalanche:
         w = self.w
         far = w.far[0]
         self._far_q: np.ndarray | None = None
+        self.counts.setdefault("far_flushes", 0)  # settles by FFT (in /numerics of a deferring run from its start)
         far["nf"] = 0
         far["bfar"] = 0.0
         far["tree_ok"] = 0
@@ -968,7 +971,7 @@ class LocalAvalanche:
             sites = self.watched_sites()
             sigma[sites] -= w.wadd[sites].astype(sigma.dtype)  # the far field the watched sites hold already
             add_far(sigma, spectrum, self.op.shape, w.fsites[:nf], w.famps[:nf])
-            self.counts["far_flushes"] = self.counts.get("far_flushes", 0) + 1
+            self.counts["far_flushes"] += 1
             w.wadd[sites] = 0.0
             w.wflag[w.wlist[: int(far["nw"])]] = 0
             far["nw"] = 0
