@@ -402,6 +402,14 @@ def watch(sigma, i, w):
     far.nw += 1
     acc = np.empty(8, np.float64)
     box_far_sums(lvl, w.g64, w.radii, w.fsites, w.famps, b0, b1, b2, 0, nf, acc)
+    _fold(sigma, w.wadd, lvl, b0, b1, b2, acc, L1, L2)  # wadd is 0 at a box not watched
+
+
+@njit(cache=True)
+def _fold(sigma, wadd, lvl, b0, b1, b2, acc, L1, L2):
+    """``σ += acc`` (in the run dtype) at the sites of the level-1 box ``(b0, b1, b2)``, in site order; ``wadd`` keeps
+    what was added."""
+    s0, s1, s2 = lvl[1, 3], lvl[1, 4], lvl[1, 5]
     t = 0
     for j0 in range(b0 << s0, (b0 + 1) << s0):
         for j1 in range(b1 << s1, (b1 + 1) << s1):
@@ -409,7 +417,7 @@ def watch(sigma, i, w):
                 k = (j0 * L1 + j1) * L2 + j2
                 a = sigma.dtype.type(acc[t])
                 sigma[k] += a
-                w.wadd[k] = float(a)
+                wadd[k] += float(a)
                 t += 1
 
 
@@ -419,7 +427,7 @@ def watched_add(sigma, w, k0, k1):
     added to ``wadd``."""
     lvl = w.lvl
     _, L1, L2 = w.g64.shape
-    s0, s1, s2, n1, n2 = lvl[1, 3], lvl[1, 4], lvl[1, 5], lvl[1, 1], lvl[1, 2]
+    n1, n2 = lvl[1, 1], lvl[1, 2]
     acc = np.empty(8, np.float64)
     g3, radii, fs, fa, wlist, wadd = w.g64, w.radii, w.fsites, w.famps, w.wlist, w.wadd
     for q in range(w.far[0].nw):
@@ -427,15 +435,7 @@ def watched_add(sigma, w, k0, k1):
         b0, r = b // (n1 * n2), b % (n1 * n2)
         b1, b2 = r // n2, r % n2
         box_far_sums(lvl, g3, radii, fs, fa, b0, b1, b2, k0, k1, acc)
-        t = 0
-        for j0 in range(b0 << s0, (b0 + 1) << s0):
-            for j1 in range(b1 << s1, (b1 + 1) << s1):
-                for j2 in range(b2 << s2, (b2 + 1) << s2):
-                    k = (j0 * L1 + j1) * L2 + j2
-                    a = sigma.dtype.type(acc[t])
-                    sigma[k] += a
-                    wadd[k] += float(a)
-                    t += 1
+        _fold(sigma, wadd, lvl, b0, b1, b2, acc, L1, L2)
 
 
 @njit(cache=True)
