@@ -158,7 +158,7 @@ class NumericsConfig(CoreConfig):
         "|r_a| <= far_patch around it and keep the rest of its kernel column pending across avalanches, bounded "
         "box by box and added to every stress the scheme compares with a threshold, until one FFT adds all of it "
         "(docs/architecture.md, Deferring the far field); the same dynamics in law. 0: off (every column in "
-        "full, the local scheme as it was). Experimental: measured slower than 0 so far (0.6-0.8 of its speed at "
+        "full, the local scheme as it was). Experimental: measured no faster than 0 so far (0.4-1.0 of its speed at "
         "L = 512 and 1024, docs/performance.md); observables that read every stress (distance_histogram) settle it "
         "when they sample",
     )
